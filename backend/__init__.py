@@ -1,0 +1,1 @@
+"""AILP Teach: teach a simulated robot by demonstrations and preferences."""

@@ -1,0 +1,278 @@
+"""``ailp``: the command-line caller of the learner (train, eval, demos)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, NoReturn
+
+from backend.learner.config import (
+    ConfigError,
+    DemoKind,
+    Method,
+    PrefLoss,
+    QuerySelection,
+    RunConfig,
+    from_dict,
+    load_config_file,
+)
+
+DEFAULT_STEPS = 20_000
+"""Default learning budget of ``ailp train``: a short run that shows the loop working."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        # One line naming the option, not a usage dump.
+        self.exit(2, f"ailp: error: {message}\n")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return v
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="ailp", description="AILP Teach: learn from demonstrations and preferences.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a run headless with a simulated teacher")
+    t.add_argument("--task", help="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id")
+    t.add_argument("--method", choices=[m.value for m in Method])
+    t.add_argument("--demos", type=_nonneg_int, help="number of initial demonstrations")
+    t.add_argument("--demo-kind", choices=[k.value for k in DemoKind])
+    t.add_argument("--demo-file", help="load demonstrations from this .npz")
+    t.add_argument("--prefs-per-round", type=_nonneg_int)
+    t.add_argument("--query-interval", type=_positive_int, help="environment steps between query rounds")
+    t.add_argument("--query-selection", choices=[q.value for q in QuerySelection])
+    t.add_argument("--alpha", type=_nonneg_float, help="weight of the preference loss")
+    t.add_argument("--pref-loss", choices=[x.value for x in PrefLoss])
+    t.add_argument("--no-log-pi", action="store_true", help="ablation: R(xi) without the log pi term")
+    t.add_argument("--steps", type=_positive_int, help=f"learning steps after pre-training (default {DEFAULT_STEPS})")
+    t.add_argument("--seed", type=_nonneg_int)
+    t.add_argument("--teacher", help="oracle, stochastic, myopic, mistake, skip or equal")
+    t.add_argument("--out", help="run folder (default runs/<task>-<method>-s<seed>)")
+    t.add_argument("--config", help="TOML or JSON file with any RunConfig fields")
+    t.add_argument("--device", help="torch device, e.g. cpu or cuda")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    e = sub.add_parser("eval", help="evaluate the saved policy of a run")
+    e.add_argument("run_dir", metavar="RUN_DIR")
+    e.add_argument("--episodes", type=_positive_int, default=10)
+    e.add_argument("--seed", type=_nonneg_int, default=12345)
+
+    d = sub.add_parser("demos", help="record demonstrations from the scripted (or degraded) expert")
+    d.add_argument("--task", required=True)
+    d.add_argument("--kind", choices=[k.value for k in DemoKind], default="expert")
+    d.add_argument("-n", type=_positive_int, default=10)
+    d.add_argument("--seed", type=_nonneg_int, default=0)
+    d.add_argument("--out", required=True, help="output .npz")
+    return p
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """CLI flags as a nested RunConfig dict; only flags that were given."""
+    top = {
+        "task": args.task,
+        "method": args.method,
+        "demos": args.demos,
+        "demo_kind": args.demo_kind,
+        "demo_file": args.demo_file,
+        "steps": args.steps,
+        "seed": args.seed,
+        "teacher": args.teacher,
+        "device": args.device,
+    }
+    out: dict[str, Any] = {k: v for k, v in top.items() if v is not None}
+    fb = {"prefs_per_round": args.prefs_per_round, "query_interval": args.query_interval}
+    fb["selection"] = args.query_selection
+    ldre: dict[str, Any] = {"alpha": args.alpha, "pref_loss": args.pref_loss}
+    if args.no_log_pi:
+        ldre["use_log_pi"] = False
+    for name, section in (("feedback", fb), ("ldre", ldre)):
+        given = {k: v for k, v in section.items() if v is not None}
+        if given:
+            out[name] = given
+    return out
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for k, v in over.items():
+        merged[k] = _merge(merged[k], v) if isinstance(v, dict) and isinstance(merged.get(k), dict) else v
+    return merged
+
+
+def _run_config(args: argparse.Namespace) -> RunConfig:
+    data: dict[str, Any] = {"steps": DEFAULT_STEPS}
+    if args.config:
+        data = _merge(data, load_config_file(Path(args.config)))
+    data = _merge(data, _overrides(args))
+    return from_dict(RunConfig, data)
+
+
+def _progress_printer(total: int, quiet: bool) -> Any:
+    if quiet or not sys.stderr.isatty() and os.environ.get("AILP_PROGRESS") != "1":
+        return None, None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="step", dynamic_ncols=True, desc="pretrain")
+
+    def update(p: Any) -> None:
+        bar.set_description(p.phase)
+        bar.n = min(p.learning_steps, total)
+        succ = "-" if p.last_success is None else f"{p.last_success:.2f}"
+        bar.set_postfix_str(f"{p.steps_per_second:.0f} env steps/s | success {succ} | labels {p.labels}")
+        bar.refresh()
+
+    return bar, update
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from backend.compose import build_trainer, resume_trainer
+
+    if args.resume:
+        if not args.out:
+            raise ConfigError("--resume needs --out RUN_DIR")
+        trainer = resume_trainer(Path(args.out), steps=args.steps)
+    else:
+        cfg = _run_config(args)
+        out = Path(args.out or f"runs/{cfg.task}-{cfg.method.value}-s{cfg.seed}")
+        if (out / "checkpoint.pt").exists():
+            raise ConfigError(f"--out: {out} already holds a run; pass --resume to continue it")
+        trainer = build_trainer(cfg, out)
+        args.out = str(out)
+    bar, update = _progress_printer(trainer.cfg.steps, args.quiet)
+    try:
+        final = trainer.train(update)
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = {k: v for k, v in final.items() if k.startswith(("eval/", "feedback/")) or k in ("step", "env_steps")}
+    print(json.dumps({"run_dir": args.out, **summary}))
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from backend.compose import config_of_run
+    from backend.demos import expert_mean_return
+    from backend.envs import make_env
+    from backend.learner.checkpoint import load_checkpoint
+    from backend.learner.evaluation import evaluate
+    from backend.learner.sac import SAC
+
+    run_dir = Path(args.run_dir)
+    cfg = config_of_run(run_dir)
+    state = load_checkpoint(run_dir)
+    env = make_env(cfg.task, args.seed)
+    sac = SAC(env.obs_dim, env.act_dim, cfg.sac, torch.device(cfg.device), seed=args.seed)
+    sac.load_state_dict(state["trainer"]["sac"])
+    metrics, _ = evaluate(env, lambda o: sac.act(o, deterministic=True), args.episodes, expert_mean_return(cfg.task))
+    env.close()
+    print(json.dumps({"run_dir": str(run_dir), "env_steps": state["trainer"]["env_steps"], **metrics}))
+    return 0
+
+
+def cmd_demos(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from backend.demos import DemoError, expert_mean_return, generate_demos
+    from backend.envs import validate_task
+    from backend.learner.trajectory import save_trajectories
+
+    try:
+        task = validate_task(args.task)
+        demos = generate_demos(task, DemoKind(args.kind), args.n, args.seed)
+    except DemoError as exc:
+        raise ConfigError(f"--task: {exc}") from None
+    except ValueError as exc:
+        raise ConfigError(f"--task: {exc}") from None
+    meta: dict[str, str | float] = {"task": task, "kind": args.kind}
+    ret = expert_mean_return(task)
+    if ret is not None:
+        meta["expert_mean_return"] = ret
+    save_trajectories(Path(args.out), demos, meta)
+    rets = [d.true_return for d in demos]
+    print(json.dumps({"out": args.out, "n": len(demos), "mean_return": float(np.mean(rets)),
+                      "success": float(np.mean([d.success for d in demos]))}))
+    return 0
+
+
+_FLAG_OF_FIELD = {
+    "task": "--task",
+    "method": "--method",
+    "demos": "--demos",
+    "demo_kind": "--demo-kind",
+    "demo-file": "--demo-file",
+    "demo_file": "--demo-file",
+    "steps": "--steps",
+    "seed": "--seed",
+    "teacher": "--teacher",
+    "device": "--device",
+    "feedback.prefs_per_round": "--prefs-per-round",
+    "feedback.query_interval": "--query-interval",
+    "feedback.selection": "--query-selection",
+    "ldre.alpha": "--alpha",
+    "ldre.pref_loss": "--pref-loss",
+}
+
+
+def _as_option(message: str) -> str:
+    """'field: problem' -> '--flag: problem' (or 'config field X: problem' without a flag)."""
+    if message.startswith("--") or ": " not in message:
+        return message
+    field_name, problem = message.split(": ", 1)
+    if field_name.startswith("unknown config field"):
+        return message
+    flag = _FLAG_OF_FIELD.get(field_name)
+    return f"{flag}: {problem}" if flag else f"config field {field_name}: {problem}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    args = build_parser().parse_args(argv)
+    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos}
+    try:
+        return handlers[args.command](args)
+    except ConfigError as exc:
+        print(f"ailp: error: {_as_option(str(exc))}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ailp: interrupted; the last checkpoint is kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,136 @@
+"""The composition root: builds a :class:`Trainer` from a :class:`RunConfig`.
+
+The CLI and (later) the training worker of the web service are two callers of this module;
+they differ only in the feedback source they plug in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from backend.demos import DemoError, expert_mean_return, generate_demos
+from backend.envs import make_env, validate_task
+from backend.learner.checkpoint import load_checkpoint, save_checkpoint
+from backend.learner.config import ConfigError, Method, QuerySelection, RunConfig, from_dict, to_dict, validate
+from backend.learner.feedback import FeedbackSource
+from backend.learner.metrics import MetricsLog
+from backend.learner.query import EntropySelector, QuerySelector, UniformSelector
+from backend.learner.trainer import PretrainCache, Trainer
+from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
+from backend.teachers import TEACHER_PRESETS, make_teacher
+
+CONFIG_NAME = "config.json"
+METRICS_NAME = "metrics.jsonl"
+
+
+def check_config(cfg: RunConfig) -> RunConfig:
+    """Validate and canonicalise; raises ConfigError naming the bad field."""
+    validate(cfg)
+    try:
+        task = validate_task(cfg.task)
+    except ValueError as exc:
+        raise ConfigError(f"task: {exc}") from None
+    if cfg.teacher not in TEACHER_PRESETS:
+        raise ConfigError(f"teacher: unknown {cfg.teacher!r}; known: {', '.join(TEACHER_PRESETS)}")
+    if cfg.demo_file is not None and not Path(cfg.demo_file).is_file():
+        raise ConfigError(f"demo-file: no such file {cfg.demo_file}")
+    return replace(cfg, task=task)
+
+
+def _demo_cache_path(cfg: RunConfig) -> Path:
+    return Path(cfg.data_dir) / "demos" / f"{cfg.task}-{cfg.demo_kind.value}-n{cfg.demos}-s{cfg.seed}.npz"
+
+
+def load_demos(cfg: RunConfig) -> tuple[list[Trajectory], float | None]:
+    """The run's initial demonstrations and, if the file says, the expert mean return."""
+    if cfg.demos == 0 or cfg.method is Method.SAC:
+        return [], None
+    if cfg.demo_file is not None:
+        try:
+            demos, meta = load_trajectories(Path(cfg.demo_file))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"demo-file: {exc}") from None
+        if len(demos) < cfg.demos:
+            raise ConfigError(f"demos: {cfg.demo_file} holds {len(demos)} demonstrations, {cfg.demos} requested")
+        ret = meta.get("expert_mean_return")
+        return demos[: cfg.demos], float(ret) if ret is not None else None
+    path = _demo_cache_path(cfg)
+    if path.is_file():
+        return load_trajectories(path)[0], None
+    try:
+        # An own seed stream, so demonstrations never share random numbers with training.
+        demos = generate_demos(cfg.task, cfg.demo_kind, cfg.demos, seed=10_000 + cfg.seed)
+    except DemoError as exc:
+        raise ConfigError(f"demos: {exc}") from None
+    save_trajectories(path, demos, {"task": cfg.task, "kind": cfg.demo_kind.value})
+    return demos, None
+
+
+def pretrain_cache_path(cfg: RunConfig) -> Path:
+    key = json.dumps(
+        {
+            "task": cfg.task,
+            "seed": cfg.seed,
+            "pretrain": {**to_dict(cfg.pretrain), "cache": None},
+            "sac": to_dict(cfg.sac),
+            "device": cfg.device,
+            "v": 1,
+        },
+        sort_keys=True,
+    )
+    digest = hashlib.sha256(key.encode()).hexdigest()[:12]
+    return Path(cfg.data_dir) / "pretrain" / f"{cfg.task}-s{cfg.seed}-{digest}.pt"
+
+
+def build_trainer(
+    cfg: RunConfig,
+    run_dir: Path | None,
+    feedback: FeedbackSource | None = None,
+    selector: QuerySelector | None = None,
+) -> Trainer:
+    cfg = check_config(cfg)
+    demos, file_expert_return = load_demos(cfg)
+    expert_return = expert_mean_return(cfg.task) or file_expert_return
+    seeds = np.random.SeedSequence([cfg.seed, 1]).generate_state(3)
+    env = make_env(cfg.task, int(seeds[0]))
+    eval_env = make_env(cfg.task, int(seeds[1]))
+    if feedback is None:
+        feedback = make_teacher(cfg.teacher, int(seeds[2]))
+    if selector is None:
+        selector = EntropySelector() if cfg.feedback.selection is QuerySelection.ENTROPY else UniformSelector()
+    config_dict = to_dict(cfg)
+
+    def checkpoint(trainer: Trainer) -> None:
+        if run_dir is not None:
+            save_checkpoint(run_dir, config_dict, trainer.state_dict())
+
+    if run_dir is not None:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / CONFIG_NAME).write_text(json.dumps(config_dict, indent=2) + "\n")
+    cache = PretrainCache(pretrain_cache_path(cfg)) if cfg.pretrain.cache else None
+    log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None)
+    return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)
+
+
+def config_of_run(run_dir: Path) -> RunConfig:
+    path = run_dir / CONFIG_NAME
+    if not path.is_file():
+        raise ConfigError(f"RUN_DIR: {run_dir} is not a run folder (no {CONFIG_NAME})")
+    return from_dict(RunConfig, json.loads(path.read_text()))
+
+
+def resume_trainer(run_dir: Path, steps: int | None = None) -> Trainer:
+    """Rebuild a run from its folder and restore its last checkpoint; it continues from there."""
+    cfg = config_of_run(run_dir)
+    if steps is not None:
+        cfg = replace(cfg, steps=steps)
+    state = load_checkpoint(run_dir)
+    trainer = build_trainer(cfg, run_dir)
+    trainer.load_state_dict(state["trainer"])
+    trainer.log.truncate_after(trainer.env_steps)
+    return trainer

@@ -1,0 +1,42 @@
+"""One factory for every task: Meta-World v3, the toy reacher, and any Gymnasium id."""
+
+from __future__ import annotations
+
+from backend.envs.base import TaskEnv
+from backend.envs.metaworld_env import METAWORLD_TASKS, MetaWorldTaskEnv
+from backend.envs.point_reach import PointReachEnv
+
+TOY_TASKS: tuple[str, ...] = ("point-reach",)
+
+
+class UnknownTaskError(ValueError):
+    pass
+
+
+def _strip_version(task: str) -> str:
+    # Accept "button-press-v3" as well as "button-press".
+    return task[: -len("-v3")] if task.endswith("-v3") else task
+
+
+def validate_task(task: str) -> str:
+    """Return the canonical task name, or raise :class:`UnknownTaskError` with the known names."""
+    name = _strip_version(task)
+    if name in METAWORLD_TASKS or name in TOY_TASKS:
+        return name
+    import gymnasium as gym
+
+    if task in gym.registry:
+        return task
+    known = ", ".join((*METAWORLD_TASKS, *TOY_TASKS, "HalfCheetah-v5"))
+    raise UnknownTaskError(f"unknown task {task!r}; known: {known}, or any registered Gymnasium id")
+
+
+def make_env(task: str, seed: int) -> TaskEnv:
+    name = validate_task(task)
+    if name in METAWORLD_TASKS:
+        return MetaWorldTaskEnv(name, seed)
+    if name in TOY_TASKS:
+        return PointReachEnv(seed)
+    from backend.envs.gym_env import GymTaskEnv
+
+    return GymTaskEnv(name, seed)

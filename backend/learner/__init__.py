@@ -1,0 +1,1 @@
+"""The AILP learner: pure Python and PyTorch, no web, database or rendering imports."""

@@ -1,0 +1,99 @@
+"""Neural networks of the learner: MLPs, a batched twin critic, a tanh-Gaussian actor."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    d = in_dim
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.ReLU()]
+        d = h
+    layers.append(nn.Linear(d, out_dim))
+    return nn.Sequential(*layers)
+
+
+class EnsembleLinear(nn.Module):
+    """E independent linear layers evaluated as one batched matmul: x (E, B, in) -> (E, B, out)."""
+
+    def __init__(self, ensemble: int, in_dim: int, out_dim: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(ensemble, in_dim, out_dim))
+        self.bias = nn.Parameter(torch.empty(ensemble, 1, out_dim))
+        bound = 1.0 / math.sqrt(in_dim)
+        # The same init as nn.Linear, per member.
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class TwinCritic(nn.Module):
+    """Both Q networks of SAC as one ensemble: one batched matmul per layer instead of two."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], ensemble: int = 2) -> None:
+        super().__init__()
+        self.ensemble = ensemble
+        dims = (obs_dim + act_dim, *hidden)
+        self.hidden = nn.ModuleList(EnsembleLinear(ensemble, a, b) for a, b in zip(dims[:-1], dims[1:], strict=True))
+        self.out = EnsembleLinear(ensemble, dims[-1], 1)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """(B, obs), (B, act) -> (E, B) Q-values."""
+        x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(self.ensemble, -1, -1)
+        for layer in self.hidden:
+            x = F.relu(layer(x))
+        return self.out(x).squeeze(-1)
+
+
+class SquashedGaussianActor(nn.Module):
+    """pi(a|s) = tanh(N(mu(s), sigma(s))), as in SAC and PEBBLE."""
+
+    def __init__(
+        self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], log_std_bounds: tuple[float, float]
+    ) -> None:
+        super().__init__()
+        self.trunk = mlp(obs_dim, hidden, 2 * act_dim)
+        self.log_std_min, self.log_std_max = log_std_bounds
+
+    def _dist(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mu, log_std = self.trunk(obs).chunk(2, dim=-1)
+        # Soft clamp of log_std into its bounds (PEBBLE's parametrisation).
+        log_std = torch.tanh(log_std)
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (log_std + 1)
+        return mu, log_std
+
+    def sample(
+        self, obs: torch.Tensor, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparametrised sample and its log-probability."""
+        mu, log_std = self._dist(obs)
+        std = log_std.exp()
+        eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
+        u = mu + std * eps
+        a = torch.tanh(u)
+        log_prob = (-0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        # log|det d tanh(u)/du| = sum log(1 - tanh(u)^2), in the numerically stable form.
+        log_prob = log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)
+        return a, log_prob
+
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        mu, _ = self._dist(obs)
+        return torch.tanh(mu)
+
+    def log_prob(self, obs: torch.Tensor, action: torch.Tensor, clip: float) -> torch.Tensor:
+        """log pi(a|s) of given actions. Actions are clipped to +-clip first: at exactly +-1
+        (where scripted experts often act) atanh is infinite."""
+        a = action.clamp(-clip, clip)
+        u = torch.atanh(a)
+        mu, log_std = self._dist(obs)
+        z = (u - mu) / log_std.exp()
+        log_prob = (-0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        return log_prob - (2 * (math.log(2) - u - F.softplus(-2 * u))).sum(-1)

@@ -1,0 +1,138 @@
+"""Soft Actor-Critic with the paper's Table 2 settings.
+
+Written here rather than taken from stable-baselines3 so that (a) the reward is computed at
+sampling time from the current LDRE, (b) both critics run as one batched network, and
+(c) every piece of state is in our hands for exact checkpoint/resume. ``bench/throughput.py``
+compares its speed with stable-baselines3's SAC at the same settings.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from backend.learner.config import SACConfig
+from backend.learner.networks import SquashedGaussianActor, TwinCritic
+
+
+@dataclass(frozen=True)
+class Batch:
+    obs: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    next_obs: torch.Tensor
+    not_done: torch.Tensor
+
+
+class SAC:
+    def __init__(self, obs_dim: int, act_dim: int, cfg: SACConfig, device: torch.device, seed: int) -> None:
+        self.cfg = cfg
+        self.device = device
+        self.act_dim = act_dim
+        self.obs_dim = obs_dim
+        self.generator = torch.Generator(device=device)
+        self.generator.manual_seed(seed)
+        torch.manual_seed(seed)  # parameter initialisation
+        self.actor = SquashedGaussianActor(obs_dim, act_dim, cfg.hidden_sizes, cfg.log_std_bounds).to(device)
+        self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden_sizes).to(device)
+        self.critic_target = TwinCritic(obs_dim, act_dim, cfg.hidden_sizes).to(device)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=device, requires_grad=True)
+        self.target_entropy = -float(act_dim)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr, betas=cfg.betas)
+        self.critic_opt = self._make_critic_opt()
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.lr, betas=cfg.betas)
+        self.updates = 0
+
+    def _make_critic_opt(self) -> torch.optim.Adam:
+        return torch.optim.Adam(self.critic.parameters(), lr=self.cfg.lr, betas=self.cfg.betas)
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.exp()
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).unsqueeze(0)
+        if deterministic:
+            a = self.actor.mean_action(o)
+        else:
+            a, _ = self.actor.sample(o, self.generator)
+        return a.squeeze(0).cpu().numpy().astype(np.float64)
+
+    def reset_critic(self) -> None:
+        """Fresh critics after reward-free pre-training (as PEBBLE does at the first feedback)."""
+        self.critic = TwinCritic(self.obs_dim, self.act_dim, self.cfg.hidden_sizes).to(self.device)
+        self.critic_target = TwinCritic(self.obs_dim, self.act_dim, self.cfg.hidden_sizes).to(self.device)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.critic_opt = self._make_critic_opt()
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        cfg = self.cfg
+        alpha = self.alpha.detach()
+        with torch.no_grad():
+            next_a, next_logp = self.actor.sample(batch.next_obs, self.generator)
+            target_q = self.critic_target(batch.next_obs, next_a).min(0).values - alpha * next_logp
+            target = batch.rewards + cfg.gamma * batch.not_done * target_q
+        q = self.critic(batch.obs, batch.actions)
+        critic_loss = F.mse_loss(q, target.unsqueeze(0).expand_as(q), reduction="none").mean(1).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        metrics = {"train/critic_loss": critic_loss.item()}
+
+        if self.updates % cfg.actor_update_interval == 0:
+            a, logp = self.actor.sample(batch.obs, self.generator)
+            self.critic.requires_grad_(False)
+            q_pi = self.critic(batch.obs, a).min(0).values
+            self.critic.requires_grad_(True)
+            actor_loss = (alpha * logp - q_pi).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            alpha_loss = (self.log_alpha * (-logp.detach() - self.target_entropy)).mean()
+            self.alpha_opt.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_opt.step()
+            metrics["train/actor_loss"] = actor_loss.item()
+            metrics["train/alpha"] = float(alpha)
+            metrics["train/entropy"] = -logp.detach().mean().item()
+
+        if self.updates % cfg.target_update_interval == 0:
+            with torch.no_grad():
+                for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
+                    tp.lerp_(p, cfg.tau)
+        self.updates += 1
+        return metrics
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "updates": self.updates,
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.updates = int(state["updates"])
+        self.generator.set_state(state["generator"])

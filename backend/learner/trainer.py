@@ -1,0 +1,384 @@
+"""The AILP training loop (Algorithm 1), and the true-reward SAC reference on the same loop.
+
+Phases of a run, all at episode boundaries so that a checkpoint never has to capture an
+episode in progress:
+1. ``random_steps`` uniform random actions;
+2. ``entropy_steps`` of SAC on PEBBLE's state-entropy reward (AILP only); its end state is
+   cached per (task, seed, settings) and reused by later runs;
+3. learning: SAC on -phi, the LDRE updated every ``update_interval`` steps, query rounds every
+   ``query_interval`` steps (the first right after pre-training), evaluation and checkpoints.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from backend.envs.base import TaskEnv
+from backend.learner.config import Method, RunConfig
+from backend.learner.demo_buffer import DemoBuffer
+from backend.learner.evaluation import evaluate
+from backend.learner.feedback import FeedbackSource, Query
+from backend.learner.ldre import LDRE
+from backend.learner.metrics import Averager, MetricsLog
+from backend.learner.preferences import Preference, PreferenceBuffer
+from backend.learner.query import QuerySelector
+from backend.learner.replay import ReplayBuffer
+from backend.learner.rewards import EnvironmentReward, LDREReward, RewardModel, StateEntropyReward
+from backend.learner.rollout import TrajectoryRecorder
+from backend.learner.sac import SAC, Batch
+from backend.learner.trajectory import Trajectory
+from backend.learner.trajectory_store import TrajectoryStore
+
+LOG_INTERVAL = 1000
+
+
+@dataclass
+class Progress:
+    env_steps: int
+    learning_steps: int
+    steps_per_second: float
+    last_success: float | None
+    labels: int
+    pending: int
+    phase: str
+
+
+class Trainer:
+    """Wires the learner's parts; each is injectable for tests."""
+
+    def __init__(
+        self,
+        cfg: RunConfig,
+        env: TaskEnv,
+        eval_env: TaskEnv,
+        feedback: FeedbackSource,
+        selector: QuerySelector,
+        demos: list[Trajectory],
+        expert_return: float | None,
+        log: MetricsLog,
+        checkpoint_fn: Callable[[Trainer], None] | None = None,
+        pretrain_cache: PretrainCache | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.device = torch.device(cfg.device)
+        self.env = env
+        self.eval_env = eval_env
+        self.feedback = feedback
+        self.selector = selector
+        self.expert_return = expert_return
+        self.log = log
+        self.checkpoint_fn = checkpoint_fn
+        self.pretrain_cache = pretrain_cache
+        seeds = np.random.SeedSequence(cfg.seed).spawn(4)
+        self.rng = np.random.default_rng(seeds[0])
+        env.seed(int(seeds[1].generate_state(1)[0]))
+        eval_env.seed(int(seeds[2].generate_state(1)[0]))
+        torch_seed = int(seeds[3].generate_state(1)[0])
+        self.sac = SAC(env.obs_dim, env.act_dim, cfg.sac, self.device, seed=torch_seed)
+        self.ldre = LDRE(env.obs_dim, env.act_dim, cfg.ldre, self.device)
+        self.replay = ReplayBuffer(env.obs_dim, env.act_dim, cfg.sac.buffer_capacity, self.device)
+        self.store = TrajectoryStore(self.device)
+        self.prefs = PreferenceBuffer(cfg.ldre.max_preferences)
+        self.demos = DemoBuffer(self.device)
+        self.demos.add(demos)
+        self.entropy_reward = StateEntropyReward(self.replay, cfg.pretrain.knn_k)
+        self.ldre_reward = LDREReward(self.ldre)
+        self.env_reward = EnvironmentReward(self.replay)
+        # Counters (all restored by checkpoints).
+        self.env_steps = 0
+        self.pretrain_done_at: int | None = None
+        self.next_query_at = 0
+        self.next_eval_at = 0
+        self.next_checkpoint_at = cfg.checkpoint_interval
+        self.next_log_at = LOG_INTERVAL
+        self.next_query_id = 0
+        self.pending: dict[int, tuple[int, int]] = {}
+        self.asked: set[tuple[int, int]] = set()
+        self.averager = Averager()
+        self.recent_success: deque[float] = deque(maxlen=10)
+        self.last_eval_success: float | None = None
+        self._recorder: TrajectoryRecorder | None = None
+        self._t0 = time.perf_counter()
+        self._steps_at_t0 = 0
+
+    # ----- phases -----------------------------------------------------------------------
+    @property
+    def pretraining(self) -> bool:
+        return self.pretrain_done_at is None
+
+    @property
+    def learning_steps(self) -> int:
+        return 0 if self.pretrain_done_at is None else self.env_steps - self.pretrain_done_at
+
+    @property
+    def uses_preferences(self) -> bool:
+        return self.cfg.method is Method.AILP
+
+    def _pretrain_length(self) -> int:
+        p = self.cfg.pretrain
+        return p.random_steps + (p.entropy_steps if self.cfg.method is Method.AILP else 0)
+
+    def _reward_model(self) -> RewardModel:
+        if self.cfg.method is Method.SAC:
+            return self.env_reward
+        return self.entropy_reward if self.pretraining else self.ldre_reward
+
+    # ----- the loop ---------------------------------------------------------------------
+    def train(self, on_progress: Callable[[Progress], None] | None = None) -> dict[str, Any]:
+        torch.set_num_threads(self.cfg.threads)
+        if self.pretraining and self.env_steps == 0 and self.pretrain_cache is not None:
+            self.pretrain_cache.load_into(self)
+        self._recorder = None
+        self._t0, self._steps_at_t0 = time.perf_counter(), self.env_steps
+        while True:
+            if self._recorder is None:
+                # Between episodes: the only place where state is saved, so that a checkpoint
+                # never has to capture an episode in progress.
+                if self._at_boundary(on_progress):
+                    break
+                self._recorder = TrajectoryRecorder(self.env, self.env.reset())
+            self._env_step()
+        return dict(self.log.last)
+
+    def _at_boundary(self, on_progress: Callable[[Progress], None] | None) -> bool:
+        """Work done between episodes. Returns True when the run is complete."""
+        if self.pretraining and self.env_steps >= self._pretrain_length():
+            self._finish_pretraining()
+        if not self.pretraining:
+            if self.learning_steps >= self.next_eval_at:
+                self._evaluate()
+                self.next_eval_at += self.cfg.eval.interval
+            if self.uses_preferences and self.learning_steps >= self.next_query_at:
+                self._query_round()
+                self.next_query_at += self.cfg.feedback.query_interval
+        done = not self.pretraining and self.learning_steps >= self.cfg.steps
+        if self.env_steps >= self.next_checkpoint_at or done:
+            if self.checkpoint_fn is not None:
+                self.checkpoint_fn(self)
+            while self.next_checkpoint_at <= self.env_steps:
+                self.next_checkpoint_at += self.cfg.checkpoint_interval
+        if on_progress is not None:
+            on_progress(self.progress())
+        return done
+
+    def _finish_pretraining(self) -> None:
+        if self.pretrain_cache is not None and self.cfg.method is Method.AILP:
+            self.pretrain_cache.save_from(self)
+        self.pretrain_done_at = self.env_steps
+        if self.cfg.method is Method.AILP and self.cfg.pretrain.entropy_steps > 0:
+            # The critics learned the intrinsic reward's values; start them afresh (PEBBLE).
+            self.sac.reset_critic()
+        self.next_query_at = 0
+        self.next_eval_at = 0
+        self.log.write({**self._base(), "phase": "learning_started"})
+
+    def _env_step(self) -> None:
+        assert self._recorder is not None
+        obs = self._recorder.current_obs
+        if self.env_steps < self.cfg.pretrain.random_steps:
+            action = self.rng.uniform(-1.0, 1.0, size=self.env.act_dim)
+        else:
+            action = self.sac.act(obs)
+        result = self.env.step(action)
+        self._recorder.record(action, result)
+        self.replay.add(obs, action, result.obs, result.terminated, result.reward)
+        self.env_steps += 1
+        if self.env_steps > self.cfg.pretrain.random_steps:
+            self._sac_update()
+        if not self.pretraining and self.uses_preferences and self.env_steps % self.cfg.ldre.update_interval == 0:
+            self._ldre_update()
+        if self.env_steps >= self.next_log_at:
+            self._log_train()
+            self.next_log_at += LOG_INTERVAL
+        if result.terminated or result.truncated:
+            traj = self._recorder.finish()
+            self.store.add(traj)
+            self.recent_success.append(float(traj.success))
+            self._recorder = None
+
+    def _sac_update(self) -> None:
+        t = self.replay.sample(self.cfg.sac.batch_size, self.rng)
+        rewards = self._reward_model()(t)
+        batch = Batch(t.obs, t.actions, rewards, t.next_obs, t.not_done)
+        self.averager.add(self.sac.update(batch))
+        self.averager.add({"train/reward_mean": float(rewards.mean())})
+
+    # ----- feedback ---------------------------------------------------------------------
+    def _pull_feedback(self) -> None:
+        for ans in self.feedback.collect_answers():
+            pair = self.pending.pop(ans.query_id, None)
+            if pair is None:
+                self.averager.add({"feedback/unknown_answers": 1.0})
+                continue
+            self.prefs.add(Preference(pair[0], pair[1], ans.label, ans.query_id))
+        self.demos.add(self.feedback.collect_demonstrations())
+
+    def _ldre_update(self) -> None:
+        self._pull_feedback()
+        c = self.cfg.ldre
+        policy_batch = demo_batch = None
+        if len(self.demos) > 0:
+            t = self.replay.sample(c.batch_size, self.rng)
+            policy_batch = (t.obs, t.actions)
+            demo_batch = self.demos.sample(c.batch_size, self.rng)
+        prefs = self.prefs.sample(c.pref_batch_size, self.rng)
+        self.averager.add(self.ldre.update(policy_batch, demo_batch, prefs, self.store, self.sac.actor))
+
+    def _query_round(self) -> None:
+        n = self.cfg.feedback.prefs_per_round
+        candidates = self.store.recent_ids(self.cfg.feedback.pool_size)
+        if n == 0 or len(candidates) < 2:
+            return
+
+        def scores(ids: Any) -> np.ndarray:
+            return self.ldre.trajectory_scores(list(ids), self.store, self.sac.actor)
+
+        pairs = self.selector.select(candidates, n, scores, self.rng, self.asked)
+        queries = []
+        for a, b in pairs:
+            qid = self.next_query_id
+            self.next_query_id += 1
+            self.pending[qid] = (a, b)
+            self.asked.add((a, b))
+            queries.append(Query(qid, self.store[a], self.store[b]))
+        self.feedback.submit_queries(queries)
+        self._pull_feedback()
+        self.log.write({**self._base(), "feedback/queries_asked": float(len(queries)), **self.prefs.counts()})
+
+    # ----- metrics ----------------------------------------------------------------------
+    def _base(self) -> dict[str, Any]:
+        return {"step": self.learning_steps, "env_steps": self.env_steps, "phase": self._phase()}
+
+    def _phase(self) -> str:
+        if not self.pretraining:
+            return "learning"
+        return "random" if self.env_steps < self.cfg.pretrain.random_steps else "pretrain"
+
+    def steps_per_second(self) -> float:
+        dt = time.perf_counter() - self._t0
+        return (self.env_steps - self._steps_at_t0) / dt if dt > 0 else 0.0
+
+    def _log_train(self) -> None:
+        rec: dict[str, Any] = {**self._base(), **self.averager.pop(), "train/steps_per_second": self.steps_per_second()}
+        if self.recent_success:
+            rec["train/episode_success"] = float(np.mean(self.recent_success))
+        rec.update(self.prefs.counts())
+        rec["feedback/pending"] = len(self.pending)
+        rec["feedback/demonstrations"] = len(self.demos)
+        self.log.write(rec)
+
+    def policy_fn(self) -> Callable[[np.ndarray], np.ndarray]:
+        return lambda o: self.sac.act(o, deterministic=True)
+
+    def _evaluate(self) -> None:
+        if self.cfg.eval.episodes == 0:
+            return
+        metrics, _ = evaluate(self.eval_env, self.policy_fn(), self.cfg.eval.episodes, self.expert_return)
+        self.last_eval_success = metrics["eval/success"]
+        self.log.write({**self._base(), **metrics})
+
+    def progress(self) -> Progress:
+        return Progress(
+            env_steps=self.env_steps,
+            learning_steps=self.learning_steps,
+            steps_per_second=self.steps_per_second(),
+            last_success=self.last_eval_success,
+            labels=len(self.prefs.all),
+            pending=len(self.pending),
+            phase=self._phase(),
+        )
+
+    # ----- state ------------------------------------------------------------------------
+    def pretrain_state(self) -> dict[str, Any]:
+        """What pre-training produces; shared by every run of the same (task, seed, settings)."""
+        return {
+            "sac": self.sac.state_dict(),
+            "replay": self.replay.state_dict(),
+            "store": self.store.state_dict(),
+            "entropy_reward": self.entropy_reward.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "env_rng": self.env.get_rng_state(),
+            "torch_rng": torch.get_rng_state(),
+            "env_steps": self.env_steps,
+            "next_log_at": self.next_log_at,
+            "next_checkpoint_at": self.next_checkpoint_at,
+            "recent_success": list(self.recent_success),
+        }
+
+    def load_pretrain_state(self, s: dict[str, Any]) -> None:
+        self.sac.load_state_dict(s["sac"])
+        self.replay.load_state_dict(s["replay"])
+        self.store.load_state_dict(s["store"])
+        self.entropy_reward.load_state_dict(s["entropy_reward"])
+        self.rng.bit_generator.state = s["rng"]
+        self.env.set_rng_state(s["env_rng"])
+        torch.set_rng_state(s["torch_rng"])
+        self.env_steps = int(s["env_steps"])
+        self.next_log_at = int(s["next_log_at"])
+        self.next_checkpoint_at = int(s["next_checkpoint_at"])
+        self.recent_success = deque(s["recent_success"], maxlen=10)
+        self.averager = Averager()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            **self.pretrain_state(),
+            "ldre": self.ldre.state_dict(),
+            "prefs": self.prefs.state_dict(),
+            "demos": self.demos.state_dict(),
+            "feedback": self.feedback.state_dict(),
+            "eval_env_rng": self.eval_env.get_rng_state(),
+            "pretrain_done_at": self.pretrain_done_at,
+            "next_query_at": self.next_query_at,
+            "next_eval_at": self.next_eval_at,
+            "next_query_id": self.next_query_id,
+            "pending": dict(self.pending),
+            "asked": sorted(self.asked),
+            "averager": (dict(self.averager.sums), dict(self.averager.counts)),
+            "last_eval_success": self.last_eval_success,
+        }
+
+    def load_state_dict(self, s: dict[str, Any]) -> None:
+        self.load_pretrain_state(s)
+        self.ldre.load_state_dict(s["ldre"])
+        self.prefs.load_state_dict(s["prefs"])
+        self.demos.load_state_dict(s["demos"])
+        self.feedback.load_state_dict(s["feedback"])
+        self.eval_env.set_rng_state(s["eval_env_rng"])
+        self.pretrain_done_at = s["pretrain_done_at"]
+        self.next_query_at = int(s["next_query_at"])
+        self.next_eval_at = int(s["next_eval_at"])
+        self.next_query_id = int(s["next_query_id"])
+        self.pending = {int(k): (int(v[0]), int(v[1])) for k, v in s["pending"].items()}
+        self.asked = {(int(a), int(b)) for a, b in s["asked"]}
+        self.averager.sums, self.averager.counts = dict(s["averager"][0]), dict(s["averager"][1])
+        self.last_eval_success = s["last_eval_success"]
+
+
+class PretrainCache:
+    """Pre-training results on disk, keyed by everything that influences them."""
+
+    def __init__(self, path: Any) -> None:
+        from pathlib import Path
+
+        self.path = Path(path)
+
+    def load_into(self, trainer: Trainer) -> bool:
+        if not self.path.is_file():
+            return False
+        trainer.load_pretrain_state(torch.load(self.path, weights_only=False))
+        return True
+
+    def save_from(self, trainer: Trainer) -> None:
+        if self.path.is_file():
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        torch.save(trainer.pretrain_state(), tmp)
+        tmp.replace(self.path)

@@ -1,0 +1,104 @@
+"""A recorded episode: everything needed to learn from it, judge it and render it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Trajectory:
+    """One episode of T steps.
+
+    ``rewards`` are the true environment rewards. The learner never reads them; only a teacher
+    (and evaluation metrics) may.
+    """
+
+    obs: np.ndarray
+    """(T, obs_dim) observation at each step, before the action."""
+    actions: np.ndarray
+    """(T, act_dim) actions in [-1, 1]."""
+    next_obs: np.ndarray
+    """(T, obs_dim) observation after each action."""
+    rewards: np.ndarray
+    """(T,) true environment rewards (teachers only)."""
+    successes: np.ndarray
+    """(T,) the environment's success flag after each step."""
+    terminated: np.ndarray
+    """(T,) true terminal flags (time-limit truncation is not terminal)."""
+    qpos: np.ndarray
+    """(T + 1, nq) MuJoCo qpos before each step and after the last one."""
+    qvel: np.ndarray
+    """(T + 1, nv) MuJoCo qvel, aligned with ``qpos``."""
+    task: str = ""
+    traj_id: int = -1
+    """Index in the run's trajectory store (-1 for demonstrations and evaluation rollouts)."""
+    meta: dict[str, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.actions.shape[0])
+
+    @property
+    def true_return(self) -> float:
+        return float(self.rewards.sum())
+
+    @property
+    def success(self) -> bool:
+        """An episode is a success if the success flag was set at any step."""
+        return bool(self.successes.any())
+
+
+_ARRAYS = ("obs", "actions", "next_obs", "rewards", "successes", "terminated", "qpos", "qvel")
+
+
+def save_trajectories(path: Path, trajectories: list[Trajectory], meta: dict[str, str | float]) -> None:
+    """Write trajectories as one ``.npz``: each array concatenated over episodes, plus lengths.
+
+    Format (documented for uploads): ``lengths`` (N,) int; ``obs``, ``actions``, ``next_obs``,
+    ``rewards``, ``successes``, ``terminated`` with sum(lengths) rows; ``qpos``, ``qvel`` with
+    sum(lengths) + N rows (one extra state per episode); ``meta`` a JSON string.
+    """
+    import json
+
+    if not trajectories:
+        raise ValueError("no trajectories to save")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {k: np.concatenate([getattr(t, k) for t in trajectories]) for k in _ARRAYS}
+    lengths = np.array([len(t) for t in trajectories], dtype=np.int64)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, lengths=lengths, meta=np.array(json.dumps(meta)), **arrays)
+    tmp.replace(path)
+
+
+def load_trajectories(path: Path) -> tuple[list[Trajectory], dict[str, str | float]]:
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        missing = [k for k in ("lengths", *_ARRAYS) if k not in data]
+        if missing:
+            raise ValueError(f"{path}: not a trajectory file (missing arrays: {', '.join(missing)})")
+        lengths = data["lengths"]
+        meta = json.loads(str(data["meta"])) if "meta" in data else {}
+        arrays = {k: data[k] for k in _ARRAYS}
+    out: list[Trajectory] = []
+    start = 0
+    for i, n in enumerate(lengths.tolist()):
+        sl = slice(start, start + n)
+        sl_state = slice(start + i, start + i + n + 1)
+        out.append(
+            Trajectory(
+                obs=arrays["obs"][sl],
+                actions=arrays["actions"][sl],
+                next_obs=arrays["next_obs"][sl],
+                rewards=arrays["rewards"][sl],
+                successes=arrays["successes"][sl].astype(bool),
+                terminated=arrays["terminated"][sl].astype(bool),
+                qpos=arrays["qpos"][sl_state],
+                qvel=arrays["qvel"][sl_state],
+                task=str(meta.get("task", "")),
+            )
+        )
+        start += n
+    return out, meta

@@ -1,0 +1,51 @@
+"""The run's own trajectories, by id: candidates for queries and the data of preferences."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+
+from backend.learner.trajectory import Trajectory
+
+
+class TrajectoryStore:
+    def __init__(self, device: torch.device) -> None:
+        self.device = device
+        self.trajectories: list[Trajectory] = []
+        self._obs: list[torch.Tensor] = []
+        self._act: list[torch.Tensor] = []
+
+    def add(self, traj: Trajectory) -> int:
+        traj.traj_id = len(self.trajectories)
+        self.trajectories.append(traj)
+        self._obs.append(torch.as_tensor(traj.obs, dtype=torch.float32, device=self.device))
+        self._act.append(torch.as_tensor(traj.actions, dtype=torch.float32, device=self.device))
+        return traj.traj_id
+
+    def __len__(self) -> int:
+        return len(self.trajectories)
+
+    def __getitem__(self, traj_id: int) -> Trajectory:
+        return self.trajectories[traj_id]
+
+    def recent_ids(self, n: int) -> list[int]:
+        return list(range(max(0, len(self) - n), len(self)))
+
+    def gather(self, ids: list[int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Concatenated steps of the given trajectories, each step's segment index, lengths."""
+        obs = torch.cat([self._obs[i] for i in ids])
+        act = torch.cat([self._act[i] for i in ids])
+        lengths = torch.tensor([self._obs[i].shape[0] for i in ids], device=self.device)
+        segments = torch.repeat_interleave(torch.arange(len(ids), device=self.device), lengths)
+        return obs, act, segments, lengths.to(torch.float32)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"trajectories": self.trajectories}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.trajectories = []
+        self._obs = []
+        self._act = []
+        for t in state["trajectories"]:
+            self.add(t)

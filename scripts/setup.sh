@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Installs everything AILP Teach needs into ./.venv. Idempotent: a second run only checks.
+#   scripts/setup.sh          runtime
+#   scripts/setup.sh dev      runtime + test/benchmark tools
+set -euo pipefail
+cd "$(dirname "$0")/.."
+extra="${1:-}"
+
+# System libraries for MuJoCo off-screen rendering (EGL, falling back to OSMesa) and clip encoding.
+apt_pkgs=(libegl1 libosmesa6 libgl1 ffmpeg)
+missing=()
+for p in "${apt_pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+if [ "${#missing[@]}" -gt 0 ]; then
+  if [ "$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi
+  echo "setup: installing system packages: ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+PY="${PYTHON:-python3}"
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+VPY=.venv/bin/python
+# The CPU build of torch 2.13.0 lies on this machine's disk; a plain `torch` would fetch a multi-GB CUDA build.
+"$VPY" -c "import torch" 2>/dev/null || { "$VPY" -m pip install -q --disable-pip-version-check "torch==2.13.0" 2>&1 | grep -v "^WARNING: Location" || true; }
+
+spec="."
+[ "$extra" = "dev" ] && spec=".[dev]"
+stamp=".venv/.installed-${extra:-runtime}"
+if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
+  "$VPY" -m pip install -q --disable-pip-version-check -e "$spec" 2>&1 | grep -v "^WARNING: Location" || true
+  "$VPY" -c "import backend, metaworld, torch" && touch "$stamp"
+fi
+[ -f "$stamp" ] || { echo "setup: installation failed" >&2; exit 1; }

@@ -1,0 +1,1 @@
+"""Persistent storage of runs, trajectories and feedback (arrives with the teaching-service issue)."""

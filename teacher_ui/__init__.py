@@ -1,0 +1,1 @@
+"""Tele-operation recorder for demonstrations (arrives with its own issue)."""
