@@ -6,7 +6,6 @@ import argparse
 import json
 import os
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -142,7 +141,7 @@ def _run_config(args: argparse.Namespace) -> RunConfig:
 
 
 def _progress_printer(total: int, quiet: bool) -> Any:
-    if quiet or not sys.stderr.isatty() and os.environ.get("AILP_PROGRESS") != "1":
+    if quiet or (not sys.stderr.isatty() and os.environ.get("AILP_PROGRESS") != "1"):
         return None, None
     from tqdm import tqdm
 
@@ -225,8 +224,16 @@ def cmd_demos(args: argparse.Namespace) -> int:
         meta["expert_mean_return"] = ret
     save_trajectories(Path(args.out), demos, meta)
     rets = [d.true_return for d in demos]
-    print(json.dumps({"out": args.out, "n": len(demos), "mean_return": float(np.mean(rets)),
-                      "success": float(np.mean([d.success for d in demos]))}))
+    print(
+        json.dumps(
+            {
+                "out": args.out,
+                "n": len(demos),
+                "mean_return": float(np.mean(rets)),
+                "success": float(np.mean([d.success for d in demos])),
+            }
+        )
+    )
     return 0
 
 

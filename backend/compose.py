@@ -16,7 +16,15 @@ import numpy as np
 from backend.demos import DemoError, expert_mean_return, generate_demos
 from backend.envs import make_env, validate_task
 from backend.learner.checkpoint import load_checkpoint, save_checkpoint
-from backend.learner.config import ConfigError, Method, QuerySelection, RunConfig, from_dict, to_dict, validate
+from backend.learner.config import (
+    ConfigError,
+    Method,
+    QuerySelection,
+    RunConfig,
+    from_dict,
+    to_dict,
+    validate,
+)
 from backend.learner.feedback import FeedbackSource
 from backend.learner.metrics import MetricsLog
 from backend.learner.query import EntropySelector, QuerySelector, UniformSelector
@@ -112,7 +120,9 @@ def build_trainer(
     if run_dir is not None:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / CONFIG_NAME).write_text(json.dumps(config_dict, indent=2) + "\n")
-    cache = PretrainCache(pretrain_cache_path(cfg)) if cfg.pretrain.cache else None
+    # Only AILP pre-trains; the true-reward SAC reference starts from random steps alone.
+    use_cache = cfg.pretrain.cache and cfg.method is Method.AILP
+    cache = PretrainCache(pretrain_cache_path(cfg)) if use_cache else None
     log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None)
     return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)
 

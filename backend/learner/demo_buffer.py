@@ -24,9 +24,9 @@ class DemoBuffer:
         self.obs = torch.as_tensor(np.concatenate([d.obs for d in self.trajectories]), dtype=torch.float32).to(
             self.device
         )
-        self.actions = torch.as_tensor(
-            np.concatenate([d.actions for d in self.trajectories]), dtype=torch.float32
-        ).to(self.device)
+        self.actions = torch.as_tensor(np.concatenate([d.actions for d in self.trajectories]), dtype=torch.float32).to(
+            self.device
+        )
 
     def __len__(self) -> int:
         return len(self.trajectories)

@@ -34,7 +34,11 @@ class LDRE:
         return self.net(torch.cat([obs, actions], dim=-1)).squeeze(-1)
 
     def demo_loss(
-        self, policy_obs: torch.Tensor, policy_act: torch.Tensor, demo_obs: torch.Tensor, demo_act: torch.Tensor
+        self,
+        policy_obs: torch.Tensor,
+        policy_act: torch.Tensor,
+        demo_obs: torch.Tensor,
+        demo_act: torch.Tensor,
     ) -> torch.Tensor:
         """BCE with replay samples as class 1 and demonstrations as class 0 (consistent eq. 8)."""
         logit_pi = self.phi(policy_obs, policy_act)
@@ -60,7 +64,8 @@ class LDRE:
         per_step = -self.phi(obs, actions)
         if actor is not None:
             with torch.no_grad():
-                per_step = per_step + actor.log_prob(obs, actions, self.cfg.action_clip)
+                log_pi = actor.log_prob(obs, actions, self.cfg.action_clip)
+            per_step = per_step + log_pi
         sums = torch.zeros(lengths.shape[0], device=obs.device).index_add(0, segments, per_step)
         return sums / lengths
 

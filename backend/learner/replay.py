@@ -37,7 +37,9 @@ class ReplayBuffer:
         self.size = 0
         self.pos = 0
 
-    def add(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, terminated: bool, env_reward: float) -> None:
+    def add(
+        self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, terminated: bool, env_reward: float
+    ) -> None:
         i = self.pos
         self.obs[i] = torch.as_tensor(obs, dtype=torch.float32)
         self.actions[i] = torch.as_tensor(action, dtype=torch.float32)

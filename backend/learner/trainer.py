@@ -266,7 +266,11 @@ class Trainer:
         return (self.env_steps - self._steps_at_t0) / dt if dt > 0 else 0.0
 
     def _log_train(self) -> None:
-        rec: dict[str, Any] = {**self._base(), **self.averager.pop(), "train/steps_per_second": self.steps_per_second()}
+        rec: dict[str, Any] = {
+            **self._base(),
+            **self.averager.pop(),
+            "train/steps_per_second": self.steps_per_second(),
+        }
         if self.recent_success:
             rec["train/episode_success"] = float(np.mean(self.recent_success))
         rec.update(self.prefs.counts())

@@ -1,0 +1,90 @@
+"""The sign convention: after training on expert demos vs random samples, -phi (the reward)
+must be higher on held-out expert (s, a) than on random (s, a) (ailp-notes.md, section 1)."""
+
+import numpy as np
+import torch
+
+from backend.demos import generate_demos
+from backend.learner.config import DemoKind, LDREConfig, SACConfig
+from backend.learner.ldre import LDRE
+from backend.learner.sac import SAC
+from backend.learner.trajectory_store import TrajectoryStore
+
+
+def test_minus_phi_is_higher_on_expert_than_on_random_actions() -> None:
+    torch.manual_seed(0)
+    demos = generate_demos("point-reach", DemoKind.EXPERT, 12, seed=0)
+    train, held_out = demos[:8], demos[8:]
+    d_obs = torch.as_tensor(np.concatenate([d.obs for d in train]))
+    d_act = torch.as_tensor(np.concatenate([d.actions for d in train]))
+    rng = np.random.default_rng(0)
+    ldre = LDRE(4, 2, LDREConfig(), torch.device("cpu"))
+    actor = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0).actor
+    store = TrajectoryStore(torch.device("cpu"))
+    for _ in range(300):
+        i = torch.from_numpy(rng.integers(0, d_obs.shape[0], 128))
+        # "Policy" samples: the same states with uniform random actions.
+        r_act = torch.as_tensor(rng.uniform(-1, 1, (128, 2)), dtype=torch.float32)
+        ldre.update((d_obs[i], r_act), (d_obs[i], d_act[i]), [], store, actor)
+    h_obs = torch.as_tensor(np.concatenate([d.obs for d in held_out]))
+    h_act = torch.as_tensor(np.concatenate([d.actions for d in held_out]))
+    h_rand = torch.as_tensor(rng.uniform(-1, 1, tuple(h_act.shape)), dtype=torch.float32)
+    with torch.no_grad():
+        reward_expert = -ldre.phi(h_obs, h_act)
+        reward_random = -ldre.phi(h_obs, h_rand)
+    assert reward_expert.mean() > reward_random.mean() + 0.5
+    assert (reward_expert > reward_random).float().mean() > 0.8
+
+
+def test_log_prob_is_finite_for_actions_at_the_bounds() -> None:
+    actor = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0).actor
+    obs = torch.zeros(3, 4)
+    act = torch.tensor([[1.0, -1.0], [1.0, 1.0], [0.0, 0.5]])
+    lp = actor.log_prob(obs, act, clip=1 - 1e-4)
+    assert torch.isfinite(lp).all()
+
+
+def test_log_prob_matches_sampled_log_prob() -> None:
+    sac = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0)
+    obs = torch.randn(256, 4)
+    a, lp = sac.actor.sample(obs, sac.generator)
+    lp2 = sac.actor.log_prob(obs, a, clip=1 - 1e-7)
+    close = (a.abs() < 0.999).all(dim=-1)
+    torch.testing.assert_close(lp[close], lp2[close], atol=1e-3, rtol=1e-3)
+
+
+def test_preference_loss_trains_phi_but_not_the_policy() -> None:
+    """Gradients of L_pref flow into phi only: log pi_k is a constant."""
+    from backend.learner.feedback import Label
+    from backend.learner.preferences import Preference
+    from backend.learner.trajectory import Trajectory
+
+    torch.manual_seed(0)
+    sac = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0)
+    ldre = LDRE(4, 2, LDREConfig(hidden_sizes=(16,), lr=1e-2), torch.device("cpu"))
+    store = TrajectoryStore(torch.device("cpu"))
+    rng = np.random.default_rng(0)
+    for _ in range(2):
+        z = np.zeros(10)
+        store.add(
+            Trajectory(
+                obs=rng.normal(size=(10, 4)).astype(np.float32),
+                actions=rng.uniform(-1, 1, (10, 2)).astype(np.float32),
+                next_obs=np.zeros((10, 4), np.float32),
+                rewards=z,
+                successes=z.astype(bool),
+                terminated=z.astype(bool),
+                qpos=np.zeros((11, 1)),
+                qvel=np.zeros((11, 1)),
+            )
+        )
+    actor_before = [p.detach().clone() for p in sac.actor.parameters()]
+    prefs = [Preference(0, 1, Label.FIRST, 0)]
+    r_before = ldre.trajectory_scores([0, 1], store, sac.actor)
+    for _ in range(50):
+        ldre.update(None, None, prefs, store, sac.actor)
+    r_after = ldre.trajectory_scores([0, 1], store, sac.actor)
+    assert (r_after[0] - r_after[1]) > (r_before[0] - r_before[1])
+    assert r_after[0] - r_after[1] >= ldre.cfg.margin - 1e-6
+    for p, q in zip(actor_before, sac.actor.parameters(), strict=True):
+        torch.testing.assert_close(p, q)

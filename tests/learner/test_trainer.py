@@ -1,0 +1,125 @@
+"""Seeding, exact resume from checkpoints, and the shared pre-training cache."""
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from backend.compose import build_trainer, pretrain_cache_path, resume_trainer
+from backend.learner.config import Method, PretrainConfig, RunConfig
+from backend.learner.metrics import read_metrics
+from backend.learner.trainer import Trainer
+from tests.conftest import tiny_config
+
+
+def _params(tr: Trainer) -> list[torch.Tensor]:
+    return [p.detach().clone() for m in (tr.sac.actor, tr.sac.critic, tr.ldre.net) for p in m.parameters()]
+
+
+def _assert_same(a: Trainer, b: Trainer) -> None:
+    for x, y in zip(_params(a), _params(b), strict=True):
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+    assert a.env_steps == b.env_steps
+    assert [(p.first, p.second, p.label) for p in a.prefs.all] == [(p.first, p.second, p.label) for p in b.prefs.all]
+
+
+def test_same_seed_same_run_different_seed_different_run(tmp_path: Path) -> None:
+    a = build_trainer(tiny_config(tmp_path / "a"), None)
+    a.train()
+    b = build_trainer(tiny_config(tmp_path / "b"), None)
+    b.train()
+    _assert_same(a, b)
+    c = build_trainer(tiny_config(tmp_path / "c", seed=1), None)
+    c.train()
+    assert any(not torch.equal(x, y) for x, y in zip(_params(a), _params(c), strict=True))
+
+
+def test_resumed_run_continues_exactly(tmp_path: Path) -> None:
+    straight = build_trainer(tiny_config(tmp_path / "s"), tmp_path / "straight")
+    straight.train()
+
+    cfg = tiny_config(tmp_path / "r", steps=200)
+    first = build_trainer(cfg, tmp_path / "resumed")
+    first.train()
+    assert first.learning_steps >= 200
+    # Pretend the process died after the checkpoint: a junk metrics line must not survive.
+    with (tmp_path / "resumed" / "metrics.jsonl").open("a") as f:
+        f.write(json.dumps({"env_steps": 10**9, "step": 10**9}) + "\n")
+    second = resume_trainer(tmp_path / "resumed", steps=400)
+    assert second.env_steps == first.env_steps, "resume starts at the checkpoint, not from zero"
+    second.train()
+    _assert_same(straight, second)
+    steps = [r["env_steps"] for r in read_metrics(tmp_path / "resumed" / "metrics.jsonl")]
+    assert max(steps) < 10**9 and steps == sorted(steps)
+    evals = [r for r in read_metrics(tmp_path / "resumed" / "metrics.jsonl") if "eval/success" in r]
+    straight_evals = [r for r in read_metrics(tmp_path / "straight" / "metrics.jsonl") if "eval/success" in r]
+    assert [e["eval/return"] for e in evals] == [e["eval/return"] for e in straight_evals]
+
+
+def test_pretraining_is_cached_and_reused(tmp_path: Path) -> None:
+    cfg = tiny_config(tmp_path)
+    path = pretrain_cache_path(cfg)
+    assert not path.exists()
+    a = build_trainer(cfg, None)
+    a.train()
+    assert path.exists()
+    mtime = path.stat().st_mtime_ns
+    b = build_trainer(cfg, None)
+    b.train()
+    assert path.stat().st_mtime_ns == mtime
+    _assert_same(a, b)
+    # Another method (here: no demonstrations) shares the same pre-training.
+    c = build_trainer(replace(cfg, demos=0), None)
+    assert pretrain_cache_path(c.cfg) == path
+    nocache = build_trainer(replace(cfg, pretrain=replace(cfg.pretrain, cache=False)), None)
+    nocache.train()
+    _assert_same(a, nocache)
+
+
+def test_phases_and_schedule(tmp_path: Path) -> None:
+    cfg = tiny_config(tmp_path, pretrain=PretrainConfig(random_steps=80, entropy_steps=80, cache=False))
+    tr = build_trainer(cfg, tmp_path / "run")
+    tr.train()
+    records = read_metrics(tmp_path / "run" / "metrics.jsonl")
+    start = next(r for r in records if r.get("phase") == "learning_started")
+    # Pre-training ends at the first episode end after random + entropy steps (40-step episodes).
+    assert start["env_steps"] == 160
+    rounds = [r for r in records if "feedback/queries_asked" in r]
+    assert [r["step"] for r in rounds] == [0, 120, 240, 360]
+    assert all(r["feedback/queries_asked"] == 4 for r in rounds)
+    assert tr.prefs.counts()["feedback/labels"] == 16
+    evals = [r["step"] for r in records if "eval/success" in r]
+    assert evals == [0, 200, 400]
+    assert tr.ldre.updates == (tr.env_steps - 160) // cfg.ldre.update_interval
+
+
+def test_sac_reference_reads_env_rewards_and_ailp_does_not(tmp_path: Path) -> None:
+    cfg = tiny_config(tmp_path, method=Method.SAC)
+    tr = build_trainer(cfg, None)
+    assert tr._reward_model() is tr.env_reward
+    ailp = build_trainer(tiny_config(tmp_path), None)
+    ailp.pretrain_done_at = 0
+    assert ailp._reward_model() is ailp.ldre_reward
+
+
+def test_no_preferences_is_airl(tmp_path: Path) -> None:
+    tr = build_trainer(tiny_config(tmp_path, feedback=replace(RunConfig().feedback, prefs_per_round=0)), None)
+    tr.train()
+    assert tr.prefs.counts()["feedback/labels"] == 0
+    assert tr.ldre.updates > 0
+
+
+def test_state_entropy_reward_prefers_novel_states(tmp_path: Path) -> None:
+    from backend.learner.replay import ReplayBuffer
+    from backend.learner.rewards import StateEntropyReward
+
+    buf = ReplayBuffer(2, 1, 1000, torch.device("cpu"))
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        buf.add(rng.normal(scale=0.1, size=2), np.zeros(1), np.zeros(2), False, 0.0)
+    buf.add(np.array([5.0, 5.0]), np.zeros(1), np.zeros(2), False, 0.0)
+    ent = StateEntropyReward(buf, k=5)
+    d = ent.knn_distance(torch.tensor([[0.0, 0.0], [5.0, 5.0]]))
+    assert d[1] > 10 * d[0]
