@@ -30,7 +30,7 @@ def _all_pairs(candidates: Sequence[int], asked: set[tuple[int, int]]) -> list[t
 
 def preference_entropy(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
     """Entropy (nats) of the Bernoulli P(xi1 > xi2) = sigmoid(R(xi1) - R(xi2))."""
-    p = 1.0 / (1.0 + np.exp(-(r1 - r2)))
+    p = 0.5 * (1.0 + np.tanh(0.5 * (r1 - r2)))  # the logistic sigmoid, without overflow
     p = np.clip(p, 1e-12, 1 - 1e-12)
     return np.asarray(-(p * np.log(p) + (1 - p) * np.log(1 - p)))
 
