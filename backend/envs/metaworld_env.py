@@ -41,8 +41,9 @@ class MetaWorldTaskEnv(TaskEnv):
         if task not in _POLICY_NAMES:
             raise ValueError(f"unknown Meta-World task {task!r}")
         self.name = task
-        env_cls = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE[f"{task}-v3-goal-observable"]
-        self._env = env_cls(seed=int(seed))
+        # The goal-observable classes take a seed; the stubs only know the base class.
+        env_cls: Any = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE[f"{task}-v3-goal-observable"]
+        self._env: Any = env_cls(seed=int(seed))
         # Meta-World freezes the object and goal positions after construction; unfreeze them
         # and draw them from the env's own seeded generator so that every reset re-draws them
         # reproducibly.

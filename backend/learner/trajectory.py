@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -65,10 +66,11 @@ def save_trajectories(path: Path, trajectories: list[Trajectory], meta: dict[str
     if not trajectories:
         raise ValueError("no trajectories to save")
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: np.concatenate([getattr(t, k) for t in trajectories]) for k in _ARRAYS}
-    lengths = np.array([len(t) for t in trajectories], dtype=np.int64)
+    payload: dict[str, Any] = {k: np.concatenate([getattr(t, k) for t in trajectories]) for k in _ARRAYS}
+    payload["lengths"] = np.array([len(t) for t in trajectories], dtype=np.int64)
+    payload["meta"] = np.array(json.dumps(meta))
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, lengths=lengths, meta=np.array(json.dumps(meta)), **arrays)
+    np.savez_compressed(tmp, **payload)
     tmp.replace(path)
 
 
