@@ -18,7 +18,8 @@ def evaluate(
     expert_return: float | None,
 ) -> tuple[dict[str, float], list[Trajectory]]:
     """``episodes`` rollouts. Success: the success flag was set at any step. Normalised return:
-    return / expert mean return (omitted when no expert figure is known)."""
+    return / expert mean return (omitted when no positive expert figure is known: a ratio of
+    negative returns would invert the meaning)."""
     trajs = [rollout(env, policy) for _ in range(episodes)]
     returns = np.array([t.true_return for t in trajs])
     metrics = {
@@ -26,6 +27,6 @@ def evaluate(
         "eval/return": float(returns.mean()),
         "eval/return_std": float(returns.std()),
     }
-    if expert_return:
+    if expert_return is not None and expert_return > 0:
         metrics["eval/normalized_return"] = float(returns.mean() / expert_return)
     return metrics, trajs
