@@ -55,6 +55,10 @@ class SACConfig:
     """Hidden layers of the actor and of each critic (Table 2)."""
     log_std_bounds: tuple[float, float] = (-5.0, 2.0)
     """Clamp of the actor's log standard deviation (PEBBLE's default)."""
+    fused_adam: bool = True
+    """Adam as one fused kernel per step (same maths, fewer Python round trips)."""
+    bf16: bool = False
+    """Matrix products in bfloat16 (AMX on this CPU) with float32 weights, optimiser and losses."""
     buffer_capacity: int = 1_000_000
     """Replay buffer size in transitions."""
 

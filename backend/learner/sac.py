@@ -45,13 +45,25 @@ class SAC:
         self.critic_target.requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=device, requires_grad=True)
         self.target_entropy = -float(act_dim)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr, betas=cfg.betas)
+        self.actor_opt = self._adam(self.actor.parameters())
         self.critic_opt = self._make_critic_opt()
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.lr, betas=cfg.betas)
+        self.alpha_opt = self._adam([self.log_alpha])
         self.updates = 0
+        self._cache_param_lists()
+
+    def _cache_param_lists(self) -> None:
+        self._online_params: list[torch.Tensor] = list(self.critic.parameters())
+        self._target_params: list[torch.Tensor] = list(self.critic_target.parameters())
+
+    def _adam(self, params: Any) -> torch.optim.Adam:
+        # One fused kernel per step instead of a Python loop over parameters.
+        return torch.optim.Adam(params, lr=self.cfg.lr, betas=self.cfg.betas, fused=self.cfg.fused_adam)
 
     def _make_critic_opt(self) -> torch.optim.Adam:
-        return torch.optim.Adam(self.critic.parameters(), lr=self.cfg.lr, betas=self.cfg.betas)
+        return self._adam(self.critic.parameters())
+
+    def _autocast(self) -> Any:
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16)
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -73,15 +85,17 @@ class SAC:
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         self.critic_opt = self._make_critic_opt()
+        self._cache_param_lists()
 
     def update(self, batch: Batch) -> dict[str, float]:
         cfg = self.cfg
         alpha = self.alpha.detach()
-        with torch.no_grad():
+        with torch.no_grad(), self._autocast():
             next_a, next_logp = self.actor.sample(batch.next_obs, self.generator)
-            target_q = self.critic_target(batch.next_obs, next_a).min(0).values - alpha * next_logp
+            target_q = self.critic_target(batch.next_obs, next_a).min(0).values.float() - alpha * next_logp.float()
             target = batch.rewards + cfg.gamma * batch.not_done * target_q
-        q = self.critic(batch.obs, batch.actions)
+        with self._autocast():
+            q = self.critic(batch.obs, batch.actions).float()
         critic_loss = F.mse_loss(q, target.unsqueeze(0).expand_as(q), reduction="none").mean(1).sum()
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -89,10 +103,13 @@ class SAC:
         metrics = {"train/critic_loss": critic_loss.item()}
 
         if self.updates % cfg.actor_update_interval == 0:
-            a, logp = self.actor.sample(batch.obs, self.generator)
+            # The critic is frozen here so that backward computes no critic weight gradients.
             self.critic.requires_grad_(False)
-            q_pi = self.critic(batch.obs, a).min(0).values
+            with self._autocast():
+                a, logp = self.actor.sample(batch.obs, self.generator)
+                q_pi = self.critic(batch.obs, a).min(0).values.float()
             self.critic.requires_grad_(True)
+            logp = logp.float()
             actor_loss = (alpha * logp - q_pi).mean()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
@@ -107,8 +124,7 @@ class SAC:
 
         if self.updates % cfg.target_update_interval == 0:
             with torch.no_grad():
-                for p, tp in zip(self.critic.parameters(), self.critic_target.parameters(), strict=True):
-                    tp.lerp_(p, cfg.tau)
+                torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
         self.updates += 1
         return metrics
 
