@@ -1,0 +1,79 @@
+import copy
+
+import numpy as np
+import torch
+
+from backend.learner.config import SACConfig
+from backend.learner.networks import TwinCritic
+from backend.learner.sac import SAC, Batch
+
+
+def _batch(n: int = 64) -> Batch:
+    g = torch.Generator().manual_seed(0)
+    return Batch(
+        torch.randn(n, 6, generator=g),
+        torch.rand(n, 2, generator=g) * 2 - 1,
+        torch.randn(n, generator=g),
+        torch.randn(n, 6, generator=g),
+        torch.ones(n),
+    )
+
+
+def test_twin_critic_members_are_independent_networks() -> None:
+    critic = TwinCritic(6, 2, (16, 16))
+    obs, act = torch.randn(5, 6), torch.randn(5, 2)
+    q = critic(obs, act)
+    assert q.shape == (2, 5)
+    assert not torch.allclose(q[0], q[1])
+    # A gradient of member 0's output touches only member 0's weights.
+    q[0].sum().backward()
+    assert critic.hidden[0].weight.grad is not None
+    assert torch.count_nonzero(critic.hidden[0].weight.grad[1]) == 0
+    assert torch.count_nonzero(critic.hidden[0].weight.grad[0]) > 0
+
+
+def test_critic_fits_rewards_when_bootstrapping_is_negligible() -> None:
+    sac = SAC(6, 2, SACConfig(hidden_sizes=(32, 32), gamma=0.01, lr=3e-3), torch.device("cpu"), seed=0)
+    batch = _batch()
+    first = sac.update(batch)["train/critic_loss"]
+    for _ in range(200):
+        last = sac.update(batch)["train/critic_loss"]
+    assert last < 0.5 * first
+
+
+def test_target_network_tracks_the_critic_every_second_update() -> None:
+    sac = SAC(6, 2, SACConfig(hidden_sizes=(8,), tau=0.5), torch.device("cpu"), seed=0)
+    before = [p.clone() for p in sac.critic_target.parameters()]
+    sac.update(_batch())  # update 0: target moves
+    moved = [p.clone() for p in sac.critic_target.parameters()]
+    assert any(not torch.equal(a, b) for a, b in zip(before, moved, strict=True))
+    sac.update(_batch())  # update 1: target stays
+    assert all(torch.equal(a, b) for a, b in zip(moved, sac.critic_target.parameters(), strict=True))
+
+
+def test_bf16_matmuls_stay_close_to_float32() -> None:
+    fp32 = SAC(6, 2, SACConfig(hidden_sizes=(64, 64)), torch.device("cpu"), seed=0)
+    bf16 = copy.deepcopy(fp32)
+    bf16.cfg = SACConfig(hidden_sizes=(64, 64), bf16=True)
+    batch = _batch()
+    for _ in range(20):
+        m32 = fp32.update(batch)
+        m16 = bf16.update(batch)
+    assert np.isfinite(m16["train/critic_loss"]) and np.isfinite(m16["train/actor_loss"])
+    assert abs(m16["train/critic_loss"] - m32["train/critic_loss"]) < 0.1 * abs(m32["train/critic_loss"]) + 1e-3
+    for p, q in zip(fp32.actor.parameters(), bf16.actor.parameters(), strict=True):
+        assert (p - q).abs().max() < 0.05
+    # Master weights stay float32.
+    assert all(p.dtype == torch.float32 for p in bf16.critic.parameters())
+
+
+def test_reset_critic_keeps_the_actor() -> None:
+    sac = SAC(6, 2, SACConfig(hidden_sizes=(8,)), torch.device("cpu"), seed=0)
+    for _ in range(5):
+        sac.update(_batch())
+    actor = [p.clone() for p in sac.actor.parameters()]
+    critic = [p.clone() for p in sac.critic.parameters()]
+    sac.reset_critic()
+    assert all(torch.equal(a, b) for a, b in zip(actor, sac.actor.parameters(), strict=True))
+    assert any(not torch.equal(a, b) for a, b in zip(critic, sac.critic.parameters(), strict=True))
+    sac.update(_batch())  # the new critic is wired to its optimiser and target
