@@ -45,9 +45,23 @@ def check_config(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"task: {exc}") from None
     if cfg.teacher not in TEACHER_PRESETS:
         raise ConfigError(f"teacher: unknown {cfg.teacher!r}; known: {', '.join(TEACHER_PRESETS)}")
+    _check_device(cfg.device)
     if cfg.demo_file is not None and not Path(cfg.demo_file).is_file():
         raise ConfigError(f"demo-file: no such file {cfg.demo_file}")
     return replace(cfg, task=task)
+
+
+def _check_device(device: str) -> None:
+    import torch
+
+    try:
+        dev = torch.device(device)
+    except RuntimeError:
+        raise ConfigError(f"device: {device!r} is not a torch device (e.g. cpu, cuda, cuda:1)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device: {device!r} requested but CUDA is not available on this machine")
+    if dev.type not in ("cpu", "cuda"):
+        raise ConfigError(f"device: {device!r} is not supported (cpu or cuda)")
 
 
 def _demo_cache_path(cfg: RunConfig) -> Path:

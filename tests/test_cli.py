@@ -34,6 +34,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
         (["--demo-file", "missing.npz"], "--demo-file"),
         (["--config", "missing.toml"], "--config"),
         (["--task", "Pendulum-v1", "--demos", "1"], "--demos"),
+        (["--device", "tpu"], "--device"),
     ],
 )
 def test_bad_input_gives_one_line_naming_the_option(tmp_path: Path, args: list[str], flag: str) -> None:
