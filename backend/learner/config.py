@@ -70,9 +70,10 @@ class LDREConfig:
     lr: float = 3e-4
     """Adam learning rate of phi."""
     update_interval: int = 20
-    """One LDRE update every this many environment steps (section 5)."""
+    """One LDRE gradient step every this many environment steps (section 5)."""
     batch_size: int = 256
-    """Demonstration and replay (s, a) pairs per demonstration-loss update, each."""
+    """Demonstration and replay (s, a) pairs per demonstration-loss update, each; replay pairs
+    are drawn uniformly from the whole buffer (the policy samples M of eq. 8)."""
     pref_batch_size: int = 16
     """Preference pairs per preference-loss update (a minibatch of the preference window)."""
     alpha: float = 1.0

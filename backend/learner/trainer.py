@@ -15,6 +15,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -368,10 +369,8 @@ class Trainer:
 class PretrainCache:
     """Pre-training results on disk, keyed by everything that influences them."""
 
-    def __init__(self, path: Any) -> None:
-        from pathlib import Path
-
-        self.path = Path(path)
+    def __init__(self, path: Path) -> None:
+        self.path = path
 
     def load_into(self, trainer: Trainer) -> bool:
         if not self.path.is_file():
