@@ -58,13 +58,12 @@ def run_ours(task: str, seed: int, steps: int, eval_interval: int, bf16: bool, t
 
 
 def run_sb3(task: str, seed: int, steps: int, eval_interval: int, threads: int) -> list[dict[str, Any]]:
+    from sb3_adapter import GymAdapter
     from stable_baselines3 import SAC as SB3SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from bench.throughput import _GymAdapter
-
     torch.set_num_threads(threads)
-    env = _GymAdapter(make_env(task, seed=seed))
+    env = GymAdapter(make_env(task, seed=seed))
     eval_env = make_env(task, seed=10_000 + seed)
     model = SB3SAC(
         "MlpPolicy",

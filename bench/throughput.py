@@ -16,12 +16,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
 import torch
+from sb3_adapter import GymAdapter
 
 from backend.compose import build_trainer
-from backend.envs import TaskEnv, make_env
+from backend.envs import make_env
 from backend.learner.config import EvalConfig, FeedbackConfig, Method, PretrainConfig, RunConfig, SACConfig
 from backend.learner.trainer import Progress
 
@@ -56,27 +55,11 @@ def _timed_trainer(
     return (s1 - s0) / (t1 - t0)
 
 
-class _GymAdapter(gym.Env):  # type: ignore[misc]
-    """Our TaskEnv as a gymnasium.Env for stable-baselines3."""
-
-    def __init__(self, env: TaskEnv) -> None:
-        self.env = env
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (env.obs_dim,), np.float64)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (env.act_dim,), np.float32)
-
-    def reset(self, *, seed: int | None = None, options: Any = None) -> tuple[np.ndarray, dict[str, Any]]:
-        return self.env.reset(), {}
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        r = self.env.step(action)
-        return r.obs, r.reward, r.terminated, r.truncated, {"success": r.success}
-
-
 def _timed_sb3(task: str, warmup: int, steps: int, device: str) -> float:
     from stable_baselines3 import SAC as SB3SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
-    env = _GymAdapter(make_env(task, seed=0))
+    env = GymAdapter(make_env(task, seed=0))
     model = SB3SAC(
         "MlpPolicy",
         env,
