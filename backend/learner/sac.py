@@ -45,9 +45,10 @@ class SAC:
         self.critic_target.requires_grad_(False)
         self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=device, requires_grad=True)
         self.target_entropy = -float(act_dim)
-        self.actor_opt = self._adam(self.actor.parameters())
+        # Actor and temperature share one Adam: Adam is per-parameter, so this is the same
+        # maths as two optimisers, with one backward pass and one fused step instead of two.
+        self.actor_opt = self._adam([*self.actor.parameters(), self.log_alpha])
         self.critic_opt = self._make_critic_opt()
-        self.alpha_opt = self._adam([self.log_alpha])
         self.updates = 0
         self._cache_param_lists()
 
@@ -111,13 +112,12 @@ class SAC:
             self.critic.requires_grad_(True)
             logp = logp.float()
             actor_loss = (alpha * logp - q_pi).mean()
-            self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self.actor_opt.step()
+            # alpha is detached in the actor loss and logp in the temperature loss, so the sum's
+            # gradient is each loss's gradient on its own parameters.
             alpha_loss = (self.log_alpha * (-logp.detach() - self.target_entropy)).mean()
-            self.alpha_opt.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_opt.step()
+            self.actor_opt.zero_grad(set_to_none=True)
+            (actor_loss + alpha_loss).backward()
+            self.actor_opt.step()
             metrics["train/actor_loss"] = actor_loss.item()
             metrics["train/alpha"] = float(alpha)
             metrics["train/entropy"] = -logp.detach().mean().item()
@@ -136,7 +136,6 @@ class SAC:
             "log_alpha": self.log_alpha.detach().clone(),
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
-            "alpha_opt": self.alpha_opt.state_dict(),
             "updates": self.updates,
             "generator": self.generator.get_state(),
         }
@@ -149,6 +148,5 @@ class SAC:
             self.log_alpha.copy_(state["log_alpha"])
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
-        self.alpha_opt.load_state_dict(state["alpha_opt"])
         self.updates = int(state["updates"])
         self.generator.set_state(state["generator"])
