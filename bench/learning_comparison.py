@@ -58,29 +58,13 @@ def run_ours(task: str, seed: int, steps: int, eval_interval: int, bf16: bool, t
 
 
 def run_sb3(task: str, seed: int, steps: int, eval_interval: int, threads: int) -> list[dict[str, Any]]:
-    from sb3_adapter import GymAdapter
-    from stable_baselines3 import SAC as SB3SAC
+    from sb3_adapter import GymAdapter, paper_sac
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(threads)
     env = GymAdapter(make_env(task, seed=seed))
     eval_env = make_env(task, seed=10_000 + seed)
-    model = SB3SAC(
-        "MlpPolicy",
-        env,
-        learning_rate=3e-4,
-        buffer_size=1_000_000,
-        learning_starts=RANDOM_STEPS,
-        batch_size=512,
-        tau=0.005,
-        gamma=0.99,
-        train_freq=1,
-        gradient_steps=1,
-        ent_coef="auto_0.1",
-        target_update_interval=2,
-        policy_kwargs={"net_arch": [256, 256, 256]},
-        seed=seed,
-    )
+    model = paper_sac(env, RANDOM_STEPS, seed, "cpu")
     curve: list[dict[str, Any]] = []
 
     def do_eval(step: int) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from sb3_adapter import GymAdapter
+from sb3_adapter import GymAdapter, paper_sac
 
 from backend.compose import build_trainer
 from backend.envs import make_env
@@ -56,27 +56,10 @@ def _timed_trainer(
 
 
 def _timed_sb3(task: str, warmup: int, steps: int, device: str) -> float:
-    from stable_baselines3 import SAC as SB3SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
     env = GymAdapter(make_env(task, seed=0))
-    model = SB3SAC(
-        "MlpPolicy",
-        env,
-        learning_rate=3e-4,
-        buffer_size=1_000_000,
-        learning_starts=RANDOM_STEPS,
-        batch_size=512,
-        tau=0.005,
-        gamma=0.99,
-        train_freq=1,
-        gradient_steps=1,
-        ent_coef="auto_0.1",
-        target_update_interval=2,
-        policy_kwargs={"net_arch": [256, 256, 256]},
-        device=device,
-        seed=0,
-    )
+    model = paper_sac(env, RANDOM_STEPS, 0, device)
     marks: list[tuple[float, int]] = []
 
     class Clock(BaseCallback):  # type: ignore[misc]
