@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--steps", type=_positive_int, help=f"learning steps after pre-training (default {DEFAULT_STEPS})")
     t.add_argument("--seed", type=_nonneg_int)
     t.add_argument("--teacher", help="oracle, stochastic, myopic, mistake, skip or equal")
-    t.add_argument("--out", help="run folder (default runs/<task>-<method>-s<seed>)")
+    t.add_argument("--out", help="run folder (default: a new runs/<task>-<method>-s<seed>[-N])")
     t.add_argument("--config", help="TOML or JSON file with any RunConfig fields")
     t.add_argument("--device", help="torch device, e.g. cpu or cuda")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
@@ -148,6 +148,15 @@ def _progress_printer(total: int, quiet: bool) -> Any:
     return bar, update
 
 
+def _fresh_run_dir(base: Path) -> Path:
+    """``base``, or ``base-2``, ``base-3``... : never an existing run (so `make run` can repeat)."""
+    candidate, n = base, 1
+    while candidate.exists():
+        n += 1
+        candidate = base.with_name(f"{base.name}-{n}")
+    return candidate
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from backend.compose import build_trainer, resume_trainer
 
@@ -157,9 +166,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         trainer = resume_trainer(Path(args.out), steps=args.steps)
     else:
         cfg = _run_config(args)
-        out = Path(args.out or f"runs/{cfg.task}-{cfg.method.value}-s{cfg.seed}")
-        if (out / "checkpoint.pt").exists():
-            raise ConfigError(f"--out: {out} already holds a run; pass --resume to continue it")
+        if args.out:
+            out = Path(args.out)
+            if (out / "checkpoint.pt").exists():
+                raise ConfigError(f"--out: {out} already holds a run; pass --resume to continue it")
+        else:
+            out = _fresh_run_dir(Path("runs") / f"{cfg.task}-{cfg.method.value}-s{cfg.seed}")
         trainer = build_trainer(cfg, out)
         args.out = str(out)
     bar, update = _progress_printer(trainer.cfg.steps, args.quiet)

@@ -115,3 +115,14 @@ def test_demos_command_writes_a_loadable_file(tmp_path: Path) -> None:
     assert json.loads(res.stdout)["n"] == 2 and out.is_file()
     res = _run(["demos", "--task", "Pendulum-v1", "-n", "2", "--out", str(out)], tmp_path)
     assert res.returncode == 2 and "--task" in res.stderr
+
+
+def test_default_run_folder_is_never_reused(tmp_path: Path) -> None:
+    from backend.cli import _fresh_run_dir
+
+    base = tmp_path / "runs" / "point-reach-ailp-s0"
+    assert _fresh_run_dir(base) == base
+    base.mkdir(parents=True)
+    assert _fresh_run_dir(base) == base.with_name("point-reach-ailp-s0-2")
+    base.with_name("point-reach-ailp-s0-2").mkdir()
+    assert _fresh_run_dir(base) == base.with_name("point-reach-ailp-s0-3")
