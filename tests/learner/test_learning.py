@@ -54,6 +54,7 @@ def test_ailp_learns_point_reach(tmp_path: Path, demos: int) -> None:
     trainer = build_trainer(_config(tmp_path, demos), tmp_path / "run")
     final = trainer.train()
     random = _random_baseline()
+    print(f"\n{demos} demo(s): {final['eval/success']=:.2f} {final['eval/return']=:.1f}; random: {random}")
     assert random["eval/success"] < 0.12
     assert trainer.prefs.counts()["feedback/labels"] >= 900
     assert final["eval/success"] >= 0.3, final
