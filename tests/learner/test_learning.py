@@ -2,7 +2,7 @@
 and with preferences only, reaches a success rate a random policy cannot.
 
 A uniform random policy succeeds in 6 % of point-reach episodes (mean return -42, measured over
-500 episodes with ``evaluate``); P(random >= 5 of 20 successes) is about 1.6 %, and the
+500 episodes with ``evaluate``); P(random >= 5 of 20 successes) is under 1 %, and the
 return criterion (random + 15) is far outside the random policy's spread of its mean.
 """
 
