@@ -153,8 +153,13 @@ def resume_trainer(run_dir: Path, steps: int | None = None) -> Trainer:
     cfg = config_of_run(run_dir)
     if steps is not None:
         cfg = replace(cfg, steps=steps)
-    state = load_checkpoint(run_dir)
+    try:
+        state = load_checkpoint(run_dir)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--out: {exc}") from None
     trainer = build_trainer(cfg, run_dir)
+    if not trainer.sac.compatible(state["trainer"]["sac"]):
+        raise ConfigError(f"--out: {run_dir} was written by an incompatible version of the learner; start a new run")
     trainer.load_state_dict(state["trainer"])
     trainer.log.truncate_after(trainer.env_steps)
     return trainer

@@ -29,6 +29,10 @@ class Batch:
     not_done: torch.Tensor
 
 
+class IncompatibleStateError(ValueError):
+    """Saved state written by a different network or optimiser layout."""
+
+
 class SAC:
     def __init__(self, obs_dim: int, act_dim: int, cfg: SACConfig, device: torch.device, seed: int) -> None:
         self.cfg = cfg
@@ -128,8 +132,18 @@ class SAC:
         self.updates += 1
         return metrics
 
+    def layout(self) -> dict[str, Any]:
+        """The shape of this agent's state: saved state from another layout cannot be loaded."""
+        return {
+            "actor": {k: list(v.shape) for k, v in self.actor.state_dict().items()},
+            "critic": {k: list(v.shape) for k, v in self.critic.state_dict().items()},
+            "actor_opt": [len(g["params"]) for g in self.actor_opt.param_groups],
+            "critic_opt": [len(g["params"]) for g in self.critic_opt.param_groups],
+        }
+
     def state_dict(self) -> dict[str, Any]:
         return {
+            "layout": self.layout(),
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "critic_target": self.critic_target.state_dict(),
@@ -140,7 +154,12 @@ class SAC:
             "generator": self.generator.get_state(),
         }
 
+    def compatible(self, state: dict[str, Any]) -> bool:
+        return bool(state.get("layout") == self.layout())
+
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        if not self.compatible(state):
+            raise IncompatibleStateError("saved SAC state has another layout (networks or optimisers)")
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.critic_target.load_state_dict(state["critic_target"])

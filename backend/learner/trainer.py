@@ -367,19 +367,33 @@ class Trainer:
 
 
 class PretrainCache:
-    """Pre-training results on disk, keyed by everything that influences them."""
+    """Pre-training results on disk, keyed by everything that influences them.
+
+    A cache file written by a different SAC layout (an older version of this code, say) is
+    ignored and replaced, never half-loaded.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
 
-    def load_into(self, trainer: Trainer) -> bool:
+    def _usable(self, trainer: Trainer) -> dict[str, Any] | None:
         if not self.path.is_file():
+            return None
+        try:
+            state = torch.load(self.path, weights_only=False)
+        except Exception:  # a truncated or foreign file: recompute rather than fail
+            return None
+        return state if isinstance(state, dict) and trainer.sac.compatible(state.get("sac", {})) else None
+
+    def load_into(self, trainer: Trainer) -> bool:
+        state = self._usable(trainer)
+        if state is None:
             return False
-        trainer.load_pretrain_state(torch.load(self.path, weights_only=False))
+        trainer.load_pretrain_state(state)
         return True
 
     def save_from(self, trainer: Trainer) -> None:
-        if self.path.is_file():
+        if self._usable(trainer) is not None:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + ".tmp")

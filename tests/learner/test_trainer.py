@@ -123,3 +123,18 @@ def test_state_entropy_reward_prefers_novel_states(tmp_path: Path) -> None:
     ent = StateEntropyReward(buf, k=5)
     d = ent.knn_distance(torch.tensor([[0.0, 0.0], [5.0, 5.0]]))
     assert d[1] > 10 * d[0]
+
+
+def test_stale_pretraining_cache_is_replaced_not_half_loaded(tmp_path: Path) -> None:
+    cfg = tiny_config(tmp_path)
+    path = pretrain_cache_path(cfg)
+    path.parent.mkdir(parents=True)
+    # A cache from another network layout (as an older version of the code would write).
+    other = build_trainer(replace(cfg, sac=replace(cfg.sac, hidden_sizes=(8,))), None)
+    torch.save(other.pretrain_state(), path)
+    a = build_trainer(cfg, None)
+    a.train()
+    fresh = build_trainer(replace(cfg, pretrain=replace(cfg.pretrain, cache=False)), None)
+    fresh.train()
+    _assert_same(a, fresh)
+    assert torch.load(path, weights_only=False)["sac"]["layout"] == a.sac.layout()
