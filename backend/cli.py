@@ -18,6 +18,7 @@ from backend.learner.config import (
     RunConfig,
     from_dict,
     load_config_file,
+    merge_config,
 )
 
 DEFAULT_STEPS = 20_000
@@ -116,18 +117,11 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    merged = dict(base)
-    for k, v in over.items():
-        merged[k] = _merge(merged[k], v) if isinstance(v, dict) and isinstance(merged.get(k), dict) else v
-    return merged
-
-
 def _run_config(args: argparse.Namespace) -> RunConfig:
     data: dict[str, Any] = {"steps": DEFAULT_STEPS}
     if args.config:
-        data = _merge(data, load_config_file(Path(args.config)))
-    data = _merge(data, _overrides(args))
+        data = merge_config(data, load_config_file(Path(args.config)))
+    data = merge_config(data, _overrides(args))
     return from_dict(RunConfig, data)
 
 

@@ -19,9 +19,17 @@ from typing import Any
 
 import numpy as np
 
-from backend.cli import _merge
 from backend.compose import build_trainer
-from backend.learner.config import DemoKind, EvalConfig, Method, RunConfig, from_dict, load_config_file, to_dict
+from backend.learner.config import (
+    DemoKind,
+    EvalConfig,
+    Method,
+    RunConfig,
+    from_dict,
+    load_config_file,
+    merge_config,
+    to_dict,
+)
 from backend.learner.metrics import read_metrics
 
 RESULTS = Path("bench/results/learning.jsonl")
@@ -30,7 +38,7 @@ RESULTS = Path("bench/results/learning.jsonl")
 def run_cell(args: argparse.Namespace) -> dict[str, Any]:
     base = to_dict(RunConfig())
     if args.config:
-        base = _merge(base, load_config_file(Path(args.config)))
+        base = merge_config(base, load_config_file(Path(args.config)))
     cfg = from_dict(RunConfig, base)
     cfg = replace(
         cfg,

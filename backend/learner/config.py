@@ -240,6 +240,14 @@ def load_config_file(path: Path) -> dict[str, Any]:
         raise ConfigError(f"--config: cannot parse {path}: {exc}") from None
 
 
+def merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` layered on ``base``, section by section (defaults < config file < flags)."""
+    merged = dict(base)
+    for k, v in over.items():
+        merged[k] = merge_config(merged[k], v) if isinstance(v, dict) and isinstance(merged.get(k), dict) else v
+    return merged
+
+
 def validate(cfg: RunConfig) -> None:
     """Range checks that types alone cannot express."""
     checks: list[tuple[bool, str]] = [

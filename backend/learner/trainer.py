@@ -170,7 +170,7 @@ class Trainer:
         return done
 
     def _finish_pretraining(self) -> None:
-        if self.pretrain_cache is not None and self.cfg.method is Method.AILP:
+        if self.pretrain_cache is not None:
             self.pretrain_cache.save_from(self)
         self.pretrain_done_at = self.env_steps
         if self.cfg.method is Method.AILP and self.cfg.pretrain.entropy_steps > 0:
