@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from backend.learner.config import (
     validate,
 )
 from backend.learner.feedback import FeedbackSource
-from backend.learner.metrics import MetricsLog
+from backend.learner.metrics import MetricsLog, MetricsSink
 from backend.learner.query import EntropySelector, QuerySelector, UniformSelector
 from backend.learner.trainer import PretrainCache, Trainer
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
@@ -114,7 +115,12 @@ def build_trainer(
     run_dir: Path | None,
     feedback: FeedbackSource | None = None,
     selector: QuerySelector | None = None,
+    metrics_sink: MetricsSink | None = None,
+    on_checkpoint: Callable[[Trainer, Path], None] | None = None,
 ) -> Trainer:
+    """The one place where a run's parts are chosen. The CLI passes a simulated teacher (or
+    none: the config's), the service's worker its database feedback source, metrics sink and
+    a hook that records each checkpoint."""
     cfg = check_config(cfg)
     demos, file_expert_return = load_demos(cfg)
     expert_return = expert_mean_return(cfg.task) or file_expert_return
@@ -129,7 +135,9 @@ def build_trainer(
 
     def checkpoint(trainer: Trainer) -> None:
         if run_dir is not None:
-            save_checkpoint(run_dir, config_dict, trainer.state_dict())
+            path = save_checkpoint(run_dir, config_dict, trainer.state_dict())
+            if on_checkpoint is not None:
+                on_checkpoint(trainer, path)
 
     if run_dir is not None:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -137,7 +145,7 @@ def build_trainer(
     # Only AILP pre-trains; the true-reward SAC reference starts from random steps alone.
     use_cache = cfg.pretrain.cache and cfg.method is Method.AILP
     cache = PretrainCache(pretrain_cache_path(cfg)) if use_cache else None
-    log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None)
+    log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None, metrics_sink)
     return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)
 
 
@@ -148,7 +156,13 @@ def config_of_run(run_dir: Path) -> RunConfig:
     return from_dict(RunConfig, json.loads(path.read_text()))
 
 
-def resume_trainer(run_dir: Path, steps: int | None = None) -> Trainer:
+def resume_trainer(
+    run_dir: Path,
+    steps: int | None = None,
+    feedback: FeedbackSource | None = None,
+    metrics_sink: MetricsSink | None = None,
+    on_checkpoint: Callable[[Trainer, Path], None] | None = None,
+) -> Trainer:
     """Rebuild a run from its folder and restore its last checkpoint; it continues from there."""
     cfg = config_of_run(run_dir)
     if steps is not None:
@@ -157,7 +171,7 @@ def resume_trainer(run_dir: Path, steps: int | None = None) -> Trainer:
         state = load_checkpoint(run_dir)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"--out: {exc}") from None
-    trainer = build_trainer(cfg, run_dir)
+    trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=metrics_sink, on_checkpoint=on_checkpoint)
     if not trainer.sac.compatible(state["trainer"]["sac"]):
         raise ConfigError(f"--out: {run_dir} was written by an incompatible version of the learner; start a new run")
     trainer.load_state_dict(state["trainer"])

@@ -51,6 +51,11 @@ class TaskEnv(abc.ABC):
     @abc.abstractmethod
     def set_rng_state(self, state: dict[str, Any]) -> None: ...
 
+    def episode_context(self) -> np.ndarray | None:
+        """What a reset drew besides the physics state (e.g. object and goal positions placed
+        in the model), so that the episode can be re-rendered from its states alone."""
+        return None
+
     def scripted_expert(self) -> ScriptedPolicy | None:
         """A scripted expert for this task, if one exists."""
         return None

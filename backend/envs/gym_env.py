@@ -30,6 +30,10 @@ class GymTaskEnv(TaskEnv):
         self._pending_seed: int | None = None
         self.seed(seed)
 
+    @property
+    def unwrapped(self) -> Any:
+        return self._env.unwrapped
+
     def seed(self, seed: int) -> None:
         # Gymnasium seeds only through reset(seed=); remember it for the next reset.
         self._pending_seed = int(seed)

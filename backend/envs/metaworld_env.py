@@ -83,6 +83,10 @@ class MetaWorldTaskEnv(TaskEnv):
     def physics_state(self) -> tuple[np.ndarray, np.ndarray]:
         return np.array(self._env.data.qpos, dtype=np.float64), np.array(self._env.data.qvel, dtype=np.float64)
 
+    def episode_context(self) -> np.ndarray:
+        # Meta-World writes the drawn object/goal positions into the model, not into qpos.
+        return np.array(self._env._last_rand_vec, dtype=np.float64)
+
     def get_rng_state(self) -> dict[str, Any]:
         return {"np_random": self._env.np_random.bit_generator.state}
 

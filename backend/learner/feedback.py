@@ -37,6 +37,9 @@ class Query:
 class Answer:
     query_id: int
     label: Label
+    pair: tuple[Trajectory, Trajectory] | None = None
+    """The two trajectories, when the query was asked by a learner state that was since lost
+    (a worker killed after asking, resumed from an older checkpoint): the learner adopts them."""
 
 
 @runtime_checkable

@@ -5,12 +5,21 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
+
+
+class MetricsSink(Protocol):
+    """Somewhere else metrics go (the service's database)."""
+
+    def write(self, record: dict[str, Any]) -> None: ...
+
+    def truncate_after(self, env_steps: int) -> None: ...
 
 
 class MetricsLog:
-    def __init__(self, path: Path | None) -> None:
+    def __init__(self, path: Path | None, sink: MetricsSink | None = None) -> None:
         self.path = path
+        self.sink = sink
         self.last: dict[str, Any] = {}
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -18,6 +27,8 @@ class MetricsLog:
     def write(self, record: dict[str, Any]) -> None:
         clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in record.items()}
         self.last.update(clean)
+        if self.sink is not None:
+            self.sink.write(clean)
         if self.path is None:
             return
         with self.path.open("a") as f:
@@ -25,6 +36,8 @@ class MetricsLog:
 
     def truncate_after(self, env_steps: int) -> None:
         """Drop records written after a checkpoint, so a resumed run does not log them twice."""
+        if self.sink is not None:
+            self.sink.truncate_after(env_steps)
         if self.path is None or not self.path.exists():
             return
         keep = [line for line in self.path.read_text().splitlines() if json.loads(line)["env_steps"] <= env_steps]

@@ -24,6 +24,7 @@ class TrajectoryRecorder:
         qpos, qvel = env.physics_state()
         self._qpos = [qpos]
         self._qvel = [qvel]
+        self._context = env.episode_context()
         self.current_obs = first_obs
 
     def record(self, action: np.ndarray, result: StepResult) -> None:
@@ -52,6 +53,7 @@ class TrajectoryRecorder:
             qpos=np.stack(self._qpos),
             qvel=np.stack(self._qvel),
             task=self._env.name,
+            context=self._context,
         )
 
 

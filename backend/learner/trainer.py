@@ -51,6 +51,10 @@ class Progress:
     phase: str
 
 
+ProgressCallback = Callable[[Progress], bool | None]
+"""Called at every episode end; returning False asks the trainer to checkpoint and stop."""
+
+
 class Trainer:
     """Wires the learner's parts; each is injectable for tests."""
 
@@ -106,6 +110,8 @@ class Trainer:
         self.recent_success: deque[float] = deque(maxlen=10)
         self.last_eval_success: float | None = None
         self._recorder: TrajectoryRecorder | None = None
+        self.stopped = False
+        """The last ``train`` call ended on request, not because the budget was spent."""
         self._t0 = time.perf_counter()
         self._steps_at_t0 = 0
 
@@ -132,11 +138,14 @@ class Trainer:
         return self.entropy_reward if self.pretraining else self.ldre_reward
 
     # ----- the loop ---------------------------------------------------------------------
-    def train(self, on_progress: Callable[[Progress], None] | None = None) -> dict[str, Any]:
+    def train(self, on_progress: ProgressCallback | None = None) -> dict[str, Any]:
+        """Train until ``cfg.steps`` learning steps, or until ``on_progress`` returns False (it is
+        called at every episode end); either way the run is checkpointed before returning."""
         torch.set_num_threads(self.cfg.threads)
         if self.pretraining and self.env_steps == 0 and self.pretrain_cache is not None:
             self.pretrain_cache.load_into(self)
         self._recorder = None
+        self.stopped = False
         self._t0, self._steps_at_t0 = time.perf_counter(), self.env_steps
         while True:
             if self._recorder is None:
@@ -148,7 +157,7 @@ class Trainer:
             self._env_step()
         return dict(self.log.last)
 
-    def _at_boundary(self, on_progress: Callable[[Progress], None] | None) -> bool:
+    def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
         """Work done between episodes. Returns True when the run is complete."""
         if self.pretraining and self.env_steps >= self._pretrain_length():
             self._finish_pretraining()
@@ -160,13 +169,14 @@ class Trainer:
                 self._query_round()
                 self.next_query_at += self.cfg.feedback.query_interval
         done = not self.pretraining and self.learning_steps >= self.cfg.steps
+        if on_progress is not None and on_progress(self.progress()) is False and not done:
+            self.stopped = True
+            done = True
         if self.env_steps >= self.next_checkpoint_at or done:
             if self.checkpoint_fn is not None:
                 self.checkpoint_fn(self)
             while self.next_checkpoint_at <= self.env_steps:
                 self.next_checkpoint_at += self.cfg.checkpoint_interval
-        if on_progress is not None:
-            on_progress(self.progress())
         return done
 
     def _finish_pretraining(self) -> None:
@@ -215,6 +225,9 @@ class Trainer:
     def _pull_feedback(self) -> None:
         for ans in self.feedback.collect_answers():
             pair = self.pending.pop(ans.query_id, None)
+            if pair is None and ans.pair is not None:
+                pair = (self.store.add(ans.pair[0]), self.store.add(ans.pair[1]))
+                self.averager.add({"feedback/adopted_answers": 1.0})
             if pair is None:
                 self.averager.add({"feedback/unknown_answers": 1.0})
                 continue

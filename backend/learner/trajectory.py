@@ -34,6 +34,8 @@ class Trajectory:
     qvel: np.ndarray
     """(T + 1, nv) MuJoCo qvel, aligned with ``qpos``."""
     task: str = ""
+    context: np.ndarray | None = None
+    """The env's :meth:`~backend.envs.base.TaskEnv.episode_context` at reset (for rendering)."""
     traj_id: int = -1
     """Index in the run's trajectory store (-1 for demonstrations and evaluation rollouts)."""
     meta: dict[str, str] = field(default_factory=dict)
@@ -68,6 +70,9 @@ def save_trajectories(path: Path, trajectories: list[Trajectory], meta: dict[str
     path.parent.mkdir(parents=True, exist_ok=True)
     payload: dict[str, Any] = {k: np.concatenate([getattr(t, k) for t in trajectories]) for k in _ARRAYS}
     payload["lengths"] = np.array([len(t) for t in trajectories], dtype=np.int64)
+    contexts = [getattr(t, "context", None) for t in trajectories]
+    if all(c is not None for c in contexts):
+        payload["context"] = np.stack([np.asarray(c, dtype=np.float64) for c in contexts])
     payload["meta"] = np.array(json.dumps(meta))
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez_compressed(tmp, **payload)
@@ -84,6 +89,16 @@ def load_trajectories(path: Path) -> tuple[list[Trajectory], dict[str, str | flo
         lengths = data["lengths"]
         meta = json.loads(str(data["meta"])) if "meta" in data else {}
         arrays = {k: data[k] for k in _ARRAYS}
+        context = data["context"] if "context" in data else None
+    if context is not None and len(context) != len(lengths):
+        raise ValueError(f"{path}: context has {len(context)} rows for {len(lengths)} episodes")
+    total = int(lengths.sum()) if len(lengths) else 0
+    for k in ("obs", "actions", "next_obs", "rewards", "successes", "terminated"):
+        if len(arrays[k]) != total:
+            raise ValueError(f"{path}: {k} has {len(arrays[k])} rows, lengths sum to {total}")
+    for k in ("qpos", "qvel"):
+        if len(arrays[k]) != total + len(lengths):
+            raise ValueError(f"{path}: {k} has {len(arrays[k])} rows, expected {total + len(lengths)}")
     out: list[Trajectory] = []
     start = 0
     for i, n in enumerate(lengths.tolist()):
@@ -100,6 +115,7 @@ def load_trajectories(path: Path) -> tuple[list[Trajectory], dict[str, str | flo
                 qpos=arrays["qpos"][sl_state],
                 qvel=arrays["qvel"][sl_state],
                 task=str(meta.get("task", "")),
+                context=None if context is None else context[i],
             )
         )
         start += n
