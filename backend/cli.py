@@ -1,4 +1,4 @@
-"""``ailp``: the command-line caller of the learner (train, eval, demos)."""
+"""``ailp``: the command-line caller of the learner (train, eval, demos) and of the service."""
 
 from __future__ import annotations
 
@@ -88,6 +88,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("-n", type=_positive_int, default=10)
     d.add_argument("--seed", type=_nonneg_int, default=0)
     d.add_argument("--out", required=True, help="output .npz")
+
+    from backend.service_cli import add_parsers
+
+    add_parsers(sub, _positive_int, _nonneg_int)
     return p
 
 
@@ -267,7 +271,9 @@ def _as_option(message: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
-    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos}
+    from backend.service_cli import HANDLERS
+
+    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, **HANDLERS}
     try:
         return handlers[args.command](args)
     except ConfigError as exc:

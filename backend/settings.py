@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -22,37 +22,37 @@ class Settings(BaseSettings):
     """Trajectory arrays, clips and checkpoints (shared by the API and every worker)."""
     host: str = "127.0.0.1"
     """Address the API binds to."""
-    port: int = Field(8000, ge=0, le=65535)
+    port: Annotated[int, Field(ge=0, le=65535)] = 8000
     """Port the API listens on (0: any free port)."""
-    workers: int = Field(1, ge=0)
+    workers: Annotated[int, Field(ge=0)] = 1
     """Training workers that ``ailp serve`` starts beside the API (0: run them separately)."""
     admin_token: str | None = None
     """If set, the admin token created at first start is this value (else a random one)."""
     secret_key: str | None = None
     """Signs clip URLs; by default a random key kept in the artifact folder."""
-    lease_seconds: float = Field(300.0, gt=0)
+    lease_seconds: Annotated[float, Field(gt=0)] = 300.0
     """How long a teacher holds a query before it returns to the queue."""
-    heartbeat_seconds: float = Field(2.0, gt=0)
+    heartbeat_seconds: Annotated[float, Field(gt=0)] = 2.0
     """How often a worker reports progress and reads pause/stop requests."""
-    stale_after_seconds: float = Field(60.0, gt=0)
+    stale_after_seconds: Annotated[float, Field(gt=0)] = 60.0
     """A running run whose worker has not reported for this long is taken over."""
-    poll_seconds: float = Field(1.0, gt=0)
+    poll_seconds: Annotated[float, Field(gt=0)] = 1.0
     """How often an idle worker looks for a queued run."""
-    clip_width: int = Field(320, ge=16, le=1920)
+    clip_width: Annotated[int, Field(ge=16, le=1920)] = 320
     """Clip width in pixels (even)."""
-    clip_height: int = Field(240, ge=16, le=1080)
+    clip_height: Annotated[int, Field(ge=16, le=1080)] = 240
     """Clip height in pixels (even)."""
-    clip_stride: int = Field(3, ge=1)
+    clip_stride: Annotated[int, Field(ge=1)] = 3
     """Render every n-th simulator state (a 250-step episode gives 85 frames at 3)."""
-    clip_fps: int = Field(25, ge=1, le=120)
+    clip_fps: Annotated[int, Field(ge=1, le=120)] = 25
     """Playback frame rate of clips (85 frames at 25 fps: 3.4 s, about Meta-World's real time)."""
     clip_quality: Literal["fast", "full"] = "fast"
     """fast: no shadows, reflections or multisampling; full: MuJoCo's defaults."""
-    render_ahead: int = Field(40, ge=1)
+    render_ahead: Annotated[int, Field(ge=1)] = 40
     """Queries rendered ahead of the teachers, per run."""
     mujoco_gl: Literal["egl", "osmesa", "auto"] = "auto"
     """Off-screen GL backend of the renderer; auto tries EGL, then OSMesa."""
-    max_upload_bytes: int = Field(64 * 1024 * 1024, gt=0)
+    max_upload_bytes: Annotated[int, Field(gt=0)] = 64 * 1024 * 1024
     """Largest accepted demonstration upload."""
-    worker_threads: int = Field(2, ge=1)
+    worker_threads: Annotated[int, Field(ge=1)] = 2
     """Torch threads of a training worker."""

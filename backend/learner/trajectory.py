@@ -89,7 +89,7 @@ def load_trajectories(path: Path) -> tuple[list[Trajectory], dict[str, str | flo
         lengths = data["lengths"]
         meta = json.loads(str(data["meta"])) if "meta" in data else {}
         arrays = {k: data[k] for k in _ARRAYS}
-        context = data["context"] if "context" in data else None
+        context = data.get("context")
     if context is not None and len(context) != len(lengths):
         raise ValueError(f"{path}: context has {len(context)} rows for {len(lengths)} episodes")
     total = int(lengths.sum()) if len(lengths) else 0

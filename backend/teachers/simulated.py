@@ -65,8 +65,11 @@ class SimulatedTeacher:
         return float((weights * r).sum())
 
     def label(self, first: Trajectory, second: Trajectory) -> Label:
+        return self.label_returns(self.judged_return(first), self.judged_return(second))
+
+    def label_returns(self, r1: float, r2: float) -> Label:
+        """The label for two (already discounted, if myopic) returns."""
         p = self.params
-        r1, r2 = self.judged_return(first), self.judged_return(second)
         if max(r1, r2) <= p.skip_threshold:
             return Label.SKIP
         if abs(r1 - r2) < p.equal_threshold or r1 == r2:

@@ -1,0 +1,1 @@
+"""The teaching service's HTTP API (FastAPI)."""

@@ -1,0 +1,46 @@
+"""The FastAPI application: one router per resource under /api, OpenAPI at /docs."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from backend.service.auth import ClipSigner, ensure_admin
+from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs
+from backend.settings import Settings
+from storage.artifacts import ArtifactStore
+from storage.db import make_engine, make_sessionmaker, migrate, transaction
+
+API_PREFIX = "/api"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    engine = make_engine(settings.database_url)
+    migrate(engine)
+    factory = make_sessionmaker(engine)
+    with transaction(factory) as s:
+        admin_token = ensure_admin(s, settings.admin_token)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        yield
+        engine.dispose()
+
+    app = FastAPI(
+        title="AILP Teach",
+        version="0.1.0",
+        description="Teach a simulated robot by demonstrations and preferences (AILP).",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = factory
+    app.state.artifacts = ArtifactStore(settings.artifact_dir)
+    app.state.signer = ClipSigner.from_settings(settings.secret_key, settings.artifact_dir)
+    app.state.new_admin_token = admin_token
+    for r in (health, me, runs, queries, clips, demonstrations, metrics):
+        app.include_router(r.router, prefix=API_PREFIX)
+    return app

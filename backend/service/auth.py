@@ -1,0 +1,86 @@
+"""Bearer tokens: random, shown once, stored as SHA-256; the admin is created at first start."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+import time
+from pathlib import Path
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from storage.models import Role, Token, User
+
+TOKEN_PREFIX = "ailp_"
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def new_token() -> str:
+    return TOKEN_PREFIX + secrets.token_urlsafe(32)
+
+
+def issue_token(session: Session, user: User, token: str | None = None) -> str:
+    token = token or new_token()
+    session.add(Token(user_id=user.id, token_hash=hash_token(token), prefix=token[:12]))
+    return token
+
+
+def create_user(session: Session, name: str, role: Role, token: str | None = None) -> tuple[User, str]:
+    user = User(name=name, role=role)
+    session.add(user)
+    session.flush()
+    return user, issue_token(session, user, token)
+
+
+def ensure_admin(session: Session, token: str | None) -> str | None:
+    """Create the admin at first start; returns its token then (to print once), else None."""
+    if session.scalars(select(User).where(User.role == Role.ADMIN)).first() is not None:
+        return None
+    _, tok = create_user(session, "admin", Role.ADMIN, token)
+    return tok
+
+
+def user_for_token(session: Session, token: str) -> User | None:
+    row = session.scalars(
+        select(Token).where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None))
+    ).first()
+    return session.get(User, row.user_id) if row is not None else None
+
+
+class ClipSigner:
+    """Short-lived signed clip URLs, so that a <video> element (which cannot send a bearer
+    header) can stream clips the API already authorised."""
+
+    def __init__(self, key: bytes) -> None:
+        self.key = key
+
+    @classmethod
+    def from_settings(cls, secret: str | None, artifact_dir: Path) -> ClipSigner:
+        if secret:
+            return cls(secret.encode())
+        path = artifact_dir / ".secret_key"
+        if not path.exists():
+            artifact_dir.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".secret_key.{secrets.token_hex(4)}")
+            tmp.write_text(secrets.token_hex(32))
+            tmp.chmod(0o600)
+            try:
+                tmp.rename(path) if not path.exists() else tmp.unlink()
+            except OSError:
+                tmp.unlink(missing_ok=True)
+        return cls(path.read_text().strip().encode())
+
+    def sign(self, trajectory_id: int, ttl_seconds: float = 3600.0) -> tuple[int, str]:
+        expires = int(time.time() + ttl_seconds)
+        return expires, self._mac(trajectory_id, expires)
+
+    def _mac(self, trajectory_id: int, expires: int) -> str:
+        return hmac.new(self.key, f"{trajectory_id}:{expires}".encode(), hashlib.sha256).hexdigest()[:32]
+
+    def verify(self, trajectory_id: int, expires: int, signature: str) -> bool:
+        return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires), signature)

@@ -1,0 +1,61 @@
+"""Clips: H.264 MP4 files, served with HTTP range requests so that browsers can seek."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, HTTPException, Query, status
+from fastapi.responses import FileResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from backend.service.auth import user_for_token
+from backend.service.deps import ArtifactsDep, Caller, SessionDep, SignerDep, visible_run_ids
+from storage.models import ClipStatus, TrajectoryRecord
+
+router = APIRouter(prefix="/clips", tags=["clips"])
+_bearer = HTTPBearer(auto_error=False)
+
+
+def _authorised(session: Session, rec: TrajectoryRecord, credentials: HTTPAuthorizationCredentials | None) -> bool:
+    if credentials is None:
+        return False
+    user = user_for_token(session, credentials.credentials)
+    if user is None:
+        return False
+    allowed = visible_run_ids(session, Caller(user))
+    return allowed is None or rec.run_id in allowed
+
+
+@router.get(
+    "/{trajectory_id}",
+    name="get_clip",
+    summary="A trajectory's clip: a signed URL from a query, or a bearer token",
+    response_class=FileResponse,
+    responses={200: {"content": {"video/mp4": {}}}, 206: {"description": "Partial content (range request)"}},
+)
+def get_clip(
+    trajectory_id: int,
+    session: SessionDep,
+    signer: SignerDep,
+    artifacts: ArtifactsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    expires: Annotated[int | None, Query()] = None,
+    sig: Annotated[str | None, Query(max_length=64)] = None,
+) -> FileResponse:
+    rec = session.get(TrajectoryRecord, trajectory_id)
+    signed = expires is not None and sig is not None and signer.verify(trajectory_id, expires, sig)
+    if rec is None or not (signed or _authorised(session, rec, credentials)):
+        # One answer for "missing" and "not yours", so ids cannot be probed.
+        if credentials is None and not signed:
+            raise HTTPException(status.HTTP_401_UNAUTHORIZED, "a signed clip URL or a bearer token is needed")
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"clip {trajectory_id} not found")
+    if rec.clip_status is not ClipStatus.READY or rec.clip_path is None:
+        raise HTTPException(
+            status.HTTP_404_NOT_FOUND, f"clip {trajectory_id} is not rendered ({rec.clip_status.value})"
+        )
+    return FileResponse(
+        artifacts.path(rec.clip_path),
+        media_type="video/mp4",
+        headers={"Cache-Control": "private, max-age=3600"},
+    )

@@ -1,0 +1,90 @@
+"""Metrics time series and the live event stream (server-sent events) of a run."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import AsyncIterator
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, Query, Request
+from fastapi.responses import StreamingResponse
+from sqlalchemy import select
+from starlette.concurrency import run_in_threadpool
+
+from backend.service.deps import CallerDep, SessionDep, get_run_for
+from backend.service.schemas import MetricPoint, MetricsOut
+from storage.models import EventRecord, MetricRecord
+
+router = APIRouter(prefix="/runs/{run_id}", tags=["metrics"])
+
+
+@router.get("/metrics", summary="Metric time series (eval/, train/, feedback/ names)")
+def get_metrics(
+    run_id: int,
+    session: SessionDep,
+    caller: CallerDep,
+    name: Annotated[list[str] | None, Query(description="Series names or prefixes ending in '/'")] = None,
+    since_env_steps: Annotated[int, Query(ge=-1)] = -1,
+) -> MetricsOut:
+    get_run_for(session, caller, run_id)
+    q = select(MetricRecord).where(MetricRecord.run_id == run_id, MetricRecord.env_steps > since_env_steps)
+    rows = session.scalars(q.order_by(MetricRecord.env_steps, MetricRecord.id)).all()
+    series: dict[str, list[MetricPoint]] = {}
+    for r in rows:
+        if name and not any(r.name == n or (n.endswith("/") and r.name.startswith(n)) for n in name):
+            continue
+        series.setdefault(r.name, []).append(MetricPoint(step=r.step, env_steps=r.env_steps, value=r.value))
+    return MetricsOut(run_id=run_id, series=series)
+
+
+@router.get(
+    "/events",
+    summary="Live run events as server-sent events (status, progress, queries, labels, clips, evaluations)",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"text/event-stream": {}}}},
+)
+def stream_events(
+    run_id: int,
+    request: Request,
+    session: SessionDep,
+    caller: CallerDep,
+    last_event_id: Annotated[int | None, Header()] = None,
+    after: Annotated[int | None, Query(description="Only events after this id (else: new ones only)")] = None,
+    timeout: Annotated[float, Query(ge=0, le=86_400, description="End the stream after this long (0: never)")] = 0,
+) -> StreamingResponse:
+    get_run_for(session, caller, run_id)
+    factory = request.app.state.sessionmaker
+    start = after if after is not None else last_event_id
+    if start is None:
+        start = session.scalar(select(EventRecord.id).order_by(EventRecord.id.desc()).limit(1)) or 0
+
+    def fetch(cursor: int) -> list[tuple[int, str, dict[str, Any]]]:
+        with factory() as s:
+            rows = s.execute(
+                select(EventRecord.id, EventRecord.kind, EventRecord.payload)
+                .where(EventRecord.run_id == run_id, EventRecord.id > cursor)
+                .order_by(EventRecord.id)
+                .limit(500)
+            ).all()
+            return [(int(i), str(k), dict(p)) for i, k, p in rows]
+
+    async def events() -> AsyncIterator[str]:
+        cursor = int(start)
+        t_end = time.monotonic() + timeout if timeout > 0 else None
+        last_send = time.monotonic()
+        yield "retry: 2000\n\n"
+        while t_end is None or time.monotonic() < t_end:
+            if await request.is_disconnected():
+                return
+            for eid, kind, payload in await run_in_threadpool(fetch, cursor):
+                cursor = eid
+                last_send = time.monotonic()
+                yield f"id: {eid}\nevent: {kind}\ndata: {json.dumps(payload)}\n\n"
+            if time.monotonic() - last_send > 15:
+                last_send = time.monotonic()
+                yield ": keep-alive\n\n"  # proxies close idle connections
+            await asyncio.sleep(0.5)
+
+    return StreamingResponse(events(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})

@@ -1,0 +1,171 @@
+"""Preference queries: the next pair for the calling teacher, answers, undo."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Query, Request, status
+from sqlalchemy import func, select, true
+from sqlalchemy.orm import Session
+
+from backend.service.auth import ClipSigner
+from backend.service.deps import Caller, CallerDep, SessionDep, SettingsDep, SignerDep, get_run_for, visible_run_ids
+from backend.service.schemas import (
+    LEARNER_LABEL,
+    TEACHER_LABEL,
+    AnswerIn,
+    ClipOut,
+    LabelOut,
+    NextQuery,
+    QueryOut,
+    QueueState,
+    UndoIn,
+)
+from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, Run, TrajectoryRecord
+from storage.queue import QueueConflict, answer, lease_next, undo_last
+
+router = APIRouter(prefix="/queries", tags=["queries"])
+
+
+def _clip(request: Request, session: Session, signer: ClipSigner, tid: int, oracle: bool) -> ClipOut:
+    rec = session.get(TrajectoryRecord, tid)
+    assert rec is not None
+    expires, sig = signer.sign(tid)
+    url = str(request.url_for("get_clip", trajectory_id=tid).include_query_params(expires=expires, sig=sig))
+    return ClipOut(
+        trajectory_id=tid,
+        url=url,
+        length=rec.length,
+        true_return=rec.true_return if oracle else None,
+        success=rec.success if oracle else None,
+    )
+
+
+def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRecord, caller: Caller) -> QueryOut:
+    return QueryOut(
+        id=q.id,
+        run_id=q.run_id,
+        round=q.round,
+        status=q.status,
+        left=_clip(request, session, signer, q.first_id, caller.is_oracle),
+        right=_clip(request, session, signer, q.second_id, caller.is_oracle),
+        lease_expires_at=q.lease_expires_at if q.leased_to == caller.user.id else None,
+    )
+
+
+def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
+    def count(*cond: object) -> int:
+        q = select(func.count()).select_from(QueryRecord).where(*cond)  # type: ignore[arg-type]
+        if run_ids is not None:
+            q = q.where(QueryRecord.run_id.in_(run_ids))
+        return int(session.scalar(q) or 0)
+
+    ready = count(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True))
+    rendering = count(QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED]), QueryRecord.ready.is_(False))
+    estimate = None
+    if rendering and not ready:
+        # Recent clip times, and one or two clips to go for the next pair.
+        q = select(EventRecord.payload).where(EventRecord.kind == "clip").order_by(EventRecord.id.desc()).limit(10)
+        if run_ids is not None:
+            q = q.where(EventRecord.run_id.in_(run_ids))
+        times = [float(p.get("seconds", 0.0)) for p in session.scalars(q)]
+        per_clip = sum(times) / len(times) if times else 2.0
+        nxt = session.scalars(
+            select(QueryRecord)
+            .where(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(False))
+            .where(QueryRecord.run_id.in_(run_ids) if run_ids is not None else true())
+            .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+            .limit(1)
+        ).first()
+        todo = 2
+        if nxt is not None:
+            todo = int(
+                session.scalar(
+                    select(func.count()).where(
+                        TrajectoryRecord.id.in_([nxt.first_id, nxt.second_id]),
+                        TrajectoryRecord.clip_status != ClipStatus.READY,
+                    )
+                )
+                or 0
+            )
+        estimate = round(per_clip * max(todo, 1), 2)
+    return QueueState(ready=ready, rendering=rendering, estimate_seconds=estimate)
+
+
+@router.get("/next", summary="Lease the next pair to label (or get the one already held)")
+def next_query(
+    request: Request,
+    session: SessionDep,
+    caller: CallerDep,
+    settings: SettingsDep,
+    signer: SignerDep,
+    run_id: Annotated[int | None, Query(description="Only this run")] = None,
+    exclude: Annotated[list[int] | None, Query(description="Pairs the client already has (prefetch)")] = None,
+) -> NextQuery:
+    allowed = visible_run_ids(session, caller)
+    if run_id is not None:
+        get_run_for(session, caller, run_id)
+        allowed = [run_id]
+    q = lease_next(session, caller.user.id, allowed, settings.lease_seconds, exclude or ())
+    return NextQuery(
+        query=query_out(request, session, signer, q, caller) if q is not None else None,
+        queue=_queue_state(session, allowed),
+    )
+
+
+def _query_for(session: Session, caller: Caller, query_id: int) -> QueryRecord:
+    q = session.get(QueryRecord, query_id)
+    allowed = visible_run_ids(session, caller)
+    if q is None or (allowed is not None and q.run_id not in allowed):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"query {query_id} not found")
+    return q
+
+
+def label_out(rec: LabelRecord) -> LabelOut:
+    return LabelOut(
+        id=rec.id,
+        query_id=rec.query_id,
+        run_id=rec.run_id,
+        label=TEACHER_LABEL[rec.label],
+        time_taken_ms=rec.time_taken_ms,
+        created_at=rec.created_at,
+        used=rec.used_gen is not None,
+    )
+
+
+@router.get("/{query_id}", summary="One query (its clips)")
+def get_query(query_id: int, request: Request, session: SessionDep, caller: CallerDep, signer: SignerDep) -> QueryOut:
+    return query_out(request, session, signer, _query_for(session, caller, query_id), caller)
+
+
+@router.post(
+    "/{query_id}/answer",
+    summary="Answer a held query; repeating the same answer is harmless",
+    responses={409: {"description": "The caller does not hold this query, or it was answered otherwise"}},
+)
+def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: CallerDep) -> LabelOut:
+    q = _query_for(session, caller, query_id)
+    run = session.get(Run, q.run_id)
+    assert run is not None
+    try:
+        result = answer(session, q, caller.user.id, LEARNER_LABEL[body.label], body.time_taken_ms)
+    except QueueConflict as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+    # The label is committed (by the session dependency) before this response is sent.
+    return label_out(result.label)
+
+
+@router.post("/undo", summary="Take back your last answer, if the learner has not used it yet")
+def undo(request: Request, body: UndoIn, session: SessionDep, caller: CallerDep, settings: SettingsDep,
+         signer: SignerDep) -> QueryOut:  # fmt: skip
+    allowed = visible_run_ids(session, caller)
+    if body.run_id is not None:
+        get_run_for(session, caller, body.run_id)
+        allowed = [body.run_id]
+    try:
+        q = undo_last(session, caller.user.id, allowed, settings.lease_seconds)
+    except LookupError as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
+    except QueueConflict as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+    return query_out(request, session, signer, q, caller)

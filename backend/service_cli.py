@@ -1,0 +1,143 @@
+"""The service's commands: ``ailp serve``, ``ailp worker``, ``ailp oracle``, ``ailp admin-token``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+from typing import Any
+
+from backend.learner.config import ConfigError
+
+
+def add_parsers(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
+    s = sub.add_parser("serve", help="start the teaching service (API, and training workers)")
+    s.add_argument("--host", help="bind address (default: HOST or 127.0.0.1)")
+    s.add_argument("--port", type=nonneg_int, help="port (default: PORT or 8000)")
+    s.add_argument(
+        "--workers", type=nonneg_int, help="training workers to start beside the API (default: WORKERS or 1)"
+    )
+
+    w = sub.add_parser("worker", help="train queued runs from the database")
+    w.add_argument("--name", help="worker name, unique per machine (default: <hostname>-worker)")
+    w.add_argument("--once", action="store_true", help="train at most one run, then exit")
+    w.add_argument("--no-render", action="store_true", help="do not start the clip renderer")
+
+    o = sub.add_parser("oracle", help="a simulated teacher that answers queries through the HTTP API")
+    o.add_argument("--api", required=True, help="base URL of the service, e.g. http://127.0.0.1:8000")
+    o.add_argument("--token", required=True, help="an oracle token (an invitation with role 'oracle')")
+    o.add_argument("--teacher", default="oracle", help="oracle, stochastic, mistake, skip or equal")
+    o.add_argument("--run", type=positive_int, help="only this run (and stop when it ends)")
+    o.add_argument("--max-labels", type=positive_int, help="stop after this many answers")
+    o.add_argument("--idle-exit", type=float, help="stop after this many seconds without a pair")
+    o.add_argument("--seed", type=nonneg_int, default=0)
+
+    sub.add_parser("admin-token", help="revoke the admin's tokens and print a new one")
+
+
+def _settings(args: argparse.Namespace) -> Any:
+    from pydantic import ValidationError
+
+    from backend.settings import Settings
+
+    overrides = {k: getattr(args, k, None) for k in ("host", "port", "workers")}
+    try:
+        return Settings(**{k: v for k, v in overrides.items() if v is not None})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ConfigError(f"{str(err['loc'][0]).upper()}: {err['msg']}") from None
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from backend.service.app import create_app
+
+    settings = _settings(args)
+    app = create_app(settings)
+    token = app.state.new_admin_token
+    if token is not None:
+        print(f"ailp: admin token (shown once): {token}", flush=True)
+    workers = []
+    for i in range(settings.workers):
+        name = f"{os.uname().nodename}-serve-{i}"
+        workers.append(subprocess.Popen([sys.executable, "-m", "backend.cli", "worker", "--name", name]))
+    print(f"ailp: serving on http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
+    try:
+        uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning")
+    finally:
+        for p in workers:
+            p.send_signal(signal.SIGTERM)
+        for p in workers:
+            try:
+                p.wait(120)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    return 0
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from backend.worker.worker import Worker
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    worker = Worker(_settings(args), args.name)
+
+    def stop(signum: int, _frame: Any) -> None:
+        worker.stop_event.set()
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    worker.run_forever(render=not args.no_render, once=args.once)
+    return 0
+
+
+def cmd_oracle(args: argparse.Namespace) -> int:
+    from backend.teachers import make_teacher
+    from backend.teachers.http_teacher import HttpTeacher, TeacherError
+
+    try:
+        teacher = HttpTeacher(args.api, args.token, make_teacher(args.teacher, args.seed), args.run)
+    except ValueError as exc:
+        raise ConfigError(f"--teacher: {exc}") from None
+    except TeacherError as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        stats = teacher.teach(args.max_labels, args.idle_exit)
+    except TeacherError as exc:
+        raise ConfigError(str(exc)) from None
+    except Exception as exc:  # connection refused, DNS...: one line naming the flag
+        raise ConfigError(f"--api: {args.api}: {type(exc).__name__}: {exc}") from None
+    finally:
+        teacher.close()
+    print(json.dumps({"answered": stats.answered, "conflicts": stats.conflicts}))
+    return 0
+
+
+def cmd_admin_token(args: argparse.Namespace) -> int:
+    from sqlalchemy import select, update
+
+    from backend.service.auth import create_user, issue_token
+    from storage.db import make_engine, make_sessionmaker, migrate, transaction
+    from storage.models import Role, Token, User, utcnow
+
+    settings = _settings(args)
+    engine = make_engine(settings.database_url)
+    migrate(engine)
+    with transaction(make_sessionmaker(engine)) as s:
+        admin = s.scalars(select(User).where(User.role == Role.ADMIN)).first()
+        if admin is None:
+            _, token = create_user(s, "admin", Role.ADMIN)
+        else:
+            s.execute(update(Token).where(Token.user_id == admin.id).values(revoked_at=utcnow()))
+            token = issue_token(s, admin)
+    engine.dispose()
+    print(token)
+    return 0
+
+
+HANDLERS = {"serve": cmd_serve, "worker": cmd_worker, "oracle": cmd_oracle, "admin-token": cmd_admin_token}

@@ -1,0 +1,85 @@
+"""``ailp oracle``: a simulated teacher that teaches through the HTTP API, as a person would.
+
+It fetches the next pair with its token, judges it by the true returns (which only oracle
+tokens can read) with any non-myopic simulated teacher, and answers it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import httpx
+
+from backend.teachers.simulated import SimulatedTeacher
+
+LABEL_NAMES = {"first": "left", "second": "right", "equal": "equal", "skip": "skip"}
+
+
+class TeacherError(RuntimeError):
+    pass
+
+
+@dataclass
+class HttpTeacherStats:
+    answered: int = 0
+    conflicts: int = 0
+    waits: int = 0
+
+
+class HttpTeacher:
+    def __init__(self, api: str, token: str, teacher: SimulatedTeacher, run_id: int | None = None) -> None:
+        if teacher.params.gamma != 1.0:
+            raise TeacherError("--teacher: a myopic teacher needs per-step rewards, which the API does not expose")
+        self.client = httpx.Client(base_url=api.rstrip("/"), headers={"Authorization": f"Bearer {token}"}, timeout=30)
+        self.teacher = teacher
+        self.run_id = run_id
+        self.stats = HttpTeacherStats()
+
+    def close(self) -> None:
+        self.client.close()
+
+    def _get(self, path: str, **params: Any) -> Any:
+        r = self.client.get(path, params={k: v for k, v in params.items() if v is not None})
+        if r.status_code >= 400:
+            raise TeacherError(f"GET {path}: {r.status_code} {r.text}")
+        return r.json()
+
+    def run_finished(self) -> bool:
+        if self.run_id is None:
+            return False
+        return self._get(f"/api/runs/{self.run_id}")["status"] in ("completed", "stopped", "failed")
+
+    def step(self) -> bool:
+        """Answer one pair; False if none was ready."""
+        nxt = self._get("/api/queries/next", run_id=self.run_id)
+        q = nxt["query"]
+        if q is None:
+            return False
+        r1, r2 = q["left"]["true_return"], q["right"]["true_return"]
+        if r1 is None or r2 is None:
+            raise TeacherError("--token: this token cannot read true returns (invite it with role 'oracle')")
+        label = LABEL_NAMES[self.teacher.label_returns(float(r1), float(r2)).value]
+        r = self.client.post(f"/api/queries/{q['id']}/answer", json={"label": label, "time_taken_ms": 0})
+        if r.status_code == 409:
+            self.stats.conflicts += 1
+            return True
+        if r.status_code >= 400:
+            raise TeacherError(f"answer {q['id']}: {r.status_code} {r.text}")
+        self.stats.answered += 1
+        return True
+
+    def teach(self, max_labels: int | None, idle_exit: float | None, poll: float = 0.25) -> HttpTeacherStats:
+        idle_since = time.monotonic()
+        while max_labels is None or self.stats.answered < max_labels:
+            if self.step():
+                idle_since = time.monotonic()
+                continue
+            if self.run_finished():
+                break
+            if idle_exit is not None and time.monotonic() - idle_since > idle_exit:
+                break
+            self.stats.waits += 1
+            time.sleep(poll)
+        return self.stats

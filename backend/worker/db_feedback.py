@@ -1,0 +1,210 @@
+"""The learner's feedback source and metrics sink, backed by the service's database.
+
+Queries the learner proposes become rows (their trajectories saved to the artifact store, their
+clips queued for rendering); labels and demonstrations that teachers gave through the API flow
+back at the learner's next LDRE update. Generations (see ``storage.models``) make this
+crash-safe: ``state_dict`` is taken at each checkpoint and numbers it; ``recover`` hands back to
+a restored learner everything used or asked after the checkpoint it was restored from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from sqlalchemy import delete, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend.learner.feedback import Answer, Label, Query
+from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
+from storage.artifacts import ArtifactStore
+from storage.db import transaction
+from storage.events import add_event
+from storage.models import (
+    ClipStatus,
+    DemonstrationRecord,
+    LabelRecord,
+    MetricRecord,
+    QueryRecord,
+    TrajectoryRecord,
+)
+
+ROUND_PRIORITY = 10_000
+"""Priority = round * ROUND_PRIORITY - rank: later rounds first, the selector's order within."""
+
+
+class DatabaseFeedback:
+    def __init__(self, factory: sessionmaker[Session], artifacts: ArtifactStore, run_id: int) -> None:
+        self.factory = factory
+        self.artifacts = artifacts
+        self.run_id = run_id
+        self.gen = 0
+        """Generation of the work being done now (since the last checkpoint)."""
+        self.restored_gen = -1
+        """Generation of the checkpoint the learner was restored from (-1: a fresh start)."""
+        self.round = 0
+        self.traj_rows: dict[int, int] = {}
+        """Learner trajectory-store id -> trajectories row, for trajectories already saved."""
+
+    # ----- FeedbackSource ---------------------------------------------------------------
+    def submit_queries(self, queries: Sequence[Query]) -> None:
+        if not queries:
+            return
+        with transaction(self.factory) as s:
+            for rank, q in enumerate(queries):
+                first, second = self._trajectory_row(s, q.first), self._trajectory_row(s, q.second)
+                s.add(
+                    QueryRecord(
+                        run_id=self.run_id,
+                        first_id=first,
+                        second_id=second,
+                        learner_qid=q.query_id,
+                        gen=self.gen,
+                        round=self.round,
+                        priority=self.round * ROUND_PRIORITY - rank,
+                    )
+                )
+            add_event(s, self.run_id, "queries", {"round": self.round, "count": len(queries)})
+        self.round += 1
+
+    def _trajectory_row(self, s: Session, traj: Trajectory) -> int:
+        if traj.traj_id in self.traj_rows:
+            return self.traj_rows[traj.traj_id]
+        rec = TrajectoryRecord(
+            run_id=self.run_id,
+            length=len(traj),
+            true_return=traj.true_return,
+            success=traj.success,
+            array_path="",
+            clip_status=ClipStatus.PENDING,
+        )
+        s.add(rec)
+        s.flush()
+        key = self.artifacts.trajectory_key(self.run_id, rec.id)
+        save_trajectories(self.artifacts.path(key), [traj], {"task": traj.task})
+        rec.array_path = key
+        self.traj_rows[traj.traj_id] = rec.id
+        return rec.id
+
+    def collect_answers(self) -> list[Answer]:
+        with transaction(self.factory) as s:
+            rows = s.execute(
+                update(LabelRecord)
+                .where(
+                    LabelRecord.run_id == self.run_id,
+                    LabelRecord.used_gen.is_(None),
+                    LabelRecord.retracted_at.is_(None),
+                )
+                .values(used_gen=self.gen)
+                .returning(LabelRecord.id, LabelRecord.query_id, LabelRecord.label)
+            ).all()
+            if not rows:
+                return []
+            queries = {q.id: q for q in s.scalars(select(QueryRecord).where(QueryRecord.id.in_([r[1] for r in rows])))}
+            answers = []
+            for _, query_id, label in sorted(rows):
+                q = queries[query_id]
+                if q.learner_qid is not None:
+                    answers.append(Answer(q.learner_qid, Label(label)))
+                else:
+                    pair = (self._load_trajectory(s, q.first_id), self._load_trajectory(s, q.second_id))
+                    answers.append(Answer(-1, Label(label), pair))
+        return answers
+
+    def _load_trajectory(self, s: Session, row_id: int) -> Trajectory:
+        rec = s.get(TrajectoryRecord, row_id)
+        assert rec is not None
+        traj = load_trajectories(self.artifacts.path(rec.array_path))[0][0]
+        return traj
+
+    def collect_demonstrations(self) -> list[Trajectory]:
+        with transaction(self.factory) as s:
+            rows = s.execute(
+                update(DemonstrationRecord)
+                .where(DemonstrationRecord.run_id == self.run_id, DemonstrationRecord.used_gen.is_(None))
+                .values(used_gen=self.gen)
+                .returning(DemonstrationRecord.id, DemonstrationRecord.array_path)
+            ).all()
+        demos: list[Trajectory] = []
+        for _, path in sorted(rows):
+            demos.extend(load_trajectories(self.artifacts.path(path))[0])
+        return demos
+
+    def state_dict(self) -> dict[str, Any]:
+        """Taken at each checkpoint: the checkpoint holds everything used up to ``gen``."""
+        state = {"gen": self.gen, "round": self.round, "traj_rows": dict(self.traj_rows)}
+        self.gen += 1
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.restored_gen = int(state["gen"])
+        self.gen = self.restored_gen + 1
+        self.round = int(state["round"])
+        self.traj_rows = {int(k): int(v) for k, v in state["traj_rows"].items()}
+
+    # ----- crash recovery ---------------------------------------------------------------
+    def recover(self) -> dict[str, int]:
+        """Return to the queue what the restored learner state does not contain."""
+        g = self.restored_gen
+        with transaction(self.factory) as s:
+            labels = s.execute(
+                update(LabelRecord)
+                .where(LabelRecord.run_id == self.run_id, LabelRecord.used_gen > g)
+                .values(used_gen=None)
+                .execution_options(synchronize_session=False)
+            ).rowcount  # type: ignore[attr-defined]
+            demos = s.execute(
+                update(DemonstrationRecord)
+                .where(DemonstrationRecord.run_id == self.run_id, DemonstrationRecord.used_gen > g)
+                .values(used_gen=None)
+                .execution_options(synchronize_session=False)
+            ).rowcount  # type: ignore[attr-defined]
+            # Pairs asked by the lost state stay in the queue; their answers will carry the
+            # trajectories (the learner adopts them).
+            queries = s.execute(
+                update(QueryRecord)
+                .where(QueryRecord.run_id == self.run_id, QueryRecord.gen > g, QueryRecord.learner_qid.is_not(None))
+                .values(learner_qid=None)
+                .execution_options(synchronize_session=False)
+            ).rowcount  # type: ignore[attr-defined]
+            if self.round == 0 and g < 0:
+                existing = s.scalar(
+                    select(QueryRecord.round)
+                    .where(QueryRecord.run_id == self.run_id)
+                    .order_by(QueryRecord.round.desc())
+                    .limit(1)
+                )
+                self.round = 0 if existing is None else existing + 1
+            out = {"labels": int(labels), "demonstrations": int(demos), "queries": int(queries)}
+            add_event(s, self.run_id, "recovered", {"restored_gen": g, **out})
+        return out
+
+
+class DatabaseMetrics:
+    """Metrics records as rows (one per scalar), for the API's time series."""
+
+    def __init__(self, factory: sessionmaker[Session], run_id: int) -> None:
+        self.factory = factory
+        self.run_id = run_id
+
+    def write(self, record: dict[str, Any]) -> None:
+        step, env_steps = int(record.get("step", 0)), int(record.get("env_steps", 0))
+        rows = [
+            MetricRecord(run_id=self.run_id, name=k, env_steps=env_steps, step=step, value=float(v))
+            for k, v in record.items()
+            if "/" in k and isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        ]
+        if not rows:
+            return
+        with transaction(self.factory) as s:
+            s.add_all(rows)
+            if any(r.name.startswith("eval/") for r in rows):
+                payload = {r.name: r.value for r in rows}
+                add_event(s, self.run_id, "evaluation", {"step": step, "env_steps": env_steps, **payload})
+
+    def truncate_after(self, env_steps: int) -> None:
+        with transaction(self.factory) as s:
+            s.execute(
+                delete(MetricRecord).where(MetricRecord.run_id == self.run_id, MetricRecord.env_steps > env_steps)
+            )

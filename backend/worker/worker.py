@@ -1,0 +1,184 @@
+"""``ailp worker``: claims queued runs and trains them, one at a time, until told to stop.
+
+Several workers, on several machines, may share one database and one artifact folder.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import socket
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend.compose import build_trainer, check_config, resume_trainer
+from backend.learner.checkpoint import CHECKPOINT_NAME
+from backend.learner.config import ConfigError, RunConfig, from_dict
+from backend.learner.trainer import Progress, Trainer
+from backend.settings import Settings
+from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
+from backend.worker.rendering import render_forever
+from storage.artifacts import ArtifactStore
+from storage.db import make_engine, make_sessionmaker, migrate, transaction
+from storage.events import add_event
+from storage.models import CheckpointRecord, RunControl, RunStatus
+from storage.runs import Claim, LostClaim, claim_run, heartbeat, release
+
+log = logging.getLogger("ailp.worker")
+
+
+def default_worker_name() -> str:
+    return f"{socket.gethostname()}-worker"
+
+
+def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:
+    cfg = from_dict(RunConfig, config)
+    # Where caches live and how many threads train are the machine's business, not the run's.
+    return replace(cfg, data_dir=str(settings.data_dir), threads=settings.worker_threads)
+
+
+class Worker:
+    def __init__(self, settings: Settings, name: str | None = None) -> None:
+        self.settings = settings
+        self.name = name or default_worker_name()
+        self.engine = make_engine(settings.database_url)
+        migrate(self.engine)
+        self.factory: sessionmaker[Session] = make_sessionmaker(self.engine)
+        self.artifacts = ArtifactStore(settings.artifact_dir)
+        self.stop_event = threading.Event()
+        self._render_proc: mp.process.BaseProcess | None = None
+
+    # ----- process lifetime -------------------------------------------------------------
+    def start_renderer(self) -> None:
+        ctx = mp.get_context("spawn")
+        data = self.settings.model_dump(mode="json")
+        self._render_proc = ctx.Process(target=render_forever, args=(data, os.getpid()), name="ailp-render")
+        self._render_proc.start()
+
+    def close(self) -> None:
+        if self._render_proc is not None and self._render_proc.is_alive():
+            self._render_proc.terminate()
+            self._render_proc.join(10)
+        self.engine.dispose()
+
+    def run_forever(self, render: bool = True, once: bool = False) -> None:
+        if render:
+            self.start_renderer()
+        log.info("worker %s waiting for runs", self.name)
+        try:
+            while not self.stop_event.is_set():
+                claim = self.claim()
+                if claim is None:
+                    if once:
+                        return
+                    self.stop_event.wait(self.settings.poll_seconds)
+                    continue
+                self.execute(claim)
+                if once:
+                    return
+        finally:
+            self.close()
+
+    def claim(self) -> Claim | None:
+        with transaction(self.factory) as s:
+            return claim_run(s, self.name, self.settings.stale_after_seconds)
+
+    # ----- one run ----------------------------------------------------------------------
+    def execute(self, claim: Claim) -> None:
+        log.info("run %s: claimed (epoch %s, was %s)", claim.run_id, claim.epoch, claim.resumed_from.value)
+        try:
+            trainer, feedback = self._build(claim)
+            recovered = feedback.recover()
+            log.info("run %s: at env step %s; returned to the learner: %s", claim.run_id, trainer.env_steps, recovered)
+            trainer.train(self._progress_callback(claim))
+        except LostClaim as exc:
+            log.warning("run %s: %s; letting it go", claim.run_id, exc)
+            return
+        except ConfigError as exc:
+            self._release(claim, RunStatus.FAILED, str(exc))
+            return
+        except Exception as exc:
+            log.exception("run %s failed", claim.run_id)
+            self._release(claim, RunStatus.FAILED, f"{type(exc).__name__}: {exc}")
+            return
+        if not trainer.stopped:
+            self._release(claim, RunStatus.COMPLETED)
+            return
+        with self.factory() as s:
+            from storage.models import Run
+
+            run = s.get(Run, claim.run_id)
+            control = run.control if run is not None else None
+        self._release(claim, RunStatus.PAUSED if control is RunControl.PAUSE else RunStatus.STOPPED)
+
+    def _build(self, claim: Claim) -> tuple[Trainer, DatabaseFeedback]:
+        cfg = check_config(run_config_for_worker(claim.config, self.settings))
+        run_dir = self.artifacts.run_dir(claim.run_id)
+        feedback = DatabaseFeedback(self.factory, self.artifacts, claim.run_id)
+        sink = DatabaseMetrics(self.factory, claim.run_id)
+        hook = self._checkpoint_hook(claim, feedback)
+        if (run_dir / CHECKPOINT_NAME).is_file():
+            trainer = resume_trainer(run_dir, feedback=feedback, metrics_sink=sink, on_checkpoint=hook)
+        else:
+            sink.truncate_after(-1)  # a first attempt that died before its first checkpoint
+            trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=sink, on_checkpoint=hook)
+        return trainer, feedback
+
+    def _checkpoint_hook(self, claim: Claim, feedback: DatabaseFeedback) -> Any:
+        def on_checkpoint(trainer: Trainer, path: Path) -> None:
+            with transaction(self.factory) as s:
+                s.add(
+                    CheckpointRecord(
+                        run_id=claim.run_id,
+                        path=str(path.relative_to(self.artifacts.root)),
+                        gen=feedback.gen - 1,  # state_dict() numbered this checkpoint and moved on
+                        env_steps=trainer.env_steps,
+                        learning_steps=trainer.learning_steps,
+                        worker_id=self.name,
+                    )
+                )
+                add_event(s, claim.run_id, "checkpoint", {"env_steps": trainer.env_steps})
+
+        return on_checkpoint
+
+    def _progress_callback(self, claim: Claim) -> Any:
+        last = [0.0]
+
+        def on_progress(p: Progress) -> bool:
+            now = time.monotonic()
+            if now - last[0] < self.settings.heartbeat_seconds and not self.stop_event.is_set():
+                return True
+            last[0] = now
+            values = {
+                "env_steps": p.env_steps,
+                "learning_steps": p.learning_steps,
+                "phase": p.phase,
+                "steps_per_second": round(p.steps_per_second, 2),
+                "last_success": p.last_success,
+            }
+            with transaction(self.factory) as s:
+                control = heartbeat(s, claim.run_id, claim.epoch, values)
+                add_event(s, claim.run_id, "progress", {**values, "labels": p.labels, "pending": p.pending})
+            # A worker asked to shut down checkpoints and hands its run back to the queue.
+            return control is None and not self.stop_event.is_set()
+
+        return on_progress
+
+    def _release(self, claim: Claim, status: RunStatus, error: str | None = None) -> None:
+        if self.stop_event.is_set() and status in (RunStatus.STOPPED, RunStatus.PAUSED):
+            with self.factory() as s:
+                from storage.models import Run
+
+                run = s.get(Run, claim.run_id)
+                requested = run.control if run is not None else None
+            if requested is None:
+                status = RunStatus.QUEUED  # the worker is shutting down, not the run
+        with transaction(self.factory) as s:
+            ok = release(s, claim.run_id, claim.epoch, status, error)
+        log.info("run %s: %s%s", claim.run_id, status.value, "" if ok else " (claim already lost)")

@@ -1,0 +1,178 @@
+"""The preference-query queue: leases, answers and undo, safe under concurrent teachers.
+
+Every state change is a conditional UPDATE (compare-and-set on the row's status and holder),
+so two teachers can never hold or answer the same pair, on SQLite and PostgreSQL alike; on
+PostgreSQL the candidate row is also picked with ``FOR UPDATE SKIP LOCKED`` so that concurrent
+teachers do not queue behind one another.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from sqlalchemy import ColumnElement, and_, func, or_, select, true, update
+from sqlalchemy.orm import Session
+
+from storage.events import add_event
+from storage.models import TERMINAL_STATUSES, LabelRecord, QueryRecord, QueryStatus, Run, utcnow
+
+MAX_LEASES_PER_TEACHER = 3
+"""A teacher may hold the pair on screen and the prefetched ones."""
+
+
+class QueueConflict(Exception):
+    """The request contradicts the query's state (HTTP 409)."""
+
+
+def _available(now: datetime) -> ColumnElement[bool]:
+    return or_(
+        QueryRecord.status == QueryStatus.PENDING,
+        and_(QueryRecord.status == QueryStatus.LEASED, QueryRecord.lease_expires_at < now),
+    )
+
+
+def _open_runs(run_ids: Sequence[int] | None) -> ColumnElement[bool]:
+    cond = Run.status.not_in(TERMINAL_STATUSES)
+    return and_(cond, Run.id.in_(run_ids)) if run_ids is not None else cond
+
+
+def lease_next(
+    session: Session,
+    user_id: int,
+    run_ids: Sequence[int] | None,
+    lease_seconds: float,
+    exclude: Sequence[int] = (),
+) -> QueryRecord | None:
+    """The teacher's next pair: one they already hold (not in ``exclude``), else a new lease
+    on the highest-priority ready pair. ``run_ids`` None means every run (admin)."""
+    now = utcnow()
+    expires = now + timedelta(seconds=lease_seconds)
+    held = session.scalars(
+        select(QueryRecord)
+        .join(Run, Run.id == QueryRecord.run_id)
+        .where(
+            QueryRecord.leased_to == user_id,
+            QueryRecord.status == QueryStatus.LEASED,
+            QueryRecord.id.not_in(exclude) if exclude else true(),
+            _open_runs(run_ids),
+        )
+        .order_by(QueryRecord.id)
+    ).all()
+    if held:
+        q = held[0]
+        q.lease_expires_at = expires
+        return q
+    n_held = session.scalar(
+        select(func.count()).where(QueryRecord.leased_to == user_id, QueryRecord.status == QueryStatus.LEASED)
+    )
+    if (n_held or 0) >= MAX_LEASES_PER_TEACHER:
+        return None
+    for _ in range(5):
+        candidate = session.scalars(
+            select(QueryRecord)
+            .join(Run, Run.id == QueryRecord.run_id)
+            .where(QueryRecord.ready.is_(True), _available(now), _open_runs(run_ids))
+            .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+            .limit(1)
+            .with_for_update(skip_locked=True, of=QueryRecord)
+        ).first()
+        if candidate is None:
+            return None
+        taken = session.execute(
+            update(QueryRecord)
+            .where(QueryRecord.id == candidate.id, _available(now))
+            .values(
+                status=QueryStatus.LEASED,
+                leased_to=user_id,
+                lease_expires_at=expires,
+                shown_at=func.coalesce(QueryRecord.shown_at, now),
+            )
+            .execution_options(synchronize_session=False)
+        )
+        if taken.rowcount == 1:  # type: ignore[attr-defined]
+            session.refresh(candidate)
+            return candidate
+    return None
+
+
+@dataclass(frozen=True)
+class AnswerResult:
+    label: LabelRecord
+    created: bool
+    """False when the same answer had already been recorded (idempotent repeat)."""
+
+
+def answer(session: Session, query: QueryRecord, user_id: int, label: str, time_taken_ms: int | None) -> AnswerResult:
+    existing = session.scalars(
+        select(LabelRecord).where(LabelRecord.query_id == query.id, LabelRecord.retracted_at.is_(None))
+    ).first()
+    if existing is not None:
+        if existing.user_id == user_id and existing.label == label:
+            return AnswerResult(existing, created=False)
+        if existing.user_id == user_id:
+            raise QueueConflict(f"query {query.id} is already answered ({existing.label}); undo it first")
+        raise QueueConflict(f"query {query.id} was answered by another teacher")
+    now = utcnow()
+    done = session.execute(
+        update(QueryRecord)
+        .where(QueryRecord.id == query.id, QueryRecord.status == QueryStatus.LEASED, QueryRecord.leased_to == user_id)
+        .values(status=QueryStatus.ANSWERED, answered_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    if done.rowcount != 1:  # type: ignore[attr-defined]
+        raise QueueConflict(f"you do not hold query {query.id} (it is {query.status.value}); fetch the next query")
+    rec = LabelRecord(query_id=query.id, run_id=query.run_id, user_id=user_id, label=label, time_taken_ms=time_taken_ms)
+    session.add(rec)
+    session.flush()
+    add_event(session, query.run_id, "label", {"query_id": query.id, "label": label})
+    session.refresh(query)
+    return AnswerResult(rec, created=True)
+
+
+def undo_last(session: Session, user_id: int, run_ids: Sequence[int] | None, lease_seconds: float) -> QueryRecord:
+    """Retract the teacher's latest label if the learner has not used it; the pair is leased
+    back to the teacher so they can answer it again."""
+    q = select(LabelRecord).where(LabelRecord.user_id == user_id, LabelRecord.retracted_at.is_(None))
+    if run_ids is not None:
+        q = q.where(LabelRecord.run_id.in_(run_ids))
+    last = session.scalars(q.order_by(LabelRecord.id.desc()).limit(1)).first()
+    if last is None:
+        raise LookupError("you have no answer to undo")
+    now = utcnow()
+    retracted = session.execute(
+        update(LabelRecord)
+        .where(LabelRecord.id == last.id, LabelRecord.used_gen.is_(None), LabelRecord.retracted_at.is_(None))
+        .values(retracted_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    if retracted.rowcount != 1:  # type: ignore[attr-defined]
+        raise QueueConflict(f"the learner has already used your answer to query {last.query_id}; it cannot be undone")
+    session.execute(
+        update(QueryRecord)
+        .where(QueryRecord.id == last.query_id)
+        .values(
+            status=QueryStatus.LEASED,
+            leased_to=user_id,
+            lease_expires_at=now + timedelta(seconds=lease_seconds),
+            answered_at=None,
+        )
+        .execution_options(synchronize_session=False)
+    )
+    add_event(session, last.run_id, "undo", {"query_id": last.query_id})
+    query = session.get(QueryRecord, last.query_id)
+    assert query is not None
+    session.refresh(query)
+    return query
+
+
+def expire_open_queries(session: Session, run_id: int) -> int:
+    """A run ended: its unanswered pairs leave the queue."""
+    res = session.execute(
+        update(QueryRecord)
+        .where(QueryRecord.run_id == run_id, QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED]))
+        .values(status=QueryStatus.EXPIRED, leased_to=None, lease_expires_at=None)
+        .execution_options(synchronize_session=False)
+    )
+    return int(res.rowcount)  # type: ignore[attr-defined]
