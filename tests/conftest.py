@@ -40,3 +40,50 @@ def tiny_config(tmp: Path, **overrides: object) -> RunConfig:
 @pytest.fixture
 def tiny(tmp_path: Path) -> RunConfig:
     return tiny_config(tmp_path)
+
+
+POSTGRES_URL = os.environ.get("AILP_TEST_POSTGRES", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+
+
+def _postgres_schema_url() -> tuple[str, str]:
+    """A fresh schema in the test database, as a URL whose connections use it."""
+    import uuid
+
+    schema = f"t_{uuid.uuid4().hex[:12]}"
+    return schema, f"{POSTGRES_URL}?options=-csearch_path%3D{schema}"
+
+
+def _postgres_admin(sql: str) -> None:
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
+    try:
+        with engine.connect() as conn:
+            conn.execute(text(sql))
+    finally:
+        engine.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> object:
+    """An empty database of each kind; PostgreSQL gets its own schema, dropped afterwards."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'ailp.db'}"
+        return
+    schema, url = _postgres_schema_url()
+    _postgres_admin(f"CREATE SCHEMA {schema}")
+    try:
+        yield url
+    finally:
+        _postgres_admin(f"DROP SCHEMA {schema} CASCADE")
+
+
+@pytest.fixture
+def db(database_url: str) -> object:
+    """(engine, sessionmaker) on a migrated database."""
+    from storage.db import make_engine, make_sessionmaker, migrate
+
+    engine = make_engine(database_url)
+    migrate(engine)
+    yield engine, make_sessionmaker(engine)
+    engine.dispose()

@@ -1,0 +1,108 @@
+"""The database feedback source: queries become rows, labels flow back, and a learner restored
+from a checkpoint gets back everything used or asked after that checkpoint."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+
+from backend.learner.feedback import Label, Query
+from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
+from storage.artifacts import ArtifactStore
+from storage.db import transaction
+from storage.models import ClipStatus, DemonstrationRecord, MetricRecord, QueryRecord, Role, TrajectoryRecord
+from storage.queue import answer, lease_next
+from tests import factories as f
+
+
+def _teach(factory: Any, uid: int, run_id: int, n: int, label: str = "first") -> list[int]:
+    done = []
+    for _ in range(n):
+        with transaction(factory) as s:
+            q = lease_next(s, uid, [run_id], 60)
+            assert q is not None
+            q.ready = True
+            answer(s, q, uid, label, 10)
+            done.append(q.id)
+    return done
+
+
+def _queries(start: int, n: int) -> list[Query]:
+    out = []
+    for i in range(start, start + n):
+        a, b = f.point_reach_trajectory(2 * i), f.point_reach_trajectory(2 * i + 1)
+        a.traj_id, b.traj_id = 2 * i, 2 * i + 1
+        out.append(Query(i, a, b))
+    return out
+
+
+def _mark_ready(factory: Any) -> None:
+    with transaction(factory) as s:
+        for q in s.scalars(select(QueryRecord)):
+            q.ready = True
+
+
+def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
+    _, factory = db
+    artifacts = ArtifactStore(tmp_path / "art")
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        teacher, _ = f.user(s, Role.ORACLE)
+        run_id = f.run(s, admin).id
+        uid = teacher.id
+    src = DatabaseFeedback(factory, artifacts, run_id)
+    src.recover()
+    src.submit_queries(_queries(0, 3))
+    with factory() as s:
+        trajs = s.scalars(select(TrajectoryRecord)).all()
+        assert len(trajs) == 6 and all(t.clip_status is ClipStatus.PENDING for t in trajs)
+        assert all(artifacts.path(t.array_path).is_file() for t in trajs)
+    _mark_ready(factory)
+    _teach(factory, uid, run_id, 2)
+    assert [(a.query_id, a.label) for a in src.collect_answers()] == [(0, Label.FIRST), (1, Label.FIRST)]
+    assert src.collect_answers() == []  # each label once
+    checkpoint = src.state_dict()  # the learner checkpoints here (generation 0)
+
+    # After the checkpoint: one more label used, a new round asked, a demonstration taken.
+    _teach(factory, uid, run_id, 1, "second")
+    assert [a.query_id for a in src.collect_answers()] == [2]
+    src.submit_queries(_queries(3, 2))
+    _mark_ready(factory)
+    _teach(factory, uid, run_id, 1, "equal")
+    demo = f.point_reach_trajectory(99)
+    with transaction(factory) as s:
+        rec = DemonstrationRecord(run_id=run_id, user_id=uid, length=len(demo), true_return=0.0, success=False,
+                                  array_path="runs/1/demonstrations/1.npz")  # fmt: skip
+        s.add(rec)
+    from backend.learner.trajectory import save_trajectories
+
+    save_trajectories(artifacts.path("runs/1/demonstrations/1.npz"), [demo], {})
+    assert len(src.collect_demonstrations()) == 1
+    # ... and then the worker is killed. A new one restores the checkpoint:
+    restored = DatabaseFeedback(factory, artifacts, run_id)
+    restored.load_state_dict(checkpoint)
+    back = restored.recover()
+    assert back == {"labels": 1, "demonstrations": 1, "queries": 2}  # the equal label was never taken
+    answers = restored.collect_answers()
+    # Query 2 was asked before the checkpoint: its id is known. Query 3 was asked by the lost
+    # state: its answer carries the pair.
+    assert answers[0].query_id == 2 and answers[0].pair is None and answers[0].label is Label.SECOND
+    assert answers[1].query_id == -1 and answers[1].label is Label.EQUAL and answers[1].pair is not None
+    assert len(answers[1].pair[0]) == 40
+    assert len(restored.collect_demonstrations()) == 1
+    assert restored.gen == checkpoint["gen"] + 1
+
+
+def test_metrics_rows_and_truncation(db: Any) -> None:
+    _, factory = db
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        run_id = f.run(s, admin).id
+    sink = DatabaseMetrics(factory, run_id)
+    sink.write({"step": 0, "env_steps": 100, "phase": "learning", "eval/success": 0.5, "train/x": float("nan")})
+    sink.write({"step": 100, "env_steps": 200, "eval/success": 0.7})
+    sink.truncate_after(150)
+    with factory() as s:
+        rows = s.execute(select(MetricRecord.name, MetricRecord.env_steps, MetricRecord.value)).all()
+    assert rows == [("eval/success", 100, 0.5)]
