@@ -172,6 +172,9 @@ class Trainer:
         if on_progress is not None and on_progress(self.progress()) is False and not done:
             self.stopped = True
             done = True
+        if done and self.uses_preferences and not self.pretraining:
+            # Labels that arrived since the last LDRE update belong in the final state.
+            self._pull_feedback()
         if self.env_steps >= self.next_checkpoint_at or done:
             if self.checkpoint_fn is not None:
                 self.checkpoint_fn(self)

@@ -1,0 +1,155 @@
+"""The service end to end, with real processes: ``ailp serve``, ``ailp worker`` and ``ailp oracle``
+teach a point-reach run over HTTP; the worker is SIGKILLed mid-run and restarted."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import httpx
+import torch
+from sqlalchemy import create_engine, func, select
+
+from storage.models import CheckpointRecord, EventRecord, LabelRecord, Run
+
+ADMIN = "ailp_e2e-admin"
+RUN = {
+    "task": "point-reach",
+    "steps": 2400,
+    "demos": 1,
+    "prefs_per_round": 6,
+    "query_interval": 300,
+    "config": {
+        "checkpoint_interval": 300,
+        "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+        "ldre": {"hidden_sizes": [16, 16], "batch_size": 32, "update_interval": 10},
+        "pretrain": {"random_steps": 200, "entropy_steps": 200},
+        "eval": {"interval": 800, "episodes": 5},
+    },
+}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait(cond: Callable[[], Any], timeout: float, what: str) -> Any:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _ailp(*args: str, env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
+    # Own session: SIGKILL reaches the worker's renderer child too, like a power loss.
+    with log.open("ab") as out:
+        return subprocess.Popen([sys.executable, "-m", "backend.cli", *args], env=env, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+
+
+def _kill(p: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:
+    if p.poll() is None:
+        os.killpg(p.pid, sig)
+    p.wait(60)
+
+
+def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
+    port = _free_port()
+    env = {
+        **os.environ,
+        "DATABASE_URL": database_url,
+        "ARTIFACT_DIR": str(tmp_path / "artifacts"),
+        "DATA_DIR": str(tmp_path / "data"),
+        "ADMIN_TOKEN": ADMIN,
+        "PORT": str(port),
+        "WORKERS": "0",
+        "HEARTBEAT_SECONDS": "0.5",
+        "POLL_SECONDS": "0.3",
+        "CLIP_WIDTH": "64",
+        "CLIP_HEIGHT": "48",
+        "WORKER_THREADS": "1",
+    }
+    api = f"http://127.0.0.1:{port}"
+    http = httpx.Client(base_url=api, headers={"Authorization": f"Bearer {ADMIN}"}, timeout=30)
+    db = create_engine(database_url)
+    procs: list[subprocess.Popen[bytes]] = []
+    try:
+        procs.append(_ailp("serve", env=env, log=tmp_path / "serve.log"))
+
+        def healthy() -> bool:
+            try:
+                return httpx.get(f"{api}/api/health", timeout=2).status_code == 200
+            except httpx.HTTPError:
+                return False
+
+        _wait(healthy, 60, "the API")
+        run = http.post("/api/runs", json=RUN)
+        assert run.status_code == 201, run.text
+        rid = run.json()["id"]
+        oracle_token = http.post(f"/api/runs/{rid}/invites", json={"name": "bot", "role": "oracle"}).json()["token"]
+        worker = _ailp("worker", "--name", "w1", env=env, log=tmp_path / "worker1.log")
+        procs.append(worker)
+        procs.append(_ailp("oracle", "--api", api, "--token", oracle_token, "--run", str(rid),
+                           env=env, log=tmp_path / "oracle.log"))  # fmt: skip
+
+        def progressed() -> bool:
+            with db.connect() as c:
+                ck = c.scalar(select(func.max(CheckpointRecord.env_steps)).where(CheckpointRecord.run_id == rid))
+                n = c.scalar(select(func.count()).select_from(LabelRecord))
+            return ck is not None and ck >= 1000 and n >= 12
+
+        _wait(progressed, 240, "checkpoints and labels")
+        _kill(worker)  # power loss: no chance to checkpoint or release
+        with db.connect() as c:
+            last_ck = c.scalar(select(func.max(CheckpointRecord.env_steps)).where(CheckpointRecord.run_id == rid))
+            labels_at_kill = c.scalar(select(func.count()).select_from(LabelRecord))
+            status = c.scalar(select(Run.status).where(Run.id == rid))
+        assert status == "running" and last_ck is not None
+
+        procs.append(_ailp("worker", "--name", "w1", env=env, log=tmp_path / "worker2.log"))
+
+        def finished() -> str | None:
+            s = http.get(f"/api/runs/{rid}").json()["status"]
+            return s if s in ("completed", "failed", "stopped") else None
+
+        assert _wait(finished, 300, "the run to finish") == "completed", (tmp_path / "worker2.log").read_text()
+
+        log2 = (tmp_path / "worker2.log").read_text()
+        resumed_at = int(re.search(rf"run {rid}: at env step (\d+)", log2).group(1))  # type: ignore[union-attr]
+        assert resumed_at == last_ck > 0  # from the last checkpoint, not from scratch
+        with db.connect() as c:
+            recovered = c.scalars(select(EventRecord.payload).where(EventRecord.kind == "recovered")).all()
+            labels = c.execute(select(LabelRecord.id, LabelRecord.used_gen, LabelRecord.created_at)).all()
+            final_ck = c.scalar(select(func.max(CheckpointRecord.created_at)).where(CheckpointRecord.run_id == rid))
+        assert recovered[-1]["restored_gen"] >= 0
+        assert len(labels) >= labels_at_kill
+        # No acknowledged label is lost: all were used by the learner, and the final checkpoint
+        # holds exactly those (the ones given before the kill included).
+        unused = [lab for lab in labels if lab.used_gen is None]
+        assert all(lab.created_at >= final_ck for lab in unused), unused
+        state = torch.load(tmp_path / "artifacts" / "runs" / str(rid) / "checkpoint.pt", weights_only=False)
+        assert len(state["trainer"]["prefs"]["all"]) == len(labels) - len(unused)
+        # Evaluation metrics and the LDRE's preference loss are in the database.
+        metrics = http.get(f"/api/runs/{rid}/metrics").json()["series"]
+        assert len(metrics["eval/success"]) >= 3
+        assert len(metrics["train/ldre_pref_loss"]) >= 1  # the LDRE trained on the labels
+        counts = http.get(f"/api/runs/{rid}").json()["feedback"]
+        assert counts["labels_used"] == len(labels) - len(unused)
+    finally:
+        for p in reversed(procs):
+            _kill(p, signal.SIGTERM)
+        http.close()
+        db.dispose()
