@@ -8,9 +8,11 @@ import numpy as np
 import torch
 
 from backend.compose import build_trainer, pretrain_cache_path, resume_trainer
+from backend.envs import make_env
 from backend.learner.config import Method, PretrainConfig, RunConfig
 from backend.learner.metrics import read_metrics
 from backend.learner.trainer import Trainer
+from backend.teachers.simulated import TEACHER_PRESETS, SimulatedTeacher
 from tests.conftest import tiny_config
 
 
@@ -138,3 +140,25 @@ def test_stale_pretraining_cache_is_replaced_not_half_loaded(tmp_path: Path) -> 
     fresh.train()
     _assert_same(a, fresh)
     assert torch.load(path, weights_only=False)["sac"]["layout"] == a.sac.layout()
+
+
+def test_answers_to_queries_of_a_lost_state_are_adopted(tmp_path: Path) -> None:
+    """A worker restored from an older checkpoint gets answers to pairs it never asked; they
+    come with their trajectories and become preferences like any other."""
+    from backend.learner.feedback import Answer, Label
+    from backend.learner.rollout import rollout
+
+    class Source(SimulatedTeacher):
+        def collect_answers(self) -> list[Answer]:
+            env = make_env("point-reach", 5)
+            a = rollout(env, lambda o: np.zeros(2))
+            b = rollout(env, lambda o: np.ones(2))
+            return [Answer(-1, Label.SECOND, (a, b))]
+
+    cfg = tiny_config(tmp_path, steps=40)
+    trainer = build_trainer(cfg, None, feedback=Source(TEACHER_PRESETS["oracle"], 0))
+    trainer.train()
+    adopted = [p for p in trainer.prefs.all if p.query_id == -1]
+    assert adopted and all(p.label is Label.SECOND for p in adopted)
+    first = trainer.store[adopted[0].first]
+    assert np.allclose(first.actions, 0.0) and len(first) == 40

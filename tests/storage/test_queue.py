@@ -16,7 +16,7 @@ from tests import factories as f
 
 @pytest.fixture
 def setup(db: Any, tmp_path: Any) -> Any:
-    engine, factory = db
+    _, factory = db
     artifacts = ArtifactStore(tmp_path / "art")
     with transaction(factory) as s:
         admin, _ = f.user(s, Role.ADMIN, "admin")

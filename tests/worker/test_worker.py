@@ -1,0 +1,97 @@
+"""A worker in-process: it trains a queued run, honours pause, resume and stop, and hands its
+run back to the queue when it is shut down."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select, update
+
+from backend.learner.config import to_dict
+from backend.settings import Settings
+from backend.worker.worker import Worker
+from storage.db import transaction
+from storage.models import CheckpointRecord, Role, Run, RunControl, RunStatus
+from tests import factories as f
+from tests.conftest import tiny_config
+
+
+def _wait(cond: Callable[[], Any], timeout: float = 120) -> Any:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        v = cond()
+        if v:
+            return v
+        time.sleep(0.1)
+    raise AssertionError("timed out")
+
+
+def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Path) -> None:
+    _, factory = db
+    cfg = to_dict(tiny_config(tmp_path, steps=100_000, checkpoint_interval=100_000))
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        r = f.run(s, admin)
+        r.config = cfg
+        rid = r.id
+    settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
+                        heartbeat_seconds=0.1, poll_seconds=0.1, worker_threads=1)  # fmt: skip
+    worker = Worker(settings, "w")
+    thread = threading.Thread(target=worker.run_forever, kwargs={"render": False})
+    thread.start()
+
+    def run() -> Run:
+        with factory() as s:
+            row = s.get(Run, rid)
+            assert row is not None
+            return row
+
+    def set_(**values: Any) -> None:
+        with transaction(factory) as s:
+            s.execute(update(Run).where(Run.id == rid).values(**values))
+
+    try:
+        _wait(lambda: run().env_steps > 0)
+        set_(control=RunControl.PAUSE)
+        _wait(lambda: run().status is RunStatus.PAUSED)
+        paused_at = run().env_steps
+        with factory() as s:
+            ck = s.scalars(select(CheckpointRecord).where(CheckpointRecord.run_id == rid)).all()
+        assert ck and ck[-1].env_steps == paused_at and run().control is None
+        time.sleep(0.5)
+        assert run().env_steps == paused_at  # nothing trains a paused run
+        set_(status=RunStatus.QUEUED)  # what POST /resume does
+        _wait(lambda: run().status is RunStatus.RUNNING and run().env_steps > paused_at)
+        assert run().epoch == 2
+        worker.stop_event.set()  # the worker shuts down: the run goes back to the queue
+        thread.join(60)
+        assert run().status is RunStatus.QUEUED
+        worker2 = Worker(settings, "w2")
+        thread = threading.Thread(target=worker2.run_forever, kwargs={"render": False})
+        thread.start()
+        _wait(lambda: run().status is RunStatus.RUNNING and run().worker_id == "w2")
+        set_(control=RunControl.STOP)
+        _wait(lambda: run().status is RunStatus.STOPPED)
+        assert run().finished_at is not None
+        worker2.stop_event.set()
+    finally:
+        worker.stop_event.set()
+        thread.join(60)
+
+
+def test_a_bad_config_fails_the_run_with_a_message(db: Any, database_url: str, tmp_path: Path) -> None:
+    _, factory = db
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        r = f.run(s, admin)
+        r.config = {"task": "point-reach", "sac": {"batch_size": -3}}
+        rid = r.id
+    settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data")
+    Worker(settings, "w").run_forever(render=False, once=True)
+    with factory() as s:
+        row = s.get(Run, rid)
+        assert row is not None and row.status is RunStatus.FAILED and "sac.batch_size" in (row.error or "")
