@@ -199,7 +199,10 @@ class QueryRecord(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     answered_at: Mapped[datetime | None] = mapped_column(default=None)
 
-    __table_args__ = (Index("ix_queries_queue", "run_id", "status", "ready", "priority"),)
+    __table_args__ = (
+        Index("ix_queries_queue", "run_id", "status", "ready", "priority"),
+        Index("ix_queries_holder", "leased_to", "status"),
+    )
 
 
 class LabelRecord(Base):

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import ColumnElement, and_, func, or_, select, true, update
+from sqlalchemy import ColumnElement, and_, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
@@ -49,34 +49,31 @@ def lease_next(
     on the highest-priority ready pair. ``run_ids`` None means every run (admin)."""
     now = utcnow()
     expires = now + timedelta(seconds=lease_seconds)
-    held = session.scalars(
+    all_held = session.scalars(
         select(QueryRecord)
-        .join(Run, Run.id == QueryRecord.run_id)
-        .where(
-            QueryRecord.leased_to == user_id,
-            QueryRecord.status == QueryStatus.LEASED,
-            QueryRecord.id.not_in(exclude) if exclude else true(),
-            _open_runs(run_ids),
-        )
+        .where(QueryRecord.leased_to == user_id, QueryRecord.status == QueryStatus.LEASED)
         .order_by(QueryRecord.id)
     ).all()
-    if held:
-        q = held[0]
-        q.lease_expires_at = expires
-        return q
-    n_held = session.scalar(
-        select(func.count()).where(QueryRecord.leased_to == user_id, QueryRecord.status == QueryStatus.LEASED)
-    )
-    if (n_held or 0) >= MAX_LEASES_PER_TEACHER:
+    if all_held:
+        open_ids = set(
+            session.scalars(select(Run.id).where(Run.id.in_({q.run_id for q in all_held}), _open_runs(run_ids)))
+        )
+        held = [q for q in all_held if q.run_id in open_ids and q.id not in exclude]
+        if held:
+            held[0].lease_expires_at = expires
+            return held[0]
+    if len(all_held) >= MAX_LEASES_PER_TEACHER:
+        return None
+    runs = list(session.scalars(select(Run.id).where(_open_runs(run_ids))))
+    if not runs:
         return None
     for _ in range(5):
         candidate = session.scalars(
             select(QueryRecord)
-            .join(Run, Run.id == QueryRecord.run_id)
-            .where(QueryRecord.ready.is_(True), _available(now), _open_runs(run_ids))
+            .where(QueryRecord.run_id.in_(runs), QueryRecord.ready.is_(True), _available(now))
             .order_by(QueryRecord.priority.desc(), QueryRecord.id)
             .limit(1)
-            .with_for_update(skip_locked=True, of=QueryRecord)
+            .with_for_update(skip_locked=True)
         ).first()
         if candidate is None:
             return None
@@ -92,7 +89,8 @@ def lease_next(
             .execution_options(synchronize_session=False)
         )
         if taken.rowcount == 1:  # type: ignore[attr-defined]
-            session.refresh(candidate)
+            candidate.status, candidate.leased_to, candidate.lease_expires_at = QueryStatus.LEASED, user_id, expires
+            candidate.shown_at = candidate.shown_at or now
             return candidate
     return None
 
@@ -127,7 +125,7 @@ def answer(session: Session, query: QueryRecord, user_id: int, label: str, time_
     session.add(rec)
     session.flush()
     add_event(session, query.run_id, "label", {"query_id": query.id, "label": label})
-    session.refresh(query)
+    query.status, query.answered_at = QueryStatus.ANSWERED, now
     return AnswerResult(rec, created=True)
 
 

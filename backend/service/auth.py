@@ -46,10 +46,11 @@ def ensure_admin(session: Session, token: str | None) -> str | None:
 
 
 def user_for_token(session: Session, token: str) -> User | None:
-    row = session.scalars(
-        select(Token).where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None))
+    return session.scalars(
+        select(User)
+        .join(Token, Token.user_id == User.id)
+        .where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None))
     ).first()
-    return session.get(User, row.user_id) if row is not None else None
 
 
 class ClipSigner:

@@ -128,6 +128,11 @@ class LabelOut(BaseModel):
     """The learner has taken it (it can no longer be undone)."""
 
 
+class AnsweredNext(BaseModel):
+    label: LabelOut
+    next: NextQuery
+
+
 class UndoIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     run_id: int | None = None

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
-from sqlalchemy import func, select, true
+from sqlalchemy import and_, case, func, select, true
 from sqlalchemy.orm import Session
 
 from backend.service.auth import ClipSigner
@@ -13,6 +13,7 @@ from backend.service.deps import Caller, CallerDep, SessionDep, SettingsDep, Sig
 from backend.service.schemas import (
     LEARNER_LABEL,
     TEACHER_LABEL,
+    AnsweredNext,
     AnswerIn,
     ClipOut,
     LabelOut,
@@ -21,15 +22,14 @@ from backend.service.schemas import (
     QueueState,
     UndoIn,
 )
-from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, Run, TrajectoryRecord
+from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, TrajectoryRecord
 from storage.queue import QueueConflict, answer, lease_next, undo_last
 
 router = APIRouter(prefix="/queries", tags=["queries"])
 
 
-def _clip(request: Request, session: Session, signer: ClipSigner, tid: int, oracle: bool) -> ClipOut:
-    rec = session.get(TrajectoryRecord, tid)
-    assert rec is not None
+def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, oracle: bool) -> ClipOut:
+    tid = rec.id
     expires, sig = signer.sign(tid)
     url = str(request.url_for("get_clip", trajectory_id=tid).include_query_params(expires=expires, sig=sig))
     return ClipOut(
@@ -42,26 +42,31 @@ def _clip(request: Request, session: Session, signer: ClipSigner, tid: int, orac
 
 
 def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRecord, caller: Caller) -> QueryOut:
+    trajs = {
+        t.id: t
+        for t in session.scalars(select(TrajectoryRecord).where(TrajectoryRecord.id.in_([q.first_id, q.second_id])))
+    }
     return QueryOut(
         id=q.id,
         run_id=q.run_id,
         round=q.round,
         status=q.status,
-        left=_clip(request, session, signer, q.first_id, caller.is_oracle),
-        right=_clip(request, session, signer, q.second_id, caller.is_oracle),
+        left=_clip(request, signer, trajs[q.first_id], caller.is_oracle),
+        right=_clip(request, signer, trajs[q.second_id], caller.is_oracle),
         lease_expires_at=q.lease_expires_at if q.leased_to == caller.user.id else None,
     )
 
 
 def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
-    def count(*cond: object) -> int:
-        q = select(func.count()).select_from(QueryRecord).where(*cond)  # type: ignore[arg-type]
-        if run_ids is not None:
-            q = q.where(QueryRecord.run_id.in_(run_ids))
-        return int(session.scalar(q) or 0)
-
-    ready = count(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True))
-    rendering = count(QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED]), QueryRecord.ready.is_(False))
+    open_ = QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED])
+    counts = select(
+        func.count(case((and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)), 1))),
+        func.count(case((and_(open_, QueryRecord.ready.is_(False)), 1))),
+    ).where(open_)
+    if run_ids is not None:
+        counts = counts.where(QueryRecord.run_id.in_(run_ids))
+    row = session.execute(counts).one()
+    ready, rendering = int(row[0]), int(row[1])
     estimate = None
     if rendering and not ready:
         # Recent clip times, and one or two clips to go for the next pair.
@@ -145,14 +150,33 @@ def get_query(query_id: int, request: Request, session: SessionDep, caller: Call
 )
 def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: CallerDep) -> LabelOut:
     q = _query_for(session, caller, query_id)
-    run = session.get(Run, q.run_id)
-    assert run is not None
     try:
         result = answer(session, q, caller.user.id, LEARNER_LABEL[body.label], body.time_taken_ms)
     except QueueConflict as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     # The label is committed (by the session dependency) before this response is sent.
     return label_out(result.label)
+
+
+@router.post(
+    "/{query_id}/answer-and-next",
+    summary="Answer a held query and lease the next pair, in one round trip",
+    responses={409: {"description": "The caller does not hold this query, or it was answered otherwise"}},
+)
+def answer_and_next(
+    query_id: int,
+    body: AnswerIn,
+    request: Request,
+    session: SessionDep,
+    caller: CallerDep,
+    settings: SettingsDep,
+    signer: SignerDep,
+    run_id: Annotated[int | None, Query(description="Only this run")] = None,
+    exclude: Annotated[list[int] | None, Query(description="Pairs the client already has (prefetch)")] = None,
+) -> AnsweredNext:
+    label = answer_query(query_id, body, session, caller)
+    nxt = next_query(request, session, caller, settings, signer, run_id, exclude)
+    return AnsweredNext(label=label, next=nxt)
 
 
 @router.post("/undo", summary="Take back your last answer, if the learner has not used it yet")

@@ -230,6 +230,7 @@ def upgrade() -> None:
     )
     with op.batch_alter_table("queries", schema=None) as batch_op:
         batch_op.create_index("ix_queries_queue", ["run_id", "status", "ready", "priority"], unique=False)
+        batch_op.create_index("ix_queries_holder", ["leased_to", "status"], unique=False)
 
     op.create_table(
         "labels",
@@ -262,6 +263,7 @@ def downgrade() -> None:
 
     op.drop_table("labels")
     with op.batch_alter_table("queries", schema=None) as batch_op:
+        batch_op.drop_index("ix_queries_holder")
         batch_op.drop_index("ix_queries_queue")
 
     op.drop_table("queries")

@@ -1,0 +1,186 @@
+"""API latency: simulated teachers on loopback answer a pair and fetch the next, as fast as they can.
+
+Starts a real ``ailp serve`` (no workers) on SQLite and on PostgreSQL, fills a run with ready
+pairs, and times answer-then-next-query round trips from N concurrent teacher threads.
+
+    .venv/bin/python bench/api_latency.py --teachers 20 --rounds 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+from sqlalchemy import create_engine, text
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from storage.artifacts import ArtifactStore  # noqa: E402
+from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
+from storage.models import QueryRecord, Role, RunAccess  # noqa: E402
+from tests import factories as f  # noqa: E402
+
+ADMIN = "ailp_bench-admin"
+PG = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int) -> list[str]:
+    engine = make_engine(url)
+    migrate(engine)
+    factory = make_sessionmaker(engine)
+    tokens = []
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN, "admin")
+        run = f.run(s, admin)
+        base = f.query(s, artifacts, run, 0)
+        s.add_all(
+            QueryRecord(run_id=run.id, first_id=base.first_id, second_id=base.second_id, ready=True, priority=-i)
+            for i in range(1, n_queries)
+        )
+        for i in range(teachers):
+            u, tok = f.user(s, Role.TEACHER, f"t{i}")
+            s.add(RunAccess(user_id=u.id, run_id=run.id))
+            tokens.append(tok)
+    engine.dispose()
+    return tokens
+
+
+def _teacher(
+    api: str, token: str, rounds: int, out: list[float], errors: list[str], think_ms: float, seed: int, combined: bool
+) -> None:
+    rng = np.random.default_rng(seed)
+    with httpx.Client(base_url=api, headers={"Authorization": f"Bearer {token}"}, timeout=30) as c:
+        q = c.get("/api/queries/next").json()["query"]
+        for _ in range(rounds):
+            if think_ms > 0:  # watching the clips and deciding
+                time.sleep(rng.uniform(0.5, 1.5) * think_ms / 1000)
+            if q is None:
+                errors.append("queue ran dry")
+                return
+            t0 = time.perf_counter()
+            body = {"label": "left", "time_taken_ms": 900}
+            if combined:
+                r = c.post(f"/api/queries/{q['id']}/answer-and-next", json=body)
+                out.append(time.perf_counter() - t0)
+                if r.status_code != 200:
+                    errors.append(str(r.status_code))
+                q = r.json()["next"]["query"]
+                continue
+            r = c.post(f"/api/queries/{q['id']}/answer", json=body)
+            nxt = c.get("/api/queries/next")
+            out.append(time.perf_counter() - t0)
+            if r.status_code != 200 or nxt.status_code != 200:
+                errors.append(f"{r.status_code} {nxt.status_code}")
+            q = nxt.json()["query"]
+
+
+def measure(
+    kind: str, url: str, teachers: int, rounds: int, think_ms: float, combined: bool, tmp: Path
+) -> dict[str, Any]:
+    artifacts = ArtifactStore(tmp / "art")
+    tokens = _fill(url, artifacts, teachers * (rounds + 2), teachers)
+    port = _port()
+    env = {**os.environ, "DATABASE_URL": url, "ARTIFACT_DIR": str(tmp / "art"), "DATA_DIR": str(tmp / "data"),
+           "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKERS": "0"}  # fmt: skip
+    log = (tmp / f"serve-{kind}.log").open("wb")
+    proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve"], env=env, stdout=log, stderr=log, cwd=ROOT)
+    api = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(300):
+            try:
+                if httpx.get(f"{api}/api/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        lat: list[float] = []
+        errors: list[str] = []
+        threads = [
+            threading.Thread(target=_teacher, args=(api, t, rounds, lat, errors, think_ms, i, combined))
+            for i, t in enumerate(tokens)
+        ]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        wall = time.perf_counter() - t0
+    finally:
+        proc.terminate()
+        proc.wait(30)
+        log.close()
+    ms = np.array(lat) * 1000
+    return {
+        "database": kind,
+        "teachers": teachers,
+        "think_ms": think_ms,
+        "calls": "answer-and-next" if combined else "answer, next",
+        "round_trips": len(lat),
+        "errors": len(errors),
+        "p50_ms": round(float(np.percentile(ms, 50)), 1),
+        "p90_ms": round(float(np.percentile(ms, 90)), 1),
+        "p99_ms": round(float(np.percentile(ms, 99)), 1),
+        "max_ms": round(float(ms.max()), 1),
+        "answers_per_second": round(len(lat) / wall, 1),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--teachers", type=int, default=20)
+    p.add_argument("--rounds", type=int, default=30, help="answer-then-next round trips per teacher")
+    p.add_argument(
+        "--think-ms",
+        type=float,
+        nargs="+",
+        default=[0.0, 2000.0],
+        help="mean time a teacher takes per pair (0: answer as fast as possible)",
+    )
+    p.add_argument("--databases", nargs="+", default=["sqlite", "postgresql"], choices=["sqlite", "postgresql"])
+    p.add_argument("--out", default=str(ROOT / "bench" / "results" / "api_latency.json"))
+    args = p.parse_args()
+    results = []
+    grid = [(k, t, c) for k in args.databases for t in args.think_ms for c in (False, True)]
+    for kind, think, combined in grid:
+        with tempfile.TemporaryDirectory() as d:
+            tmp = Path(d)
+            if kind == "sqlite":
+                results.append(
+                    measure(kind, f"sqlite:///{tmp / 'ailp.db'}", args.teachers, args.rounds, think, combined, tmp)
+                )
+            else:
+                schema = f"bench_{uuid.uuid4().hex[:8]}"
+                admin = create_engine(PG, isolation_level="AUTOCOMMIT")
+                with admin.connect() as c:
+                    c.execute(text(f"CREATE SCHEMA {schema}"))
+                try:
+                    url = f"{PG}?options=-csearch_path%3D{schema}"
+                    results.append(measure(kind, url, args.teachers, args.rounds, think, combined, tmp))
+                finally:
+                    with admin.connect() as c:
+                        c.execute(text(f"DROP SCHEMA {schema} CASCADE"))
+                    admin.dispose()
+        print(json.dumps(results[-1]))
+    Path(args.out).write_text(json.dumps({"results": results}, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
