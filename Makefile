@@ -3,7 +3,7 @@
 
 run:
 	scripts/setup.sh
-	.venv/bin/ailp train
+	.venv/bin/ailp serve
 
 test:
 	scripts/setup.sh dev

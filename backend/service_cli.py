@@ -26,6 +26,7 @@ def add_parsers(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
     w.add_argument("--name", help="worker name, unique per machine (default: <hostname>-worker)")
     w.add_argument("--once", action="store_true", help="train at most one run, then exit")
     w.add_argument("--no-render", action="store_true", help="do not start the clip renderer")
+    w.add_argument("--exit-with-parent", action="store_true", help="stop when the parent process exits")
 
     o = sub.add_parser("oracle", help="a simulated teacher that answers queries through the HTTP API")
     o.add_argument("--api", required=True, help="base URL of the service, e.g. http://127.0.0.1:8000")
@@ -65,7 +66,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     workers = []
     for i in range(settings.workers):
         name = f"{os.uname().nodename}-serve-{i}"
-        workers.append(subprocess.Popen([sys.executable, "-m", "backend.cli", "worker", "--name", name]))
+        cmd = [sys.executable, "-m", "backend.cli", "worker", "--name", name, "--exit-with-parent"]
+        workers.append(subprocess.Popen(cmd))
     print(f"ailp: serving on http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
     try:
         uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning")
@@ -85,7 +87,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     logging.getLogger("alembic").setLevel(logging.WARNING)
-    worker = Worker(_settings(args), args.name)
+    worker = Worker(_settings(args), args.name, os.getppid() if args.exit_with_parent else None)
 
     def stop(signum: int, _frame: Any) -> None:
         worker.stop_event.set()

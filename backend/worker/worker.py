@@ -44,8 +44,10 @@ def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConf
 
 
 class Worker:
-    def __init__(self, settings: Settings, name: str | None = None) -> None:
+    def __init__(self, settings: Settings, name: str | None = None, parent_pid: int | None = None) -> None:
         self.settings = settings
+        self.parent_pid = parent_pid
+        """Stop when this process is no longer our parent (``ailp serve`` died)."""
         self.name = name or default_worker_name()
         self.engine = make_engine(settings.database_url)
         migrate(self.engine)
@@ -72,7 +74,7 @@ class Worker:
             self.start_renderer()
         log.info("worker %s waiting for runs", self.name)
         try:
-            while not self.stop_event.is_set():
+            while not self._should_stop():
                 claim = self.claim()
                 if claim is None:
                     if once:
@@ -84,6 +86,11 @@ class Worker:
                     return
         finally:
             self.close()
+
+    def _should_stop(self) -> bool:
+        if self.parent_pid is not None and os.getppid() != self.parent_pid:
+            self.stop_event.set()
+        return self.stop_event.is_set()
 
     def claim(self) -> Claim | None:
         with transaction(self.factory) as s:
@@ -152,7 +159,7 @@ class Worker:
 
         def on_progress(p: Progress) -> bool:
             now = time.monotonic()
-            if now - last[0] < self.settings.heartbeat_seconds and not self.stop_event.is_set():
+            if now - last[0] < self.settings.heartbeat_seconds and not self._should_stop():
                 return True
             last[0] = now
             values = {

@@ -1,0 +1,75 @@
+"""``ailp serve``, ``ailp worker`` and ``ailp oracle`` as a user starts them."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+AILP = [sys.executable, "-m", "backend.cli"]
+
+
+def _env(tmp: Path, **extra: str) -> dict[str, str]:
+    return {**os.environ, "DATABASE_URL": f"sqlite:///{tmp / 'ailp.db'}", "ARTIFACT_DIR": str(tmp / "art"),
+            "DATA_DIR": str(tmp / "data"), **extra}  # fmt: skip
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+def test_serve_prints_the_admin_token_once_starts_a_worker_and_stops_cleanly(tmp_path: Path) -> None:
+    port = _port()
+    env = _env(tmp_path, PORT=str(port))
+    proc = subprocess.Popen([*AILP, "serve"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        assert first.startswith("ailp: admin token (shown once): ailp_")
+        token = first.rsplit(" ", 1)[1].strip()
+        assert "127.0.0.1" in proc.stdout.readline()  # bound to loopback by default
+        for _ in range(100):
+            try:
+                r = httpx.get(f"http://127.0.0.1:{port}/api/me", headers={"Authorization": f"Bearer {token}"})
+                break
+            except httpx.HTTPError:
+                time.sleep(0.2)
+        assert r.status_code == 200 and r.json()["role"] == "admin"
+        workers = _children(proc.pid)
+        assert len(workers) == 1  # one training worker by default
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(120)
+    for w in workers:
+        assert not Path(f"/proc/{w}").exists() or "zombie" in Path(f"/proc/{w}/status").read_text()
+    # Second start: same database, no new token printed.
+    again = subprocess.run([*AILP, "admin-token"], env=env, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and again.stdout.startswith("ailp_") and again.stdout.strip() != token
+
+
+def test_service_commands_give_one_line_errors(tmp_path: Path) -> None:
+    cases = [
+        ([*AILP, "serve"], _env(tmp_path, PORT="99999"), "PORT"),
+        ([*AILP, "oracle", "--api", "http://127.0.0.1:9", "--token", "x"], _env(tmp_path), "--api"),
+        ([*AILP, "oracle", "--api", "http://x", "--token", "x", "--teacher", "myopic"], _env(tmp_path), "--teacher"),
+        ([*AILP, "oracle", "--api", "http://x", "--token", "x", "--teacher", "nobody"], _env(tmp_path), "--teacher"),
+        ([*AILP, "oracle", "--token", "x"], _env(tmp_path), "--api"),
+    ]
+    for cmd, env, flag in cases:
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, (cmd, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("ailp: error:") and flag in lines[0], r.stderr
