@@ -9,6 +9,8 @@ import os
 import signal
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from backend.learner.config import ConfigError
@@ -26,7 +28,7 @@ def add_parsers(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
     w.add_argument("--name", help="worker name, unique per machine (default: <hostname>-worker)")
     w.add_argument("--once", action="store_true", help="train at most one run, then exit")
     w.add_argument("--no-render", action="store_true", help="do not start the clip renderer")
-    w.add_argument("--exit-with-parent", action="store_true", help="stop when the parent process exits")
+    w.add_argument("--parent-pid", type=positive_int, help="stop when this process is no longer the parent")
 
     o = sub.add_parser("oracle", help="a simulated teacher that answers queries through the HTTP API")
     o.add_argument("--api", required=True, help="base URL of the service, e.g. http://127.0.0.1:8000")
@@ -59,26 +61,33 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from backend.service.app import create_app
 
     settings = _settings(args)
-    app = create_app(settings)
+
+    @contextmanager
+    def workers() -> Iterator[None]:
+        # Tied to the app's lifespan: uvicorn re-raises SIGTERM after shutting down, so code
+        # after uvicorn.run would never run.
+        procs = []
+        for i in range(settings.workers):
+            name = f"{os.uname().nodename}-serve-{i}"
+            cmd = [sys.executable, "-m", "backend.cli", "worker", "--name", name, "--parent-pid", str(os.getpid())]
+            procs.append(subprocess.Popen(cmd))
+        try:
+            yield
+        finally:
+            for p in procs:
+                p.send_signal(signal.SIGTERM)  # they checkpoint and hand their runs back
+            for p in procs:
+                try:
+                    p.wait(120)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+    app = create_app(settings, workers)
     token = app.state.new_admin_token
     if token is not None:
         print(f"ailp: admin token (shown once): {token}", flush=True)
-    workers = []
-    for i in range(settings.workers):
-        name = f"{os.uname().nodename}-serve-{i}"
-        cmd = [sys.executable, "-m", "backend.cli", "worker", "--name", name, "--exit-with-parent"]
-        workers.append(subprocess.Popen(cmd))
     print(f"ailp: serving on http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
-    try:
-        uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning")
-    finally:
-        for p in workers:
-            p.send_signal(signal.SIGTERM)
-        for p in workers:
-            try:
-                p.wait(120)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning")
     return 0
 
 
@@ -87,14 +96,18 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     logging.getLogger("alembic").setLevel(logging.WARNING)
-    worker = Worker(_settings(args), args.name, os.getppid() if args.exit_with_parent else None)
+    worker = Worker(_settings(args), args.name, args.parent_pid)
 
     def stop(signum: int, _frame: Any) -> None:
         worker.stop_event.set()
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
-    worker.run_forever(render=not args.no_render, once=args.once)
+    if not args.no_render:
+        worker.start_renderer()
+    if worker.settings.train_niceness:
+        os.nice(worker.settings.train_niceness)  # after the renderer started: it keeps its priority
+    worker.run_forever(render=False, once=args.once)
     return 0
 
 

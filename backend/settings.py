@@ -56,3 +56,6 @@ class Settings(BaseSettings):
     """Largest accepted demonstration upload."""
     worker_threads: Annotated[int, Field(ge=1)] = 2
     """Torch threads of a training worker."""
+    train_niceness: Annotated[int, Field(ge=0, le=19)] = 5
+    """Niceness added to a worker's training loop; its clip renderer keeps normal priority, so
+    that on a busy machine teachers wait for clips as little as possible."""

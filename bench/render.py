@@ -67,6 +67,7 @@ def main() -> None:
             [sys.executable, "-m", "backend.cli", "train", "--task", args.task, "--steps", "100000", "--quiet",
              "--out", str(tmp / "run")],
             env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            preexec_fn=lambda: os.nice(s.train_niceness),  # as `ailp worker` runs its training loop
         )  # fmt: skip
         try:
             time.sleep(40)  # past the random steps: SAC updates run

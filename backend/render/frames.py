@@ -124,11 +124,19 @@ class PointReachFrameRenderer(FrameRenderer):
             yield frame
 
 
+MESH_CELL = 0.006
+"""Vertex-clustering cell (metres) of the fast renderer's simplified meshes: below a pixel at
+the default clip size, and about a third of the faces (``simplify.py``)."""
 _METAWORLD_CAMERA = {"lookat": (0.0, 0.65, 0.15), "distance": 1.5, "azimuth": 135.0, "elevation": -25.0}
 
 
-def make_frame_renderer(task: str, width: int, height: int, fast: bool = True) -> FrameRenderer:
-    """A renderer for ``task``; MuJoCo tasks need ``MUJOCO_GL`` chosen first (see ``gl.py``)."""
+def make_frame_renderer(
+    task: str, width: int, height: int, fast: bool = True, simplify: bool | None = None
+) -> FrameRenderer:
+    """A renderer for ``task``; MuJoCo tasks need ``MUJOCO_GL`` chosen first (see ``gl.py``).
+
+    ``fast``: no shadows, reflections or multisampling; ``simplify`` (default: as ``fast``):
+    Meta-World meshes simplified (``simplify.py``)."""
     from backend.envs import make_env
     from backend.envs.metaworld_env import MetaWorldTaskEnv
 
@@ -138,17 +146,29 @@ def make_frame_renderer(task: str, width: int, height: int, fast: bool = True) -
     if task == "point-reach":
         return PointReachFrameRenderer(width, height)
     if isinstance(env, MetaWorldTaskEnv):
+        import mujoco
+
         mw = env.unwrapped
+        model, data = mw.model, mw.data
+        if fast if simplify is None else simplify:
+            from backend.render.simplify import simplified_model
+
+            model = simplified_model(mw.model_name, MESH_CELL)
+            data = mujoco.MjData(model)
 
         def prepare(traj: Trajectory) -> None:
-            # Put the episode's objects and goal where its reset drew them.
+            # Put the episode's objects and goal where its reset drew them (Meta-World moves
+            # bodies and sites of the model itself).
             if traj.context is not None:
                 mw._last_rand_vec = np.asarray(traj.context)
                 mw._freeze_rand_vec = True
                 env.reset()
                 mw._freeze_rand_vec = False
+            if model is not mw.model:
+                for name in ("body_pos", "body_quat", "site_pos", "site_quat"):
+                    getattr(model, name)[:] = getattr(mw.model, name)
 
-        return MuJoCoFrameRenderer(mw.model, mw.data, width, height, _METAWORLD_CAMERA, fast, prepare)
+        return MuJoCoFrameRenderer(model, data, width, height, _METAWORLD_CAMERA, fast, prepare)
     unwrapped: Any = getattr(env, "unwrapped", None)
     model = getattr(unwrapped, "model", None)
     if model is None:

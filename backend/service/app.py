@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
+from collections.abc import AsyncIterator, Callable
+from contextlib import AbstractContextManager, asynccontextmanager, nullcontext
 
 from fastapi import FastAPI
 
@@ -16,7 +16,11 @@ from storage.db import make_engine, make_sessionmaker, migrate, transaction
 API_PREFIX = "/api"
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(
+    settings: Settings | None = None, companions: Callable[[], AbstractContextManager[None]] | None = None
+) -> FastAPI:
+    """The app on ``settings``' database. ``companions``, if given, is entered for the app's
+    lifetime (``ailp serve`` starts and stops its training workers with it)."""
     settings = settings or Settings()
     engine = make_engine(settings.database_url)
     migrate(engine)
@@ -26,7 +30,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        yield
+        with companions() if companions is not None else nullcontext():
+            yield
         engine.dispose()
 
     app = FastAPI(

@@ -115,3 +115,17 @@ def test_renderer_marks_pairs_ready_in_priority_order(db: Any, tmp_path: Path) -
 def test_odd_sizes_are_refused(size: tuple[int, int]) -> None:
     with pytest.raises(ValueError, match="even"):
         make_frame_renderer("point-reach", *size)
+
+
+def test_fast_rendering_looks_like_full_rendering() -> None:
+    env = make_env("button-press", 1)
+    traj = rollout(env, lambda o: np.full(4, 0.3))
+    env.close()
+    with make_frame_renderer("button-press", 160, 120, simplify=True) as simplified:
+        a = list(simplified.frames(traj, 125))
+    with make_frame_renderer("button-press", 160, 120, simplify=False) as original:
+        b = list(original.frames(traj, 125))
+    assert len(a) == len(b) == 3
+    for x, y in zip(a, b, strict=True):
+        # Simplified meshes: a pixel here and there, not a different picture.
+        assert np.abs(x.astype(int) - y.astype(int)).mean() < 1.5
