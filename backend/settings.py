@@ -42,10 +42,10 @@ class Settings(BaseSettings):
     """Clip width in pixels (even)."""
     clip_height: Annotated[int, Field(ge=16, le=1080)] = 240
     """Clip height in pixels (even)."""
-    clip_stride: Annotated[int, Field(ge=1)] = 3
-    """Render every n-th simulator state (a 250-step episode gives 85 frames at 3)."""
-    clip_fps: Annotated[int, Field(ge=1, le=120)] = 25
-    """Playback frame rate of clips (85 frames at 25 fps: 3.4 s, about Meta-World's real time)."""
+    clip_stride: Annotated[int, Field(ge=1)] = 4
+    """Render every n-th simulator state (a 250-step episode gives 64 frames at 4)."""
+    clip_fps: Annotated[int, Field(ge=1, le=120)] = 20
+    """Playback frame rate of clips (64 frames at 20 fps: 3.2 s, Meta-World's real time)."""
     clip_quality: Literal["fast", "full"] = "fast"
     """fast: no shadows, reflections or multisampling; full: MuJoCo's defaults."""
     render_ahead: Annotated[int, Field(ge=1)] = 40
@@ -56,6 +56,6 @@ class Settings(BaseSettings):
     """Largest accepted demonstration upload."""
     worker_threads: Annotated[int, Field(ge=1)] = 2
     """Torch threads of a training worker."""
-    train_niceness: Annotated[int, Field(ge=0, le=19)] = 5
+    train_niceness: Annotated[int, Field(ge=0, le=19)] = 10
     """Niceness added to a worker's training loop; its clip renderer keeps normal priority, so
     that on a busy machine teachers wait for clips as little as possible."""
