@@ -162,9 +162,11 @@ def resume_trainer(
     feedback: FeedbackSource | None = None,
     metrics_sink: MetricsSink | None = None,
     on_checkpoint: Callable[[Trainer, Path], None] | None = None,
+    config: RunConfig | None = None,
 ) -> Trainer:
-    """Rebuild a run from its folder and restore its last checkpoint; it continues from there."""
-    cfg = config_of_run(run_dir)
+    """Rebuild a run from its folder (or ``config``) and restore its last checkpoint; it
+    continues from there."""
+    cfg = config if config is not None else config_of_run(run_dir)
     if steps is not None:
         cfg = replace(cfg, steps=steps)
     try:

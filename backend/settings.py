@@ -48,8 +48,6 @@ class Settings(BaseSettings):
     """Playback frame rate of clips (64 frames at 20 fps: 3.2 s, Meta-World's real time)."""
     clip_quality: Literal["fast", "full"] = "fast"
     """fast: no shadows, reflections or multisampling; full: MuJoCo's defaults."""
-    render_ahead: Annotated[int, Field(ge=1)] = 40
-    """Queries rendered ahead of the teachers, per run."""
     mujoco_gl: Literal["egl", "osmesa", "auto"] = "auto"
     """Off-screen GL backend of the renderer; auto tries EGL, then OSMesa."""
     max_upload_bytes: Annotated[int, Field(gt=0)] = 64 * 1024 * 1024

@@ -64,7 +64,6 @@ def test_service_commands_give_one_line_errors(tmp_path: Path) -> None:
     cases = [
         ([*AILP, "serve"], _env(tmp_path, PORT="99999"), "PORT"),
         ([*AILP, "oracle", "--api", "http://127.0.0.1:9", "--token", "x"], _env(tmp_path), "--api"),
-        ([*AILP, "oracle", "--api", "http://x", "--token", "x", "--teacher", "myopic"], _env(tmp_path), "--teacher"),
         ([*AILP, "oracle", "--api", "http://x", "--token", "x", "--teacher", "nobody"], _env(tmp_path), "--teacher"),
         ([*AILP, "oracle", "--token", "x"], _env(tmp_path), "--api"),
     ]

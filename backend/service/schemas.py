@@ -97,6 +97,12 @@ class QueryOut(BaseModel):
     lease_expires_at: datetime | None
 
 
+class QueryRewards(BaseModel):
+    query_id: int
+    left: list[float]
+    right: list[float]
+
+
 class QueueState(BaseModel):
     ready: int
     """Pairs ready to label now (visible to this teacher)."""

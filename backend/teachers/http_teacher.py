@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import httpx
+import numpy as np
 
 from backend.teachers.simulated import SimulatedTeacher
 
@@ -30,8 +31,6 @@ class HttpTeacherStats:
 
 class HttpTeacher:
     def __init__(self, api: str, token: str, teacher: SimulatedTeacher, run_id: int | None = None) -> None:
-        if teacher.params.gamma != 1.0:
-            raise TeacherError("--teacher: a myopic teacher needs per-step rewards, which the API does not expose")
         self.client = httpx.Client(base_url=api.rstrip("/"), headers={"Authorization": f"Bearer {token}"}, timeout=30)
         self.teacher = teacher
         self.run_id = run_id
@@ -60,6 +59,10 @@ class HttpTeacher:
         r1, r2 = q["left"]["true_return"], q["right"]["true_return"]
         if r1 is None or r2 is None:
             raise TeacherError("--token: this token cannot read true returns (invite it with role 'oracle')")
+        if self.teacher.params.gamma != 1.0:  # a myopic teacher weighs each step
+            rewards = self._get(f"/api/queries/{q['id']}/rewards")
+            r1 = self.teacher.judged_rewards(np.asarray(rewards["left"]))
+            r2 = self.teacher.judged_rewards(np.asarray(rewards["right"]))
         label = LABEL_NAMES[self.teacher.label_returns(float(r1), float(r2)).value]
         r = self.client.post(f"/api/queries/{q['id']}/answer", json={"label": label, "time_taken_ms": 0})
         if r.status_code == 409:

@@ -58,7 +58,10 @@ class SimulatedTeacher:
         self.asked = 0
 
     def judged_return(self, traj: Trajectory) -> float:
-        r = traj.rewards
+        return self.judged_rewards(traj.rewards)
+
+    def judged_rewards(self, r: np.ndarray) -> float:
+        """The (myopically discounted) return of per-step rewards ``r``."""
         if self.params.gamma == 1.0:
             return float(r.sum())
         weights = self.params.gamma ** np.arange(len(r) - 1, -1, -1, dtype=np.float64)

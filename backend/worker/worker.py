@@ -27,7 +27,7 @@ from backend.worker.rendering import render_forever
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
 from storage.events import add_event
-from storage.models import CheckpointRecord, RunControl, RunStatus
+from storage.models import CheckpointRecord, Run, RunControl, RunStatus
 from storage.runs import Claim, LostClaim, claim_run, heartbeat, release
 
 log = logging.getLogger("ailp.worker")
@@ -118,8 +118,6 @@ class Worker:
             self._release(claim, RunStatus.COMPLETED)
             return
         with self.factory() as s:
-            from storage.models import Run
-
             run = s.get(Run, claim.run_id)
             control = run.control if run is not None else None
         self._release(claim, RunStatus.PAUSED if control is RunControl.PAUSE else RunStatus.STOPPED)
@@ -131,7 +129,9 @@ class Worker:
         sink = DatabaseMetrics(self.factory, claim.run_id)
         hook = self._checkpoint_hook(claim, feedback)
         if (run_dir / CHECKPOINT_NAME).is_file():
-            trainer = resume_trainer(run_dir, feedback=feedback, metrics_sink=sink, on_checkpoint=hook)
+            # The run's config from the database with this machine's paths (not the config.json
+            # of whichever machine wrote the checkpoint).
+            trainer = resume_trainer(run_dir, feedback=feedback, metrics_sink=sink, on_checkpoint=hook, config=cfg)
         else:
             sink.truncate_after(-1)  # a first attempt that died before its first checkpoint
             trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=sink, on_checkpoint=hook)
@@ -180,8 +180,6 @@ class Worker:
     def _release(self, claim: Claim, status: RunStatus, error: str | None = None) -> None:
         if self.stop_event.is_set() and status in (RunStatus.STOPPED, RunStatus.PAUSED):
             with self.factory() as s:
-                from storage.models import Run
-
                 run = s.get(Run, claim.run_id)
                 requested = run.control if run is not None else None
             if requested is None:

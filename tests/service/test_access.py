@@ -59,3 +59,14 @@ def test_invited_tokens_work_and_are_stored_hashed(api: Any) -> None:
     with api.factory() as s:
         stored = s.scalars(select(Token.token_hash)).all()
     assert token not in stored and all(len(h) == 64 for h in stored)
+
+
+def test_only_oracle_tokens_read_per_step_rewards(api: Any) -> None:
+    q = api.get("/api/queries/next", "oracle").json()["query"]
+    r = api.get(f"/api/queries/{q['id']}/rewards", "oracle")
+    assert r.status_code == 200
+    body = r.json()
+    assert len(body["left"]) == 40 and abs(sum(body["left"]) - q["left"]["true_return"]) < 1e-6
+    for who in ("teacher", "admin"):
+        r = api.get(f"/api/queries/{q['id']}/rewards", who)
+        assert r.status_code == 403 and "oracle" in r.json()["detail"]

@@ -8,8 +8,18 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import and_, case, func, select, true
 from sqlalchemy.orm import Session
 
+from backend.learner.trajectory import load_trajectories
 from backend.service.auth import ClipSigner
-from backend.service.deps import Caller, CallerDep, SessionDep, SettingsDep, SignerDep, get_run_for, visible_run_ids
+from backend.service.deps import (
+    ArtifactsDep,
+    Caller,
+    CallerDep,
+    SessionDep,
+    SettingsDep,
+    SignerDep,
+    get_run_for,
+    visible_run_ids,
+)
 from backend.service.schemas import (
     LEARNER_LABEL,
     TEACHER_LABEL,
@@ -19,6 +29,7 @@ from backend.service.schemas import (
     LabelOut,
     NextQuery,
     QueryOut,
+    QueryRewards,
     QueueState,
     UndoIn,
 )
@@ -193,3 +204,17 @@ def undo(request: Request, body: UndoIn, session: SessionDep, caller: CallerDep,
     except QueueConflict as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     return query_out(request, session, signer, q, caller)
+
+
+@router.get("/{query_id}/rewards", summary="Per-step true rewards of both clips (oracle tokens only)")
+def query_rewards(query_id: int, session: SessionDep, caller: CallerDep, artifacts: ArtifactsDep) -> QueryRewards:
+    if not caller.is_oracle:
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "only oracle tokens may read true rewards")
+    q = _query_for(session, caller, query_id)
+    out = []
+    for tid in (q.first_id, q.second_id):
+        rec = session.get(TrajectoryRecord, tid)
+        assert rec is not None
+        traj = load_trajectories(artifacts.path(rec.array_path))[0][0]
+        out.append([float(r) for r in traj.rewards])
+    return QueryRewards(query_id=q.id, left=out[0], right=out[1])
