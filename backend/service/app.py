@@ -8,6 +8,7 @@ from contextlib import AbstractContextManager, asynccontextmanager, nullcontext
 from fastapi import FastAPI
 
 from backend.service.auth import ClipSigner, ensure_admin
+from backend.service.deps import CallerCache
 from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
@@ -46,6 +47,7 @@ def create_app(
     app.state.artifacts = ArtifactStore(settings.artifact_dir)
     app.state.signer = ClipSigner.from_settings(settings.secret_key, settings.artifact_dir)
     app.state.new_admin_token = admin_token
+    app.state.caller_cache = CallerCache()
     for r in (health, me, runs, queries, clips, demonstrations, metrics):
         app.include_router(r.router, prefix=API_PREFIX)
     return app

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated
@@ -11,7 +13,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.service.auth import ClipSigner, user_for_token
+from backend.service.auth import ClipSigner, hash_token, user_for_token
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.models import Role, Run, RunAccess, User
@@ -55,8 +57,21 @@ _bearer = HTTPBearer(auto_error=False, description="A token from the admin (prin
 
 
 @dataclass(frozen=True)
+class Principal:
+    """Who a token belongs to: a plain snapshot, safe to cache across sessions."""
+
+    id: int
+    name: str
+    role: Role
+
+    @classmethod
+    def of(cls, user: User) -> Principal:
+        return cls(user.id, user.name, user.role)
+
+
+@dataclass(frozen=True)
 class Caller:
-    user: User
+    user: Principal
 
     @property
     def is_admin(self) -> bool:
@@ -67,19 +82,55 @@ class Caller:
         return self.user.role is Role.ORACLE
 
 
+class CallerCache:
+    """Token -> (user, runs) for a few seconds: two fewer database round trips per request.
+    A revoked token or a new invitation takes effect within ``ttl`` seconds."""
+
+    def __init__(self, ttl: float = 5.0) -> None:
+        self.ttl = ttl
+        self._entries: dict[str, tuple[float, Caller, list[int] | None]] = {}
+        self._lock = threading.Lock()
+
+    def get(self, token: str) -> tuple[Caller, list[int] | None] | None:
+        with self._lock:
+            hit = self._entries.get(token)
+        if hit is None or hit[0] < time.monotonic():
+            return None
+        return hit[1], hit[2]
+
+    def put(self, token: str, caller: Caller, run_ids: list[int] | None) -> None:
+        with self._lock:
+            if len(self._entries) > 10_000:
+                self._entries.clear()
+            self._entries[token] = (time.monotonic() + self.ttl, caller, run_ids)
+
+
 def get_caller(
-    session: SessionDep, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
+    request: Request,
+    session: SessionDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> Caller:
     if credentials is None or credentials.scheme.lower() != "bearer":
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED, "missing bearer token", headers={"WWW-Authenticate": "Bearer"}
         )
+    cache: CallerCache = request.app.state.caller_cache
+    key = hash_token(credentials.credentials)
+    hit = cache.get(key)
+    if hit is not None:
+        caller, runs = hit
+        session.info["ailp_runs"] = (caller.user.id, runs)
+        return caller
     user = user_for_token(session, credentials.credentials)
     if user is None:
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED, "invalid or revoked token", headers={"WWW-Authenticate": "Bearer"}
         )
-    return Caller(user)
+    caller = Caller(Principal.of(user))
+    runs = _run_ids(session, caller)
+    cache.put(key, caller, runs)
+    session.info["ailp_runs"] = (user.id, runs)
+    return caller
 
 
 CallerDep = Annotated[Caller, Depends(get_caller)]
@@ -94,11 +145,18 @@ def require_admin(caller: CallerDep) -> Caller:
 AdminDep = Annotated[Caller, Depends(require_admin)]
 
 
-def visible_run_ids(session: Session, caller: Caller) -> list[int] | None:
-    """The runs the caller may see; None means all (admin)."""
+def _run_ids(session: Session, caller: Caller) -> list[int] | None:
     if caller.is_admin:
         return None
     return list(session.scalars(select(RunAccess.run_id).where(RunAccess.user_id == caller.user.id)))
+
+
+def visible_run_ids(session: Session, caller: Caller) -> list[int] | None:
+    """The runs the caller may see; None means all (admin)."""
+    known = session.info.get("ailp_runs")
+    if known is not None and known[0] == caller.user.id:
+        return list(known[1]) if known[1] is not None else None
+    return _run_ids(session, caller)
 
 
 def get_run_for(session: Session, caller: Caller, run_id: int) -> Run:

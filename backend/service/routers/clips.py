@@ -10,7 +10,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from backend.service.auth import user_for_token
-from backend.service.deps import ArtifactsDep, Caller, SessionDep, SignerDep, visible_run_ids
+from backend.service.deps import ArtifactsDep, Caller, Principal, SessionDep, SignerDep, visible_run_ids
 from storage.models import ClipStatus, TrajectoryRecord
 
 router = APIRouter(prefix="/clips", tags=["clips"])
@@ -23,7 +23,7 @@ def _authorised(session: Session, rec: TrajectoryRecord, credentials: HTTPAuthor
     user = user_for_token(session, credentials.credentials)
     if user is None:
         return False
-    allowed = visible_run_ids(session, Caller(user))
+    allowed = visible_run_ids(session, Caller(Principal.of(user)))
     return allowed is None or rec.run_id in allowed
 
 
