@@ -32,6 +32,8 @@ class Settings(BaseSettings):
     """Signs clip URLs; by default a random key kept in the artifact folder."""
     lease_seconds: Annotated[float, Field(gt=0)] = 300.0
     """How long a teacher holds a query before it returns to the queue."""
+    undo_window_seconds: Annotated[float, Field(ge=0)] = 5.0
+    """The learner takes a label only once it is this old, so that a teacher can undo a slip."""
     heartbeat_seconds: Annotated[float, Field(gt=0)] = 2.0
     """How often a worker reports progress and reads pause/stop requests."""
     stale_after_seconds: Annotated[float, Field(gt=0)] = 60.0
@@ -54,6 +56,8 @@ class Settings(BaseSettings):
     """Largest accepted demonstration upload."""
     worker_threads: Annotated[int, Field(ge=1)] = 2
     """Torch threads of a training worker."""
+    frontend_dir: Path = Path(__file__).resolve().parents[1] / "frontend" / "dist"
+    """The built browser UI (``npm run build``), served at /; absent: the API alone."""
     train_niceness: Annotated[int, Field(ge=0, le=19)] = 10
     """Niceness added to a worker's training loop; its clip renderer keeps normal priority, so
     that on a busy machine teachers wait for clips as little as possible."""

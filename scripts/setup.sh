@@ -6,8 +6,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 extra="${1:-}"
 
-# System libraries for MuJoCo off-screen rendering (EGL, falling back to OSMesa) and clip encoding.
+# System libraries for MuJoCo off-screen rendering (EGL, falling back to OSMesa) and clip encoding;
+# Node.js builds the browser UI; the browser tests drive Debian's Chromium.
 apt_pkgs=(libegl1 libosmesa6 libgl1 ffmpeg)
+command -v npm >/dev/null 2>&1 || apt_pkgs+=(nodejs npm)
+[ "$extra" = "dev" ] && apt_pkgs+=(chromium chromium-driver)
 missing=()
 for p in "${apt_pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ "${#missing[@]}" -gt 0 ]; then
@@ -31,3 +34,11 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   "$VPY" -c "import backend, metaworld, torch" && touch "$stamp"
 fi
 [ -f "$stamp" ] || { echo "setup: installation failed" >&2; exit 1; }
+
+# The browser UI: npm ci from the lock file, the API client generated from the service's OpenAPI
+# schema, then a production build served by the API at /.
+if [ ! -d frontend/node_modules ] || [ frontend/package-lock.json -nt frontend/node_modules/.package-lock.json ]; then
+  (cd frontend && npm ci --no-audit --no-fund --loglevel=error)
+fi
+"$VPY" scripts/openapi.py frontend/openapi.json
+(cd frontend && npm run --silent gen:api >/dev/null && npm run --silent build >/dev/null)

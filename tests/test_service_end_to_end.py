@@ -81,6 +81,7 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
         "CLIP_WIDTH": "64",
         "CLIP_HEIGHT": "48",
         "WORKER_THREADS": "1",
+        "UNDO_WINDOW_SECONDS": "0",  # the final state must hold every label (no late undo window)
     }
     api = f"http://127.0.0.1:{port}"
     http = httpx.Client(base_url=api, headers={"Authorization": f"Bearer {ADMIN}"}, timeout=30)

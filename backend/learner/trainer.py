@@ -112,6 +112,8 @@ class Trainer:
         self._recorder: TrajectoryRecorder | None = None
         self.stopped = False
         """The last ``train`` call ended on request, not because the budget was spent."""
+        self.on_evaluation: Callable[[list[Trajectory]], None] | None = None
+        """Receives each evaluation's rollouts (the service renders one for its dashboard)."""
         self._t0 = time.perf_counter()
         self._steps_at_t0 = 0
 
@@ -301,8 +303,10 @@ class Trainer:
     def _evaluate(self) -> None:
         if self.cfg.eval.episodes == 0:
             return
-        metrics, _ = evaluate(self.eval_env, self.policy_fn(), self.cfg.eval.episodes, self.expert_return)
+        metrics, trajs = evaluate(self.eval_env, self.policy_fn(), self.cfg.eval.episodes, self.expert_return)
         self.last_eval_success = metrics["eval/success"]
+        if self.on_evaluation is not None:
+            self.on_evaluation(trajs)
         self.log.write({**self._base(), **metrics})
 
     def progress(self) -> Progress:

@@ -6,6 +6,7 @@ from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractContextManager, asynccontextmanager, nullcontext
 
 from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
 
 from backend.service.auth import ClipSigner, ensure_admin
 from backend.service.deps import CallerCache
@@ -50,4 +51,7 @@ def create_app(
     app.state.caller_cache = CallerCache()
     for r in (health, me, runs, queries, clips, demonstrations, metrics):
         app.include_router(r.router, prefix=API_PREFIX)
+    if (settings.frontend_dir / "index.html").is_file():
+        # After the API routes, so /api/... never falls through to the UI.
+        app.mount("/", StaticFiles(directory=settings.frontend_dir, html=True), name="ui")
     return app

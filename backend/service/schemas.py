@@ -160,6 +160,13 @@ class MetricPoint(BaseModel):
     value: float
 
 
+class EvaluationClip(BaseModel):
+    trajectory_id: int
+    url: str
+    env_steps: int
+    success: bool
+
+
 class MetricsOut(BaseModel):
     run_id: int
     series: dict[str, list[MetricPoint]]

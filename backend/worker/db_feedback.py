@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from datetime import timedelta
 from typing import Any
 
 from sqlalchemy import delete, select, update
@@ -27,7 +28,9 @@ from storage.models import (
     LabelRecord,
     MetricRecord,
     QueryRecord,
+    TrajectoryKind,
     TrajectoryRecord,
+    utcnow,
 )
 
 ROUND_PRIORITY = 10_000
@@ -35,8 +38,12 @@ ROUND_PRIORITY = 10_000
 
 
 class DatabaseFeedback:
-    def __init__(self, factory: sessionmaker[Session], artifacts: ArtifactStore, run_id: int) -> None:
+    def __init__(
+        self, factory: sessionmaker[Session], artifacts: ArtifactStore, run_id: int, undo_window: float = 0.0
+    ) -> None:
         self.factory = factory
+        self.undo_window = undo_window
+        """Seconds a label waits before the learner takes it (the teacher may still undo it)."""
         self.artifacts = artifacts
         self.run_id = run_id
         self.gen = 0
@@ -87,6 +94,24 @@ class DatabaseFeedback:
         self.traj_rows[traj.traj_id] = rec.id
         return rec.id
 
+    def record_evaluation(self, traj: Trajectory, env_steps: int) -> None:
+        """Keep one evaluation rollout, to be rendered for the dashboard."""
+        with transaction(self.factory) as s:
+            rec = TrajectoryRecord(
+                run_id=self.run_id,
+                kind=TrajectoryKind.EVALUATION,
+                length=len(traj),
+                true_return=traj.true_return,
+                success=traj.success,
+                env_steps=env_steps,
+                array_path="",
+                clip_status=ClipStatus.PENDING,
+            )
+            s.add(rec)
+            s.flush()
+            rec.array_path = self.artifacts.trajectory_key(self.run_id, rec.id)
+            save_trajectories(self.artifacts.path(rec.array_path), [traj], {"task": traj.task})
+
     def collect_answers(self) -> list[Answer]:
         with transaction(self.factory) as s:
             rows = s.execute(
@@ -95,6 +120,7 @@ class DatabaseFeedback:
                     LabelRecord.run_id == self.run_id,
                     LabelRecord.used_gen.is_(None),
                     LabelRecord.retracted_at.is_(None),
+                    LabelRecord.created_at <= utcnow() - timedelta(seconds=self.undo_window),
                 )
                 .values(used_gen=self.gen)
                 .returning(LabelRecord.id, LabelRecord.query_id, LabelRecord.label)

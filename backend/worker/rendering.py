@@ -23,7 +23,7 @@ from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, transaction
 from storage.events import add_event
-from storage.models import ClipStatus, QueryRecord, QueryStatus, Run, TrajectoryRecord, utcnow
+from storage.models import ClipStatus, QueryRecord, QueryStatus, Run, TrajectoryKind, TrajectoryRecord, utcnow
 
 log = logging.getLogger("ailp.render")
 RECLAIM_AFTER = timedelta(minutes=2)
@@ -60,16 +60,24 @@ class ClipRenderer:
                 .order_by(QueryRecord.priority.desc(), QueryRecord.id)
                 .limit(50)
             ).all()
-            for first, second, run_id, task in rows:
-                for tid in (first, second):
-                    res = s.execute(
-                        update(TrajectoryRecord)
-                        .where(TrajectoryRecord.id == tid, todo)
-                        .values(clip_status=ClipStatus.RENDERING, clip_claimed_at=now)
-                        .execution_options(synchronize_session=False)
-                    )
-                    if res.rowcount == 1:  # type: ignore[attr-defined]
-                        return tid, run_id, task
+            candidates = [(tid, run_id, task) for first, second, run_id, task in rows for tid in (first, second)]
+            # Then the newest evaluation rollouts (the dashboard's policy clip), after every pair.
+            candidates += s.execute(
+                select(TrajectoryRecord.id, Run.id, Run.task)
+                .join(Run, Run.id == TrajectoryRecord.run_id)
+                .where(TrajectoryRecord.kind == TrajectoryKind.EVALUATION, todo)
+                .order_by(TrajectoryRecord.id.desc())
+                .limit(5)
+            ).all()
+            for tid, run_id, task in candidates:
+                res = s.execute(
+                    update(TrajectoryRecord)
+                    .where(TrajectoryRecord.id == tid, todo)
+                    .values(clip_status=ClipStatus.RENDERING, clip_claimed_at=now)
+                    .execution_options(synchronize_session=False)
+                )
+                if res.rowcount == 1:  # type: ignore[attr-defined]
+                    return tid, run_id, task
         return None
 
     def _renderer(self, task: str) -> FrameRenderer:

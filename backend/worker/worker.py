@@ -102,6 +102,7 @@ class Worker:
         try:
             trainer, feedback = self._build(claim)
             recovered = feedback.recover()
+            trainer.on_evaluation = lambda trajs: feedback.record_evaluation(trajs[0], trainer.env_steps)
             log.info("run %s: at env step %s; returned to the learner: %s", claim.run_id, trainer.env_steps, recovered)
             trainer.train(self._progress_callback(claim))
         except LostClaim as exc:
@@ -125,7 +126,7 @@ class Worker:
     def _build(self, claim: Claim) -> tuple[Trainer, DatabaseFeedback]:
         cfg = check_config(run_config_for_worker(claim.config, self.settings))
         run_dir = self.artifacts.run_dir(claim.run_id)
-        feedback = DatabaseFeedback(self.factory, self.artifacts, claim.run_id)
+        feedback = DatabaseFeedback(self.factory, self.artifacts, claim.run_id, self.settings.undo_window_seconds)
         sink = DatabaseMetrics(self.factory, claim.run_id)
         hook = self._checkpoint_hook(claim, feedback)
         if (run_dir / CHECKPOINT_NAME).is_file():

@@ -108,7 +108,8 @@ def test_renderer_marks_pairs_ready_in_priority_order(db: Any, tmp_path: Path) -
         assert all(q.ready for q in s.scalars(select(QueryRecord)))
         for t in s.scalars(select(TrajectoryRecord)):
             frames, info = decode(artifacts.path(t.clip_path))
-            assert (info["width"], info["height"]) == (64, 48) and len(frames) == len(state_indices(41, 3))
+            assert (info["width"], info["height"]) == (64, 48)
+            assert len(frames) == len(state_indices(41, settings.clip_stride))
 
 
 @pytest.mark.parametrize("size", [(321, 240)])

@@ -8,14 +8,14 @@ import time
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Query, Request
+from fastapi import APIRouter, Header, HTTPException, Query, Request, status
 from fastapi.responses import StreamingResponse
 from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 
-from backend.service.deps import CallerDep, SessionDep, get_run_for
-from backend.service.schemas import MetricPoint, MetricsOut
-from storage.models import EventRecord, MetricRecord
+from backend.service.deps import CallerDep, SessionDep, SignerDep, get_run_for
+from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
+from storage.models import ClipStatus, EventRecord, MetricRecord, TrajectoryKind, TrajectoryRecord
 
 router = APIRouter(prefix="/runs/{run_id}", tags=["metrics"])
 
@@ -37,6 +37,28 @@ def get_metrics(
             continue
         series.setdefault(r.name, []).append(MetricPoint(step=r.step, env_steps=r.env_steps, value=r.value))
     return MetricsOut(run_id=run_id, series=series)
+
+
+@router.get("/evaluation-clip", summary="The clip of the policy's latest rendered evaluation rollout")
+def evaluation_clip(
+    run_id: int, request: Request, session: SessionDep, caller: CallerDep, signer: SignerDep
+) -> EvaluationClip:
+    get_run_for(session, caller, run_id)
+    rec = session.scalars(
+        select(TrajectoryRecord)
+        .where(
+            TrajectoryRecord.run_id == run_id,
+            TrajectoryRecord.kind == TrajectoryKind.EVALUATION,
+            TrajectoryRecord.clip_status == ClipStatus.READY,
+        )
+        .order_by(TrajectoryRecord.id.desc())
+        .limit(1)
+    ).first()
+    if rec is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no rendered evaluation yet")
+    expires, sig = signer.sign(rec.id)
+    url = str(request.url_for("get_clip", trajectory_id=rec.id).include_query_params(expires=expires, sig=sig))
+    return EvaluationClip(trajectory_id=rec.id, url=url, env_steps=rec.env_steps, success=rec.success)
 
 
 @router.get(

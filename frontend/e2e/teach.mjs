@@ -1,0 +1,98 @@
+// The browser test: a real Chromium (Debian's), driven by playwright-core, teaches a run through
+// the UI: sign in, create a run, wait for a pair, label with the mouse and the keyboard, undo one,
+// watch the counts; screenshots and timings go to OUT_DIR. Started by tests/frontend/test_browser.py.
+import { chromium } from "playwright-core";
+import { mkdirSync, writeFileSync } from "node:fs";
+import { join } from "node:path";
+
+const BASE = process.env.BASE_URL;
+const TOKEN = process.env.ADMIN_TOKEN;
+const OUT = process.env.OUT_DIR;
+const CONFIG = process.env.RUN_CONFIG ?? "";
+mkdirSync(OUT, { recursive: true });
+
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
+  headless: true,
+  args: ["--no-sandbox", "--autoplay-policy=no-user-gesture-required"],
+});
+const result = { steps: [] };
+const step = (name) => { result.steps.push(name); console.log("step:", name); };
+try {
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  page.on("console", (m) => { if (m.type() === "error") console.log("browser:", m.text()); });
+  await page.goto(BASE);
+  await page.fill("#token", TOKEN);
+  await page.click("#sign-in");
+  await page.waitForSelector("#create-run");
+  step("signed in");
+
+  await page.selectOption("#task", "point-reach");
+  await page.fill("#demos", "1");
+  await page.fill("#prefs_per_round", "6");
+  await page.fill("#query_interval", "300");
+  await page.fill("#steps", "100000");
+  await page.click("details summary");
+  await page.fill("#config", CONFIG);
+  await page.click("#create");
+  await page.waitForFunction(() => document.querySelector("#runs-body tr[data-run]")
+    || document.querySelector("#create-error").textContent);
+  const createError = await page.textContent("#create-error");
+  if (createError) throw new Error(`create run: ${createError}`);
+  const row = await page.waitForSelector("#runs-body tr[data-run]");
+  result.run_id = Number(await row.getAttribute("data-run"));
+  step("created run");
+
+  await page.goto(`${BASE}/#/label/${result.run_id}`);
+  await page.waitForFunction(() => window.__ailp && window.__ailp.shown !== null, null, { timeout: 240_000 });
+  step("first pair playable");
+  await page.waitForTimeout(500);
+  await page.screenshot({ path: join(OUT, "label.png") });
+
+  const answered = async (n) => {
+    try {
+      await page.waitForFunction((k) => window.__ailp.answered >= k && window.__ailp.readyTimes.length >= k,
+        n, { timeout: 120_000 });
+    } catch (e) {
+      const state = await page.evaluate(() => ({ probe: window.__ailp,
+        error: document.querySelector("#label-error").textContent,
+        status: document.querySelector("#label-status").textContent,
+        waiting: document.querySelector("#waiting").textContent }));
+      throw new Error(`waiting for answer ${n}: ${JSON.stringify(state)}`);
+    }
+  };
+  await page.click("#ans-left"); // the mouse
+  await answered(1);
+  step("answered with the mouse");
+  for (const [i, key] of ["ArrowRight", "ArrowUp", "ArrowDown"].entries()) {
+    await page.keyboard.press(key);
+    await answered(i + 2);
+  }
+  step("answered with the keyboard");
+  await page.keyboard.press("z");
+  await page.waitForFunction(() => document.querySelector("#label-status").textContent.startsWith("Undone"));
+  step("undid one");
+  await page.keyboard.press("ArrowLeft");
+  await page.waitForFunction(() => window.__ailp.answered >= 5, null, { timeout: 240_000 });
+  await page.waitForFunction(() => document.querySelector("#stat-total").textContent === "4");
+  result.page_total = await page.textContent("#stat-total");
+  result.ready_ms = await page.evaluate(() => window.__ailp.readyTimes);
+  step("counts on the label page");
+
+  await page.goto(`${BASE}/#/runs/${result.run_id}`);
+  await page.waitForFunction(() => document.querySelector("#dash-labels")?.textContent === "4", null, { timeout: 60_000 });
+  result.dashboard_labels = await page.textContent("#dash-labels");
+  try {
+    await page.waitForFunction(() => document.querySelector("#eval-note")?.textContent.startsWith("After"), null, { timeout: 90_000 });
+    await page.waitForFunction(() => document.querySelector(".eval-clip").readyState >= 2, null, { timeout: 30_000 });
+    result.evaluation_clip = true;
+  } catch {
+    result.evaluation_clip = false;
+  }
+  await page.waitForSelector(".chart svg path", { timeout: 60_000 });
+  await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
+  step("dashboard");
+} finally {
+  writeFileSync(join(OUT, "result.json"), JSON.stringify(result, null, 2));
+  await browser.close();
+}

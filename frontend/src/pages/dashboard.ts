@@ -1,0 +1,77 @@
+import { api, streamEvents, type Run } from "../api";
+import { renderChart, type Series } from "../logic/chart";
+import { h, mount } from "../dom";
+
+type SeriesMap = Record<string, Array<{ step: number; env_steps: number; value: number }>>;
+
+const CHARTS: Array<{ title: string; lines: Array<[string, string, string]>; yMin?: number; yMax?: number }> = [
+  { title: "Evaluation success rate", lines: [["eval/success", "success", "#2a7ae2"]], yMin: 0, yMax: 1 },
+  { title: "Normalised return", lines: [["eval/normalized_return", "normalised return", "#2ca02c"], ["eval/return", "return", "#999"]] },
+  { title: "Feedback", lines: [["feedback/labels", "labels", "#d62728"], ["feedback/in_window", "in window", "#ff7f0e"], ["feedback/demonstrations", "demonstrations", "#9467bd"]] },
+  { title: "LDRE losses", lines: [["train/ldre_demo_loss", "demonstration BCE", "#8c564b"], ["train/ldre_pref_loss", "preference hinge", "#e377c2"]] },
+  { title: "Training speed (env steps/s)", lines: [["train/steps_per_second", "steps/s", "#17becf"]] },
+];
+
+function charts(series: SeriesMap): HTMLElement[] {
+  return CHARTS.map((c) => {
+    const lines: Series[] = c.lines
+      .filter(([name]) => series[name]?.length)
+      .map(([name, label, color]) => ({ name: label, color, points: series[name].map((p) => [p.step, p.value] as [number, number]) }));
+    const box = h("div", { class: "chart", "data-chart": c.title });
+    box.innerHTML = renderChart(lines.length && c.title === "Normalised return" ? lines.slice(0, 1) : lines, {
+      width: 420, height: 180, title: c.title, yMin: c.yMin, yMax: c.yMax,
+    });
+    return box;
+  });
+}
+
+function summary(run: Run): HTMLElement {
+  const fb = run.feedback;
+  const labels = Object.values(fb?.labels ?? {}).reduce((a, b) => a + b, 0);
+  const cell = (k: string, v: string, id: string) => h("div", { class: "stat" }, h("span", {}, k), h("strong", { id }, v));
+  return h("div", { class: "stats" },
+    cell("Status", run.status, "dash-status"),
+    cell("Phase", run.phase, "dash-phase"),
+    cell("Learning steps", `${run.learning_steps} / ${run.steps}`, "dash-steps"),
+    cell("Speed", `${run.steps_per_second.toFixed(0)} steps/s`, "dash-speed"),
+    cell("Labels", String(labels), "dash-labels"),
+    cell("Used by the learner", String(fb?.labels_used ?? 0), "dash-used"),
+    cell("Pairs ready", String(fb?.queries_ready ?? 0), "dash-ready"),
+    cell("Last success", run.last_success == null ? "–" : `${Math.round(run.last_success * 100)}%`, "dash-success"),
+  );
+}
+
+export async function dashboardPage(root: HTMLElement, runId: number): Promise<() => void> {
+  const head = h("div", { class: "card" });
+  const grid = h("div", { class: "charts" });
+  const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
+  const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
+  mount(root, head, h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
+    h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
+  let clipId = -1;
+  const refresh = async () => {
+    const [run, metrics, clip] = await Promise.all([
+      api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId } } }),
+      api.GET("/api/runs/{run_id}/metrics", { params: { path: { run_id: runId } } }),
+      api.GET("/api/runs/{run_id}/evaluation-clip", { params: { path: { run_id: runId } } }),
+    ]);
+    if (run.data) head.replaceChildren(h("h1", {}, `#${run.data.id} ${run.data.name}`), summary(run.data),
+      h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")));
+    if (metrics.data) grid.replaceChildren(...charts(metrics.data.series as SeriesMap));
+    if (clip.data && clip.data.trajectory_id !== clipId) {
+      clipId = clip.data.trajectory_id;
+      video.src = clip.data.url;
+      clipNote.textContent = `After ${clip.data.env_steps} environment steps: ${clip.data.success ? "success" : "not yet successful"}.`;
+    }
+  };
+  await refresh();
+  const abort = new AbortController();
+  let pending = false;
+  void streamEvents(runId, () => {
+    if (pending) return;
+    pending = true;
+    window.setTimeout(() => { pending = false; void refresh(); }, 1500);
+  }, abort.signal).catch(() => undefined);
+  const timer = window.setInterval(refresh, 10_000);
+  return () => { abort.abort(); window.clearInterval(timer); };
+}

@@ -1,0 +1,225 @@
+import { api, errorText, type NextQuery, type QueryOut, type TeacherLabel } from "../api";
+import { SPEEDS, SyncClock } from "../logic/clock";
+import { actionForKey, isAnswer, SHORTCUTS, type Action } from "../logic/keys";
+import { LabelStats, waitingMessage } from "../logic/stats";
+import { h, mount } from "../dom";
+
+declare global {
+  interface Window {
+    /** Read by the browser test: answers sent and the time from an answer to the next playable pair. */
+    __ailp?: { answered: number; readyTimes: number[]; shown: number | null };
+  }
+}
+
+function whenPlayable(v: HTMLVideoElement): Promise<void> {
+  if (v.readyState >= HTMLMediaElement.HAVE_FUTURE_DATA) return Promise.resolve();
+  return new Promise((resolve) => v.addEventListener("canplay", () => resolve(), { once: true }));
+}
+
+export function labelPage(root: HTMLElement, runId: number | null): () => void {
+  const probe: NonNullable<Window["__ailp"]> = { answered: 0, readyTimes: [], shown: null };
+  window.__ailp = probe;
+  const mk = (id: string) => h("video", { id, muted: true, playsinline: true, preload: "auto" });
+  const left = mk("clip-left");
+  const right = mk("clip-right");
+  const preload = [mk("pre-left"), mk("pre-right")];
+  const clock = new SyncClock([left, right]);
+  const stats = new LabelStats();
+  let current: QueryOut | null = null;
+  let next: QueryOut | null = null;
+  let busy = false;
+  let answeredAt: number | null = null;
+  let shownAt = 0;
+  let poll: number | undefined;
+  let alive = true;
+
+  const status = h("p", { class: "muted", id: "label-status" });
+  const error = h("p", { class: "error", id: "label-error" });
+  const waiting = h("div", { class: "waiting", id: "waiting", hidden: true });
+  const progress = {
+    round: h("strong", { id: "stat-round" }, "0"),
+    queue: h("strong", { id: "stat-queue" }, "0"),
+    rate: h("strong", { id: "stat-rate" }, "0"),
+    total: h("strong", { id: "stat-total" }, "0"),
+  };
+  const scrub = h("input", { type: "range", id: "scrub", min: 0, max: 1, step: 0.01, value: 0 });
+  scrub.addEventListener("input", () => clock.seek(Number(scrub.value)));
+  const playBtn = h("button", { id: "play", class: "small", onclick: () => clock.toggle() }, "Pause");
+  const speed = h("select", { id: "speed" }, ...SPEEDS.map((s) => h("option", { value: s, selected: s === 1 }, `${s}×`)));
+  speed.addEventListener("change", () => clock.setRate(Number(speed.value)));
+  const loop = h("input", { type: "checkbox", id: "loop", checked: true });
+  loop.addEventListener("change", () => (clock.loop = loop.checked));
+
+  const button = (id: string, text: string, action: Action) =>
+    h("button", { id, class: "answer", onclick: () => void act(action) }, text);
+  const stage = h("div", { class: "stage", id: "stage" },
+    h("div", { class: "clip-box" }, left, h("span", { class: "tag" }, "Left")),
+    h("div", { class: "clip-box" }, right, h("span", { class: "tag" }, "Right")),
+    waiting);
+
+  mount(root,
+    h("section", { class: "card label-page" },
+      h("div", { class: "label-head" },
+        h("h1", {}, runId == null ? "Which attempt is better?" : `Run #${runId}: which attempt is better?`),
+        h("div", { class: "stats" },
+          h("div", { class: "stat" }, h("span", {}, "Labels this round"), progress.round),
+          h("div", { class: "stat" }, h("span", {}, "Pairs ready"), progress.queue),
+          h("div", { class: "stat" }, h("span", {}, "Labels / min"), progress.rate),
+          h("div", { class: "stat" }, h("span", {}, "Labels in total"), progress.total))),
+      stage,
+      h("div", { class: "controls" }, playBtn, scrub, h("label", {}, "Speed ", speed), h("label", {}, loop, " Loop")),
+      h("div", { class: "answers" },
+        button("ans-left", "← Left better", "left"),
+        button("ans-equal", "↑ Equal", "equal"),
+        button("ans-skip", "↓ Can't tell", "skip"),
+        button("ans-right", "Right better →", "right"),
+        h("button", { id: "undo", class: "small", onclick: () => void act("undo") }, "Undo (Z)")),
+      status, error,
+      h("details", { class: "shortcuts", open: true }, h("summary", {}, "Keyboard shortcuts"),
+        h("ul", {}, ...SHORTCUTS.map((s) => h("li", {}, h("kbd", {}, s.keys), ` ${s.label}`))))),
+    h("div", { class: "preload", "aria-hidden": "true" }, ...preload));
+
+  const updateStats = (queueReady?: number) => {
+    progress.round.textContent = String(current ? stats.inRound(current.round) : 0);
+    progress.rate.textContent = stats.perMinute(performance.now()).toFixed(1);
+    progress.total.textContent = String(stats.total);
+    if (queueReady !== undefined) progress.queue.textContent = String(queueReady);
+  };
+
+  const setWaiting = (nq: NextQuery | null) => {
+    const isWaiting = current === null;
+    waiting.hidden = !isWaiting;
+    stage.classList.toggle("is-waiting", isWaiting);
+    for (const b of root.querySelectorAll<HTMLButtonElement>("button.answer")) b.disabled = isWaiting;
+    if (isWaiting && nq) waiting.textContent = waitingMessage(nq.queue.estimate_seconds, nq.queue.rendering);
+  };
+
+  const show = async (q: QueryOut) => {
+    current = q;
+    setWaiting(null);
+    clock.pause();
+    left.src = q.left.url;
+    right.src = q.right.url;
+    status.textContent = `Pair ${q.id} (round ${q.round})`;
+    await Promise.all([whenPlayable(left), whenPlayable(right)]);
+    if (current !== q) return;
+    clock.seek(0);
+    clock.play();
+    shownAt = performance.now();
+    probe.shown = q.id;
+    if (answeredAt !== null) {
+      probe.readyTimes.push(shownAt - answeredAt);
+      answeredAt = null;
+    }
+    updateStats();
+  };
+
+  const fetchNext = async (exclude: number[]): Promise<NextQuery | null> => {
+    const { data } = await api.GET("/api/queries/next", {
+      params: { query: { run_id: runId ?? undefined, exclude: exclude.length ? exclude : undefined } },
+    });
+    if (data) updateStats(data.queue.ready);
+    return data ?? null;
+  };
+
+  const prefetch = async () => {
+    if (!current || next) return;
+    const nq = await fetchNext([current.id]);
+    if (nq?.query && nq.query.id !== current?.id) {
+      next = nq.query;
+      preload[0].src = next.left.url;
+      preload[1].src = next.right.url;
+    }
+  };
+
+  const advance = async () => {
+    if (next) {
+      const q = next;
+      next = null;
+      await show(q);
+      void prefetch();
+      return;
+    }
+    current = null;
+    const nq = await fetchNext([]);
+    if (nq?.query) {
+      await show(nq.query);
+      void prefetch();
+    } else {
+      setWaiting(nq);
+      window.clearTimeout(poll);
+      if (alive) poll = window.setTimeout(() => void advance(), 1000);
+    }
+  };
+
+  const act = async (action: Action) => {
+    if (action === "playpause") return clock.toggle();
+    if (busy) return;
+    busy = true;
+    error.textContent = "";
+    try {
+      if (action === "undo") {
+        const { data, error: err } = await api.POST("/api/queries/undo", { body: { run_id: runId ?? undefined } });
+        if (!data) {
+          error.textContent = errorText(err);
+          return;
+        }
+        if (current && current.id !== data.id) next = current;
+        stats.undo(data.round);
+        await show(data);
+        status.textContent = `Undone: pair ${data.id} is back`;
+        return;
+      }
+      if (!isAnswer(action) || !current) return;
+      const q = current;
+      answeredAt = performance.now();
+      const { data, error: err } = await api.POST("/api/queries/{query_id}/answer", {
+        params: { path: { query_id: q.id } },
+        body: { label: action as TeacherLabel, time_taken_ms: Math.round(performance.now() - shownAt) },
+      });
+      if (!data) {
+        error.textContent = `Not saved: ${errorText(err)}`;
+        answeredAt = null;
+        if (/do not hold/.test(error.textContent)) await advance();
+        return;
+      }
+      probe.answered += 1;
+      stats.record(q.round, performance.now());
+      await advance();
+    } finally {
+      busy = false;
+      updateStats();
+    }
+  };
+
+  const onKey = (e: KeyboardEvent) => {
+    if ((e.target as HTMLElement).closest("input, select, textarea")) return;
+    const a = actionForKey(e.key, e.ctrlKey || e.metaKey || e.altKey);
+    if (!a) return;
+    e.preventDefault();
+    void act(a);
+  };
+  document.addEventListener("keydown", onKey);
+
+  let raf = 0;
+  const frame = () => {
+    clock.sync();
+    const d = clock.duration;
+    if (d > 0) {
+      scrub.max = String(d);
+      scrub.value = String(clock.time());
+    }
+    playBtn.textContent = clock.playing ? "Pause" : "Play";
+    raf = requestAnimationFrame(frame);
+  };
+  raf = requestAnimationFrame(frame);
+  void advance();
+
+  return () => {
+    alive = false;
+    document.removeEventListener("keydown", onKey);
+    cancelAnimationFrame(raf);
+    window.clearTimeout(poll);
+    clock.pause();
+  };
+}

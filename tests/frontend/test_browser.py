@@ -1,0 +1,103 @@
+"""The browser UI in a real Chromium against the real service and worker; unit tests of the UI
+logic run with vitest. Screenshots and timings are written under test-output/browser/."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+from sqlalchemy import create_engine, select
+
+from storage.models import LabelRecord
+
+ROOT = Path(__file__).resolve().parents[2]
+FRONTEND = ROOT / "frontend"
+OUT = ROOT / "test-output" / "browser"
+ADMIN = "ailp_browser-admin"
+CONFIG = {
+    "checkpoint_interval": 500,
+    "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+    "ldre": {"hidden_sizes": [16, 16], "batch_size": 32},
+    "pretrain": {"random_steps": 200, "entropy_steps": 100},
+    "eval": {"interval": 400, "episodes": 2},
+}
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_ui_logic_unit_tests() -> None:
+    r = subprocess.run(["npx", "vitest", "run"], cwd=FRONTEND, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "passed" in r.stdout
+
+
+def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
+    assert (FRONTEND / "dist" / "index.html").is_file(), "the UI is not built: run scripts/setup.sh"
+    assert shutil.which("chromium") or Path("/usr/bin/chromium").exists(), "Debian chromium is not installed"
+    port = _port()
+    db_url = f"sqlite:///{tmp_path / 'ailp.db'}"
+    env = {**os.environ, "DATABASE_URL": db_url, "ARTIFACT_DIR": str(tmp_path / "art"),
+           "DATA_DIR": str(tmp_path / "data"), "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKER_THREADS": "1",
+           "HEARTBEAT_SECONDS": "0.5", "POLL_SECONDS": "0.3"}  # fmt: skip
+    log = (tmp_path / "serve.log").open("wb")
+    serve = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve"], env=env, stdout=log,
+                             stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(200):
+            try:
+                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                time.sleep(0.2)
+        assert httpx.get(base).status_code == 200 and "AILP Teach" in httpx.get(base).text  # the UI is served
+        if OUT.exists():
+            shutil.rmtree(OUT)
+        run = subprocess.run(
+            ["node", "e2e/teach.mjs"],
+            cwd=FRONTEND,
+            env={**env, "BASE_URL": base, "OUT_DIR": str(OUT), "RUN_CONFIG": json.dumps(CONFIG)},
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert run.returncode == 0, run.stdout + run.stderr + (tmp_path / "serve.log").read_text()[-3000:]
+        result = json.loads((OUT / "result.json").read_text())
+        assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
+        assert result["evaluation_clip"], "the dashboard shows the latest evaluation clip"
+        assert (OUT / "label.png").stat().st_size > 10_000 and (OUT / "dashboard.png").stat().st_size > 10_000
+        # In the database: four labels standing, the undone one kept as retracted.
+        engine = create_engine(db_url)
+        with engine.connect() as c:
+            rows = c.execute(
+                select(LabelRecord.label, LabelRecord.retracted_at, LabelRecord.time_taken_ms)
+                .where(LabelRecord.run_id == result["run_id"])
+                .order_by(LabelRecord.id)
+            ).all()
+        engine.dispose()
+        assert [(r[0], r[1] is not None) for r in rows] == [
+            ("first", False),
+            ("second", False),
+            ("equal", False),
+            ("skip", True),
+            ("first", False),
+        ]
+        assert all(r[2] is not None and r[2] >= 0 for r in rows)
+        timings = {"answer_to_next_playable_ms": result["ready_ms"], "evaluation_clip": result["evaluation_clip"]}
+        (OUT / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
+    finally:
+        os.killpg(serve.pid, signal.SIGTERM)
+        serve.wait(120)
+        log.close()
