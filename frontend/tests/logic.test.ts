@@ -96,7 +96,7 @@ describe("charts", () => {
   it("draws a path through the points within the frame", () => {
     const d = pathFor([[0, 0], [10, 1]], [0, 10], [0, 1], 420, 180);
     expect(d.startsWith("M44.0,156.0")).toBe(true);
-    expect(d.endsWith("L410.0,22.0")).toBe(true);
+    expect(d.endsWith("L410.0,26.0")).toBe(true);
     expect(extent([2, 2])).toEqual([1.5, 2.5]);
     const svg = renderChart([{ name: "success", color: "#000", points: [[0, 0.1], [5, 0.4]] }], { width: 420, height: 180, title: "Success <rate>", yMin: 0, yMax: 1 });
     expect(svg).toContain("<path");

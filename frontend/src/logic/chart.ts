@@ -14,7 +14,7 @@ export interface ChartOptions {
   title: string;
 }
 
-const PAD = { left: 44, right: 10, top: 22, bottom: 24 };
+const PAD = { left: 44, right: 10, top: 26, bottom: 24 };
 
 export function extent(values: number[], lo?: number, hi?: number): [number, number] {
   let a = lo ?? Math.min(...values);
@@ -54,8 +54,15 @@ export function renderChart(series: Series[], o: ChartOptions): string {
   const lines = series
     .map((s) => `<path d="${pathFor(s.points, x, y, o.width, o.height)}" stroke="${s.color}" fill="none" stroke-width="2"><title>${esc(s.name)}</title></path>`)
     .join("");
-  const legend = series
-    .map((s, i) => `<text x="${o.width - PAD.right}" y="${14 + i * 12}" text-anchor="end" fill="${s.color}" class="legend">${esc(s.name)}</text>`)
+  // One line of legend entries right of the title, so it never covers the lines.
+  let x0 = o.width - PAD.right;
+  const legend = [...series]
+    .reverse()
+    .map((s) => {
+      const t = `<text x="${x0}" y="14" text-anchor="end" fill="${s.color}" class="legend">${esc(s.name)}</text>`;
+      x0 -= 14 + 6.5 * s.name.length;
+      return t;
+    })
     .join("");
   return `${head}${title}${axes}${lines}${legend}</svg>`;
 }
