@@ -32,6 +32,8 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   let shownAt = 0;
   let poll: number | undefined;
   let alive = true;
+  let advancing: Promise<void> | null = null;
+  const done = new Set<number>(); // answered here: never shown again, whatever arrives late
 
   const status = h("p", { class: "muted", id: "label-status" });
   const error = h("p", { class: "error", id: "label-error" });
@@ -95,6 +97,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
 
   const show = async (q: QueryOut) => {
+    window.clearTimeout(poll);
     current = q;
     setWaiting(null);
     clock.pause();
@@ -125,14 +128,22 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const prefetch = async () => {
     if (!current || next) return;
     const nq = await fetchNext([current.id]);
-    if (nq?.query && nq.query.id !== current?.id) {
+    if (nq?.query && nq.query.id !== current?.id && !done.has(nq.query.id) && !next) {
       next = nq.query;
       preload[0].src = next.left.url;
       preload[1].src = next.right.url;
     }
   };
 
-  const advance = async () => {
+  // One advance at a time: a poll and an answer must not both pick the next pair.
+  const advance = (): Promise<void> => {
+    advancing ??= advanceOnce().finally(() => (advancing = null));
+    return advancing;
+  };
+
+  const advanceOnce = async () => {
+    window.clearTimeout(poll);
+    if (next && done.has(next.id)) next = null;
     if (next) {
       const q = next;
       next = null;
@@ -141,13 +152,12 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
       return;
     }
     current = null;
-    const nq = await fetchNext([]);
-    if (nq?.query) {
+    const nq = await fetchNext([...done].slice(-20));
+    if (nq?.query && !done.has(nq.query.id)) {
       await show(nq.query);
       void prefetch();
     } else {
       setWaiting(nq);
-      window.clearTimeout(poll);
       if (alive) poll = window.setTimeout(() => void advance(), 1000);
     }
   };
@@ -165,6 +175,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
           return;
         }
         if (current && current.id !== data.id) next = current;
+        done.delete(data.id);
         stats.undo(data.round);
         await show(data);
         status.textContent = `Undone: pair ${data.id} is back`;
@@ -184,6 +195,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
         return;
       }
       probe.answered += 1;
+      done.add(q.id);
       stats.record(q.round, performance.now());
       await advance();
     } finally {
