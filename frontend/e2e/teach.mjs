@@ -61,10 +61,13 @@ try {
       throw new Error(`waiting for answer ${n}: ${JSON.stringify(state)}`);
     }
   };
+  const WATCH_MS = 1500; // a teacher watches the clips before answering (and the next pair preloads)
+  await page.waitForTimeout(WATCH_MS);
   await page.click("#ans-left"); // the mouse
   await answered(1);
   step("answered with the mouse");
   for (const [i, key] of ["ArrowRight", "ArrowUp", "ArrowDown"].entries()) {
+    await page.waitForTimeout(WATCH_MS);
     await page.keyboard.press(key);
     await answered(i + 2);
   }
