@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -32,15 +31,10 @@ from storage.artifacts import ArtifactStore  # noqa: E402
 from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
 from storage.models import QueryRecord, Role, RunAccess  # noqa: E402
 from tests import factories as f  # noqa: E402
+from tests.processes import free_port, wait_healthy  # noqa: E402
 
 ADMIN = "ailp_bench-admin"
 PG = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
-
-
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int) -> list[str]:
@@ -98,19 +92,14 @@ def measure(
 ) -> dict[str, Any]:
     artifacts = ArtifactStore(tmp / "art")
     tokens = _fill(url, artifacts, teachers * (rounds + 2), teachers)
-    port = _port()
+    port = free_port()
     env = {**os.environ, "DATABASE_URL": url, "ARTIFACT_DIR": str(tmp / "art"), "DATA_DIR": str(tmp / "data"),
            "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKERS": "0"}  # fmt: skip
     log = (tmp / f"serve-{kind}.log").open("wb")
     proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve"], env=env, stdout=log, stderr=log, cwd=ROOT)
     api = f"http://127.0.0.1:{port}"
     try:
-        for _ in range(300):
-            try:
-                if httpx.get(f"{api}/api/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.1)
+        wait_healthy(api)
         lat: list[float] = []
         errors: list[str] = []
         threads = [

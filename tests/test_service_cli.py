@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import httpx
+
+from tests.processes import free_port
 
 AILP = [sys.executable, "-m", "backend.cli"]
 
@@ -20,19 +21,13 @@ def _env(tmp: Path, **extra: str) -> dict[str, str]:
             "DATA_DIR": str(tmp / "data"), **extra}  # fmt: skip
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _children(pid: int) -> list[int]:
     out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
     return [int(x) for x in out.split()]
 
 
 def test_serve_prints_the_admin_token_once_starts_a_worker_and_stops_cleanly(tmp_path: Path) -> None:
-    port = _port()
+    port = free_port()
     env = _env(tmp_path, PORT=str(port))
     proc = subprocess.Popen([*AILP, "serve"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

@@ -6,19 +6,16 @@ from __future__ import annotations
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import httpx
 import torch
 from sqlalchemy import create_engine, func, select
 
 from storage.models import CheckpointRecord, EventRecord, LabelRecord, Run
+from tests.processes import free_port, wait_healthy, wait_until
 
 ADMIN = "ailp_e2e-admin"
 RUN = {
@@ -37,22 +34,6 @@ RUN = {
 }
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _wait(cond: Callable[[], Any], timeout: float, what: str) -> Any:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.2)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 def _ailp(*args: str, env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
     # Own session: SIGKILL reaches the worker's renderer child too, like a power loss.
     with log.open("ab") as out:
@@ -67,7 +48,7 @@ def _kill(p: subprocess.Popen[bytes], sig: int = signal.SIGKILL) -> None:
 
 
 def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
-    port = _free_port()
+    port = free_port()
     env = {
         **os.environ,
         "DATABASE_URL": database_url,
@@ -90,13 +71,7 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
     try:
         procs.append(_ailp("serve", env=env, log=tmp_path / "serve.log"))
 
-        def healthy() -> bool:
-            try:
-                return httpx.get(f"{api}/api/health", timeout=2).status_code == 200
-            except httpx.HTTPError:
-                return False
-
-        _wait(healthy, 60, "the API")
+        wait_healthy(api)
         run = http.post("/api/runs", json=RUN)
         assert run.status_code == 201, run.text
         rid = run.json()["id"]
@@ -112,7 +87,7 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
                 n = c.scalar(select(func.count()).select_from(LabelRecord))
             return ck is not None and ck >= 1000 and n >= 12
 
-        _wait(progressed, 240, "checkpoints and labels")
+        wait_until(progressed, 240, "checkpoints and labels")
         _kill(worker)  # power loss: no chance to checkpoint or release
         with db.connect() as c:
             last_ck = c.scalar(select(func.max(CheckpointRecord.env_steps)).where(CheckpointRecord.run_id == rid))
@@ -126,7 +101,7 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
             s = http.get(f"/api/runs/{rid}").json()["status"]
             return s if s in ("completed", "failed", "stopped") else None
 
-        assert _wait(finished, 300, "the run to finish") == "completed", (tmp_path / "worker2.log").read_text()
+        assert wait_until(finished, 300, "the run to finish") == "completed", (tmp_path / "worker2.log").read_text()
 
         log2 = (tmp_path / "worker2.log").read_text()
         resumed_at = int(re.search(rf"run {rid}: at env step (\d+)", log2).group(1))  # type: ignore[union-attr]

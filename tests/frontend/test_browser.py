@@ -7,16 +7,15 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
 from sqlalchemy import create_engine, select
 
 from storage.models import LabelRecord
+from tests.processes import free_port, wait_healthy
 
 ROOT = Path(__file__).resolve().parents[2]
 FRONTEND = ROOT / "frontend"
@@ -31,12 +30,6 @@ CONFIG = {
 }
 
 
-def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def test_ui_logic_unit_tests() -> None:
     r = subprocess.run(["npx", "vitest", "run"], cwd=FRONTEND, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -46,7 +39,7 @@ def test_ui_logic_unit_tests() -> None:
 def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
     assert (FRONTEND / "dist" / "index.html").is_file(), "the UI is not built: run scripts/setup.sh"
     assert shutil.which("chromium") or Path("/usr/bin/chromium").exists(), "Debian chromium is not installed"
-    port = _port()
+    port = free_port()
     db_url = f"sqlite:///{tmp_path / 'ailp.db'}"
     env = {**os.environ, "DATABASE_URL": db_url, "ARTIFACT_DIR": str(tmp_path / "art"),
            "DATA_DIR": str(tmp_path / "data"), "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKER_THREADS": "1",
@@ -56,12 +49,7 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
                              stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     try:
-        for _ in range(200):
-            try:
-                if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.2)
+        wait_healthy(base)
         assert httpx.get(base).status_code == 200 and "AILP Teach" in httpx.get(base).text  # the UI is served
         if OUT.exists():
             shutil.rmtree(OUT)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,16 +17,7 @@ from storage.db import transaction
 from storage.models import CheckpointRecord, Role, Run, RunControl, RunStatus
 from tests import factories as f
 from tests.conftest import tiny_config
-
-
-def _wait(cond: Callable[[], Any], timeout: float = 120) -> Any:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        v = cond()
-        if v:
-            return v
-        time.sleep(0.1)
-    raise AssertionError("timed out")
+from tests.processes import wait_until
 
 
 def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Path) -> None:
@@ -55,9 +45,9 @@ def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Pa
             s.execute(update(Run).where(Run.id == rid).values(**values))
 
     try:
-        _wait(lambda: run().env_steps > 0)
+        wait_until(lambda: run().env_steps > 0, 120)
         set_(control=RunControl.PAUSE)
-        _wait(lambda: run().status is RunStatus.PAUSED)
+        wait_until(lambda: run().status is RunStatus.PAUSED, 120)
         paused_at = run().env_steps
         with factory() as s:
             ck = s.scalars(select(CheckpointRecord).where(CheckpointRecord.run_id == rid)).all()
@@ -65,7 +55,7 @@ def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Pa
         time.sleep(0.5)
         assert run().env_steps == paused_at  # nothing trains a paused run
         set_(status=RunStatus.QUEUED)  # what POST /resume does
-        _wait(lambda: run().status is RunStatus.RUNNING and run().env_steps > paused_at)
+        wait_until(lambda: run().status is RunStatus.RUNNING and run().env_steps > paused_at, 120)
         assert run().epoch == 2
         worker.stop_event.set()  # the worker shuts down: the run goes back to the queue
         thread.join(60)
@@ -73,9 +63,9 @@ def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Pa
         worker2 = Worker(settings, "w2")
         thread = threading.Thread(target=worker2.run_forever, kwargs={"render": False})
         thread.start()
-        _wait(lambda: run().status is RunStatus.RUNNING and run().worker_id == "w2")
+        wait_until(lambda: run().status is RunStatus.RUNNING and run().worker_id == "w2", 120)
         set_(control=RunControl.STOP)
-        _wait(lambda: run().status is RunStatus.STOPPED)
+        wait_until(lambda: run().status is RunStatus.STOPPED, 120)
         assert run().finished_at is not None
         worker2.stop_event.set()
     finally:

@@ -37,6 +37,16 @@ from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, Qu
 from storage.queue import QueueConflict, answer, lease_next, undo_last
 
 router = APIRouter(prefix="/queries", tags=["queries"])
+RunFilter = Annotated[int | None, Query(description="Only this run")]
+ExcludeFilter = Annotated[list[int] | None, Query(description="Pairs the client already has (prefetch)")]
+
+
+def _scope(session: Session, caller: Caller, run_id: int | None) -> list[int] | None:
+    """The runs a request is about: ``run_id`` if given (and visible), else all visible."""
+    if run_id is None:
+        return visible_run_ids(session, caller)
+    get_run_for(session, caller, run_id)
+    return [run_id]
 
 
 def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, oracle: bool) -> ClipOut:
@@ -115,13 +125,10 @@ def next_query(
     caller: CallerDep,
     settings: SettingsDep,
     signer: SignerDep,
-    run_id: Annotated[int | None, Query(description="Only this run")] = None,
-    exclude: Annotated[list[int] | None, Query(description="Pairs the client already has (prefetch)")] = None,
+    run_id: RunFilter = None,
+    exclude: ExcludeFilter = None,
 ) -> NextQuery:
-    allowed = visible_run_ids(session, caller)
-    if run_id is not None:
-        get_run_for(session, caller, run_id)
-        allowed = [run_id]
+    allowed = _scope(session, caller, run_id)
     q = lease_next(session, caller.user.id, allowed, settings.lease_seconds, exclude or ())
     return NextQuery(
         query=query_out(request, session, signer, q, caller) if q is not None else None,
@@ -182,8 +189,8 @@ def answer_and_next(
     caller: CallerDep,
     settings: SettingsDep,
     signer: SignerDep,
-    run_id: Annotated[int | None, Query(description="Only this run")] = None,
-    exclude: Annotated[list[int] | None, Query(description="Pairs the client already has (prefetch)")] = None,
+    run_id: RunFilter = None,
+    exclude: ExcludeFilter = None,
 ) -> AnsweredNext:
     label = answer_query(query_id, body, session, caller)
     nxt = next_query(request, session, caller, settings, signer, run_id, exclude)
@@ -193,10 +200,7 @@ def answer_and_next(
 @router.post("/undo", summary="Take back your last answer, if the learner has not used it yet")
 def undo(request: Request, body: UndoIn, session: SessionDep, caller: CallerDep, settings: SettingsDep,
          signer: SignerDep) -> QueryOut:  # fmt: skip
-    allowed = visible_run_ids(session, caller)
-    if body.run_id is not None:
-        get_run_for(session, caller, body.run_id)
-        allowed = [body.run_id]
+    allowed = _scope(session, caller, body.run_id)
     try:
         q = undo_last(session, caller.user.id, allowed, settings.lease_seconds)
     except LookupError as exc:
