@@ -1,7 +1,8 @@
-"""Learning curves of SAC on the true reward: our SAC (float32 and bfloat16) against
-stable-baselines3's SAC at the same settings, on one Meta-World task, one cell per call.
+"""Learning curves of SAC on the true reward: our SAC (float32 and bfloat16 hidden-layer
+products) against stable-baselines3's SAC at the same settings, on one Meta-World task, one
+cell per call.
 
-    python bench/learning_comparison.py --impl ours --seed 0 --steps 20000
+    python bench/learning_comparison.py --impl ours_fp32 --seed 0 --steps 20000
     python bench/learning_comparison.py --impl ours_bf16 --seed 0 --steps 20000
     python bench/learning_comparison.py --impl sb3 --seed 0 --steps 20000
     python bench/learning_comparison.py --summary
@@ -26,16 +27,19 @@ import torch
 from backend.compose import build_trainer
 from backend.demos import expert_mean_return
 from backend.envs import make_env
-from backend.learner.config import EvalConfig, Method, PretrainConfig, RunConfig, SACConfig
+from backend.learner.config import EvalConfig, Method, Precision, PretrainConfig, RunConfig, SACConfig
 from backend.learner.evaluation import evaluate
 from backend.learner.metrics import read_metrics
 
 RESULTS = Path("bench/results/learning_comparison.jsonl")
 RANDOM_STEPS = 1000
+IMPLS = {"ours_fp32": Precision.FLOAT32, "ours_bf16": Precision.BFLOAT16, "sb3": None}
 
 
-def run_ours(task: str, seed: int, steps: int, eval_interval: int, bf16: bool, threads: int) -> list[dict[str, Any]]:
-    run_dir = Path("runs/bench-compare") / f"{task}-{'bf16' if bf16 else 'fp32'}-s{seed}"
+def run_ours(
+    task: str, seed: int, steps: int, eval_interval: int, precision: Precision, threads: int
+) -> list[dict[str, Any]]:
+    run_dir = Path("runs/bench-compare") / f"{task}-{precision.value}-s{seed}"
     cfg = RunConfig(
         task=task,
         method=Method.SAC,
@@ -45,7 +49,7 @@ def run_ours(task: str, seed: int, steps: int, eval_interval: int, bf16: bool, t
         checkpoint_interval=10**9,
         pretrain=PretrainConfig(random_steps=RANDOM_STEPS, entropy_steps=0, cache=False),
         eval=EvalConfig(interval=eval_interval, episodes=10),
-        sac=SACConfig(bf16=bf16),
+        sac=SACConfig(precision=precision),
     )
     if (run_dir / "metrics.jsonl").exists():
         (run_dir / "metrics.jsonl").unlink()
@@ -100,7 +104,7 @@ def summary() -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser()
-    p.add_argument("--impl", choices=["ours", "ours_bf16", "sb3"])
+    p.add_argument("--impl", choices=sorted(IMPLS))
     p.add_argument("--task", default="button-press")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=20_000)
@@ -114,10 +118,11 @@ def main() -> None:
     if args.impl is None:
         p.error("--impl is required (or --summary)")
     t0 = time.perf_counter()
-    if args.impl == "sb3":
+    precision = IMPLS[args.impl]
+    if precision is None:
         curve = run_sb3(args.task, args.seed, args.steps, args.eval_interval, args.threads)
     else:
-        curve = run_ours(args.task, args.seed, args.steps, args.eval_interval, args.impl == "ours_bf16", args.threads)
+        curve = run_ours(args.task, args.seed, args.steps, args.eval_interval, precision, args.threads)
     wall = time.perf_counter() - t0
     rec = {
         "impl": args.impl,

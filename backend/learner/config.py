@@ -28,6 +28,16 @@ class Method(enum.StrEnum):
     """Reference only: SAC on the true environment reward (never a teaching method)."""
 
 
+class Precision(enum.StrEnum):
+    AUTO = "auto"
+    """bfloat16 where the device multiplies bfloat16 natively (AVX512-BF16, AMX, recent GPUs),
+    float32 elsewhere (``learner/precision.py``)."""
+    FLOAT32 = "float32"
+    """Every product in float32."""
+    BFLOAT16 = "bfloat16"
+    """Hidden-layer products in bfloat16 even where that is emulated (slow)."""
+
+
 class DemoKind(enum.StrEnum):
     EXPERT = "expert"
     IMPERFECT = "imperfect"
@@ -57,8 +67,11 @@ class SACConfig:
     """Clamp of the actor's log standard deviation (PEBBLE's default)."""
     fused_adam: bool = True
     """Adam as one fused kernel per step (same maths, fewer Python round trips)."""
-    bf16: bool = False
-    """Matrix products in bfloat16 (AMX on this CPU) with float32 weights, optimiser and losses."""
+    precision: Precision = Precision.AUTO
+    """Float type of the hidden layers' matrix products (inputs and outputs of each product;
+    accumulation is float32). Output layers, losses, weights, gradients' updates and Adam
+    stay float32 in every mode; ``bench/learning_comparison.py`` shows bfloat16 learns as
+    float32 does, at 2-3x the speed."""
     buffer_capacity: int = 1_000_000
     """Replay buffer size in transitions."""
 

@@ -1,4 +1,10 @@
-"""Neural networks of the learner: MLPs, a batched twin critic, a tanh-Gaussian actor."""
+"""Neural networks of the learner: MLPs, a batched twin critic, a tanh-Gaussian actor.
+
+The SAC networks take a ``compute_dtype``: their hidden layers multiply in it (bfloat16 is
+2-3x faster on CPUs with native bfloat16 dot products), while weights stay float32 and the
+output layer always runs in float32, so Q-values, means and log-stds are not rounded to
+bfloat16's 8 bits (a Q of 500 would be off by up to 2, the size of a step's reward).
+"""
 
 from __future__ import annotations
 
@@ -33,39 +39,64 @@ class EnsembleLinear(nn.Module):
         nn.init.uniform_(self.bias, -bound, bound)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.bias, x, self.weight)
+        # Weights are cast to the input's dtype; autograd casts their gradients back.
+        return torch.baddbmm(self.bias.to(x.dtype), x, self.weight.to(x.dtype))
 
 
 class TwinCritic(nn.Module):
     """Both Q networks of SAC as one ensemble: one batched matmul per layer instead of two."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], ensemble: int = 2) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: tuple[int, ...],
+        ensemble: int = 2,
+        compute_dtype: torch.dtype = torch.float32,
+    ) -> None:
         super().__init__()
         self.ensemble = ensemble
+        self.compute_dtype = compute_dtype
         dims = (obs_dim + act_dim, *hidden)
         self.hidden = nn.ModuleList(EnsembleLinear(ensemble, a, b) for a, b in itertools.pairwise(dims))
         self.out = EnsembleLinear(ensemble, dims[-1], 1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """(B, obs), (B, act) -> (E, B) Q-values."""
-        x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(self.ensemble, -1, -1)
+        x = torch.cat([obs, act], dim=-1).to(self.compute_dtype)
+        x = x.unsqueeze(0).expand(self.ensemble, -1, -1)
         for layer in self.hidden:
             x = F.relu(layer(x))
-        return self.out(x).squeeze(-1)
+        return self.out(x.float()).squeeze(-1)
 
 
 class SquashedGaussianActor(nn.Module):
     """pi(a|s) = tanh(N(mu(s), sigma(s))), as in SAC and PEBBLE."""
 
     def __init__(
-        self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], log_std_bounds: tuple[float, float]
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: tuple[int, ...],
+        log_std_bounds: tuple[float, float],
+        compute_dtype: torch.dtype = torch.float32,
     ) -> None:
         super().__init__()
         self.trunk = mlp(obs_dim, hidden, 2 * act_dim)
         self.log_std_min, self.log_std_max = log_std_bounds
+        self.compute_dtype = compute_dtype
+        self._linears = [m for m in self.trunk if isinstance(m, nn.Linear)]
+
+    def _head(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.compute_dtype == torch.float32:
+            return self.trunk(obs)
+        x, dt = obs.to(self.compute_dtype), self.compute_dtype
+        for layer in self._linears[:-1]:
+            x = F.relu(F.linear(x, layer.weight.to(dt), layer.bias.to(dt)))
+        return F.linear(x.float(), self._linears[-1].weight, self._linears[-1].bias)
 
     def _dist(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mu, log_std = self.trunk(obs).chunk(2, dim=-1)
+        mu, log_std = self._head(obs).chunk(2, dim=-1)
         # Soft clamp of log_std into its bounds (PEBBLE's parametrisation).
         log_std = torch.tanh(log_std)
         log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (log_std + 1)

@@ -18,6 +18,7 @@ from torch.nn import functional as F
 
 from backend.learner.config import SACConfig
 from backend.learner.networks import SquashedGaussianActor, TwinCritic
+from backend.learner.precision import compute_dtype
 
 
 @dataclass(frozen=True)
@@ -41,34 +42,34 @@ class SAC:
         self.obs_dim = obs_dim
         self.generator = torch.Generator(device=device)
         self.generator.manual_seed(seed)
+        self.compute_dtype = compute_dtype(cfg.precision, device)
         torch.manual_seed(seed)  # parameter initialisation
-        self.actor = SquashedGaussianActor(obs_dim, act_dim, cfg.hidden_sizes, cfg.log_std_bounds).to(device)
-        self.critic = TwinCritic(obs_dim, act_dim, cfg.hidden_sizes).to(device)
-        self.critic_target = TwinCritic(obs_dim, act_dim, cfg.hidden_sizes).to(device)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
+        self.actor = SquashedGaussianActor(
+            obs_dim, act_dim, cfg.hidden_sizes, cfg.log_std_bounds, self.compute_dtype
+        ).to(device)
+        self._new_critics()
         self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=device, requires_grad=True)
         self.target_entropy = -float(act_dim)
         # Actor and temperature share one Adam: Adam is per-parameter, so this is the same
         # maths as two optimisers, with one backward pass and one fused step instead of two.
         self.actor_opt = self._adam([*self.actor.parameters(), self.log_alpha])
-        self.critic_opt = self._make_critic_opt()
         self.updates = 0
-        self._cache_param_lists()
 
-    def _cache_param_lists(self) -> None:
+    def _new_critics(self) -> None:
+        def critic() -> TwinCritic:
+            return TwinCritic(self.obs_dim, self.act_dim, self.cfg.hidden_sizes, 2, self.compute_dtype)
+
+        self.critic = critic().to(self.device)
+        self.critic_target = critic().to(self.device)
+        self.critic_target.load_state_dict(self.critic.state_dict())
+        self.critic_target.requires_grad_(False)
+        self.critic_opt = self._adam(self.critic.parameters())
         self._online_params: list[torch.Tensor] = list(self.critic.parameters())
         self._target_params: list[torch.Tensor] = list(self.critic_target.parameters())
 
     def _adam(self, params: Any) -> torch.optim.Adam:
         # One fused kernel per step instead of a Python loop over parameters.
         return torch.optim.Adam(params, lr=self.cfg.lr, betas=self.cfg.betas, fused=self.cfg.fused_adam)
-
-    def _make_critic_opt(self) -> torch.optim.Adam:
-        return self._adam(self.critic.parameters())
-
-    def _autocast(self) -> Any:
-        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.cfg.bf16)
 
     @property
     def alpha(self) -> torch.Tensor:
@@ -85,22 +86,16 @@ class SAC:
 
     def reset_critic(self) -> None:
         """Fresh critics after reward-free pre-training (as PEBBLE does at the first feedback)."""
-        self.critic = TwinCritic(self.obs_dim, self.act_dim, self.cfg.hidden_sizes).to(self.device)
-        self.critic_target = TwinCritic(self.obs_dim, self.act_dim, self.cfg.hidden_sizes).to(self.device)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
-        self.critic_opt = self._make_critic_opt()
-        self._cache_param_lists()
+        self._new_critics()
 
     def update(self, batch: Batch) -> dict[str, float]:
         cfg = self.cfg
         alpha = self.alpha.detach()
-        with torch.no_grad(), self._autocast():
+        with torch.no_grad():
             next_a, next_logp = self.actor.sample(batch.next_obs, self.generator)
-            target_q = self.critic_target(batch.next_obs, next_a).min(0).values.float() - alpha * next_logp.float()
+            target_q = self.critic_target(batch.next_obs, next_a).min(0).values - alpha * next_logp
             target = batch.rewards + cfg.gamma * batch.not_done * target_q
-        with self._autocast():
-            q = self.critic(batch.obs, batch.actions).float()
+        q = self.critic(batch.obs, batch.actions)
         critic_loss = F.mse_loss(q, target.unsqueeze(0).expand_as(q), reduction="none").mean(1).sum()
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -110,11 +105,9 @@ class SAC:
         if self.updates % cfg.actor_update_interval == 0:
             # The critic is frozen here so that backward computes no critic weight gradients.
             self.critic.requires_grad_(False)
-            with self._autocast():
-                a, logp = self.actor.sample(batch.obs, self.generator)
-                q_pi = self.critic(batch.obs, a).min(0).values.float()
+            a, logp = self.actor.sample(batch.obs, self.generator)
+            q_pi = self.critic(batch.obs, a).min(0).values
             self.critic.requires_grad_(True)
-            logp = logp.float()
             actor_loss = (alpha * logp - q_pi).mean()
             # alpha is detached in the actor loss and logp in the temperature loss, so the sum's
             # gradient is each loss's gradient on its own parameters.

@@ -3,7 +3,7 @@ import copy
 import numpy as np
 import torch
 
-from backend.learner.config import SACConfig
+from backend.learner.config import Precision, SACConfig
 from backend.learner.networks import TwinCritic
 from backend.learner.sac import SAC, Batch
 
@@ -52,9 +52,8 @@ def test_target_network_tracks_the_critic_every_second_update() -> None:
 
 
 def test_bf16_matmuls_stay_close_to_float32() -> None:
-    fp32 = SAC(6, 2, SACConfig(hidden_sizes=(64, 64)), torch.device("cpu"), seed=0)
-    bf16 = copy.deepcopy(fp32)
-    bf16.cfg = SACConfig(hidden_sizes=(64, 64), bf16=True)
+    fp32 = SAC(6, 2, SACConfig(hidden_sizes=(64, 64), precision=Precision.FLOAT32), torch.device("cpu"), seed=0)
+    bf16 = SAC(6, 2, SACConfig(hidden_sizes=(64, 64), precision=Precision.BFLOAT16), torch.device("cpu"), seed=0)
     batch = _batch()
     for _ in range(20):
         m32 = fp32.update(batch)

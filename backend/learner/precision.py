@@ -1,0 +1,33 @@
+"""Which float type the SAC networks' hidden-layer matrix products use.
+
+bfloat16 products run 3-4x faster than float32 on CPUs with native bfloat16 dot products
+(AVX512-BF16 or AMX) and on recent GPUs; elsewhere they are emulated and slower, so ``auto``
+takes them only where the hardware has them. ``bench/learning_comparison.py`` compares the
+learning curves of both.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from backend.learner.config import Precision
+
+
+def native_bfloat16(device: torch.device) -> bool:
+    """True where bfloat16 matrix products run in hardware on ``device``."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported(including_emulation=False))
+    if device.type == "cpu":
+        # Private probes of torch's CPU feature detection; absent ones mean "not known to be native".
+        probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+        return any(bool(getattr(torch.cpu, p, lambda: False)()) for p in probes)
+    return False
+
+
+def compute_dtype(precision: Precision, device: torch.device) -> torch.dtype:
+    """The dtype of hidden-layer matrix products for ``precision`` on ``device``."""
+    if precision is Precision.BFLOAT16:
+        return torch.bfloat16
+    if precision is Precision.AUTO and native_bfloat16(device):
+        return torch.bfloat16
+    return torch.float32
