@@ -13,6 +13,7 @@ from backend.learner.config import (
     ConfigError,
     DemoKind,
     Method,
+    Precision,
     PrefLoss,
     QuerySelection,
     RunConfig,
@@ -74,6 +75,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", help="run folder (default: a new runs/<task>-<method>-s<seed>[-N])")
     t.add_argument("--config", help="TOML or JSON file with any RunConfig fields")
     t.add_argument("--device", help="torch device, e.g. cpu or cuda")
+    t.add_argument(
+        "--precision",
+        choices=[x.value for x in Precision],
+        help="float type of the SAC hidden layers' products (auto: bfloat16 where the hardware has it)",
+    )
+    t.add_argument("--threads", type=_positive_int, help="torch intra-op threads")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -107,6 +114,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "teacher": args.teacher,
         "device": args.device,
+        "threads": args.threads,
     }
     out: dict[str, Any] = {k: v for k, v in top.items() if v is not None}
     fb = {"prefs_per_round": args.prefs_per_round, "query_interval": args.query_interval}
@@ -114,7 +122,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     ldre: dict[str, Any] = {"alpha": args.alpha, "pref_loss": args.pref_loss}
     if args.no_log_pi:
         ldre["use_log_pi"] = False
-    for name, section in (("feedback", fb), ("ldre", ldre)):
+    sac = {"precision": args.precision}
+    for name, section in (("feedback", fb), ("ldre", ldre), ("sac", sac)):
         given = {k: v for k, v in section.items() if v is not None}
         if given:
             out[name] = given

@@ -95,12 +95,19 @@ def load_demos(cfg: RunConfig) -> tuple[list[Trajectory], float | None]:
 
 
 def pretrain_cache_path(cfg: RunConfig) -> Path:
+    import torch
+
+    from backend.learner.precision import compute_dtype
+
+    # "auto" is keyed by what it resolves to here: machines without native bfloat16 pre-train
+    # in float32 and must not share a cache with those that pre-train in bfloat16.
+    dtype = compute_dtype(cfg.sac.precision, torch.device(cfg.device))
     key = json.dumps(
         {
             "task": cfg.task,
             "seed": cfg.seed,
             "pretrain": {**to_dict(cfg.pretrain), "cache": None},
-            "sac": to_dict(cfg.sac),
+            "sac": {**to_dict(cfg.sac), "precision": str(dtype).removeprefix("torch.")},
             "device": cfg.device,
             "v": 1,
         },

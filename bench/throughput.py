@@ -1,47 +1,61 @@
 """Env steps per second of the AILP loop, of our SAC on the true reward, and of SB3's SAC.
 
-    python bench/throughput.py --steps 3000
+    python bench/throughput.py --steps 3000 --repeats 2
 
-Also the AILP loop with bfloat16 matrix products (``ailp_bf16``; skip with ``--no-bf16``).
-All run on button-press at the paper's settings (actor and critics 3x256, batch 512,
-one update per environment step) after the same warm-up: 1000 uniform random steps, then
-``--warmup`` training steps that are not timed. Writes ``bench/results/throughput.json``.
+``ailp`` and ``sac`` run at the default precision (``auto``: bfloat16 hidden-layer products
+where the hardware has them); ``ailp_fp32`` is the AILP loop in float32 throughout (skip with
+``--no-fp32``). Each cell is timed ``--repeats`` times in turn (the machine's speed drifts
+between phases) and the median is reported. All run on button-press at the paper's settings
+(actor and critics 3x256, batch 512, one update per environment step) after the same warm-up:
+1000 uniform random steps, then ``--warmup`` training steps that are not timed. Writes
+``bench/results/throughput.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import platform
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from sb3_adapter import GymAdapter, paper_sac
 
 from backend.compose import build_trainer
 from backend.envs import make_env
-from backend.learner.config import EvalConfig, FeedbackConfig, Method, PretrainConfig, RunConfig, SACConfig
+from backend.learner.config import (
+    EvalConfig,
+    FeedbackConfig,
+    Method,
+    Precision,
+    PretrainConfig,
+    RunConfig,
+    SACConfig,
+)
+from backend.learner.precision import compute_dtype
 from backend.learner.trainer import Progress
 
 RANDOM_STEPS = 1000
 
 
-def _timed_trainer(
-    method: Method, task: str, warmup: int, steps: int, data_dir: str, device: str, bf16: bool = False
-) -> float:
+def _timed_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> float:
+    warmup = args.warmup
     cfg = RunConfig(
-        task=task,
+        task=args.task,
         method=method,
-        steps=warmup + steps,
+        steps=warmup + args.steps,
         demos=1,
-        device=device,
-        data_dir=data_dir,
+        device=args.device,
+        threads=args.threads,
+        data_dir=args.data_dir,
         checkpoint_interval=10**9,
         pretrain=PretrainConfig(random_steps=RANDOM_STEPS, entropy_steps=0, cache=False),
         eval=EvalConfig(interval=10**9, episodes=0),
         feedback=FeedbackConfig(),  # 20 queries every 5000 steps, the first at the start
-        sac=SACConfig(bf16=bf16),
+        sac=SACConfig(precision=precision),
     )
     trainer = build_trainer(cfg, None)
     marks: list[tuple[float, int]] = []
@@ -81,38 +95,48 @@ def main() -> None:
     p.add_argument("--task", default="button-press")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--repeats", type=int, default=1, help="run the whole sequence this many times; medians")
     p.add_argument("--out", default="bench/results/throughput.json")
     p.add_argument("--data-dir", default="data")
-    p.add_argument("--no-bf16", action="store_true", help="skip the bfloat16 variant of the AILP loop")
+    p.add_argument("--no-fp32", action="store_true", help="skip the float32 variant of the AILP loop")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    results: dict[str, Any] = {}
-    results["ailp"] = _timed_trainer(Method.AILP, args.task, args.warmup, args.steps, args.data_dir, args.device)
-    print(f"ailp     {results['ailp']:7.1f} env steps/s", flush=True)
-    if not args.no_bf16:
-        results["ailp_bf16"] = _timed_trainer(
-            Method.AILP, args.task, args.warmup, args.steps, args.data_dir, args.device, bf16=True
-        )
-        print(f"ailp_bf16 {results['ailp_bf16']:6.1f} env steps/s", flush=True)
-    results["sac"] = _timed_trainer(Method.SAC, args.task, args.warmup, args.steps, args.data_dir, args.device)
-    print(f"sac      {results['sac']:7.1f} env steps/s", flush=True)
-    results["sb3_sac"] = _timed_sb3(args.task, args.warmup, args.steps, args.device)
-    print(f"sb3_sac  {results['sb3_sac']:7.1f} env steps/s", flush=True)
+    device = torch.device(args.device)
+    default_dtype = compute_dtype(Precision.AUTO, device)
+    cells: dict[str, Any] = {
+        "ailp": lambda: _timed_trainer(Method.AILP, args, Precision.AUTO),
+        "ailp_fp32": lambda: _timed_trainer(Method.AILP, args, Precision.FLOAT32),
+        "sac": lambda: _timed_trainer(Method.SAC, args, Precision.AUTO),
+        "sb3_sac": lambda: _timed_sb3(args.task, args.warmup, args.steps, args.device),
+    }
+    if args.no_fp32 or default_dtype == torch.float32:
+        del cells["ailp_fp32"]
+    samples: dict[str, list[float]] = {name: [] for name in cells}
+    for rep in range(args.repeats):
+        for name, cell in cells.items():
+            samples[name].append(cell())
+            print(f"[{rep + 1}/{args.repeats}] {name:10s} {samples[name][-1]:7.1f} env steps/s", flush=True)
+    results: dict[str, Any] = {name: float(np.median(v)) for name, v in samples.items()}
+    results["samples"] = samples
     results["ailp_over_sac"] = results["ailp"] / results["sac"]
     results["ailp_over_sb3_sac"] = results["ailp"] / results["sb3_sac"]
-    if "ailp_bf16" in results:
-        results["ailp_bf16_over_sb3_sac"] = results["ailp_bf16"] / results["sb3_sac"]
+    if "ailp_fp32" in results:
+        results["ailp_fp32_over_sb3_sac"] = results["ailp_fp32"] / results["sb3_sac"]
     results["settings"] = {
         "task": args.task,
         "steps": args.steps,
         "warmup": args.warmup,
         "threads": args.threads,
         "device": args.device,
+        "repeats": args.repeats,
+        "default_precision": str(default_dtype).removeprefix("torch."),
+        "cpu": platform.processor() or platform.machine(),
         "torch": torch.__version__,
     }
+    print(f"default products in {results['settings']['default_precision']}")
     print(f"ailp/sac {results['ailp_over_sac']:.3f}   ailp/sb3_sac {results['ailp_over_sb3_sac']:.3f}")
-    if "ailp_bf16" in results:
-        print(f"ailp_bf16/sb3_sac {results['ailp_bf16_over_sb3_sac']:.3f}")
+    if "ailp_fp32" in results:
+        print(f"ailp_fp32/sb3_sac {results['ailp_fp32_over_sb3_sac']:.3f}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
 

@@ -35,6 +35,8 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
         (["--config", "missing.toml"], "--config"),
         (["--task", "Pendulum-v1", "--demos", "1"], "--demos"),
         (["--device", "tpu"], "--device"),
+        (["--precision", "fp8"], "--precision"),
+        (["--threads", "0"], "--threads"),
     ],
 )
 def test_bad_input_gives_one_line_naming_the_option(tmp_path: Path, args: list[str], flag: str) -> None:
@@ -54,6 +56,16 @@ def test_bad_config_file_names_the_field(tmp_path: Path) -> None:
     cfg.write_text("[sac]\nbatchsize = 3\n")
     res = _run(["train", "--quiet", "--config", str(cfg)], tmp_path)
     assert res.returncode == 2 and "sac.batchsize" in res.stderr
+
+
+def test_precision_and_threads_flags_reach_the_run_config() -> None:
+    from backend.cli import _run_config, build_parser
+    from backend.learner.config import Precision
+
+    args = build_parser().parse_args(["train", "--precision", "float32", "--threads", "1"])
+    cfg = _run_config(args)
+    assert cfg.sac.precision is Precision.FLOAT32 and cfg.threads == 1
+    assert _run_config(build_parser().parse_args(["train"])).sac.precision is Precision.AUTO
 
 
 TINY = """

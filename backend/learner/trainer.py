@@ -193,7 +193,8 @@ class Trainer:
             self.sac.reset_critic()
         self.next_query_at = 0
         self.next_eval_at = 0
-        self.log.write({**self._base(), "phase": "learning_started"})
+        precision = str(self.sac.compute_dtype).removeprefix("torch.")
+        self.log.write({**self._base(), "phase": "learning_started", "sac_precision": precision})
 
     def _env_step(self) -> None:
         assert self._recorder is not None

@@ -1,10 +1,9 @@
-import copy
-
 import numpy as np
 import torch
 
 from backend.learner.config import Precision, SACConfig
-from backend.learner.networks import TwinCritic
+from backend.learner.networks import SquashedGaussianActor, TwinCritic
+from backend.learner.precision import compute_dtype, native_bfloat16
 from backend.learner.sac import SAC, Batch
 
 
@@ -76,3 +75,37 @@ def test_reset_critic_keeps_the_actor() -> None:
     assert all(torch.equal(a, b) for a, b in zip(actor, sac.actor.parameters(), strict=True))
     assert any(not torch.equal(a, b) for a, b in zip(critic, sac.critic.parameters(), strict=True))
     sac.update(_batch())  # the new critic is wired to its optimiser and target
+
+
+def test_precision_resolves_to_the_products_dtype() -> None:
+    cpu = torch.device("cpu")
+    assert compute_dtype(Precision.FLOAT32, cpu) == torch.float32
+    assert compute_dtype(Precision.BFLOAT16, cpu) == torch.bfloat16
+    expected = torch.bfloat16 if native_bfloat16(cpu) else torch.float32
+    assert compute_dtype(Precision.AUTO, cpu) == expected
+    assert SAC(6, 2, SACConfig(hidden_sizes=(8,)), cpu, seed=0).compute_dtype == expected
+
+
+def test_bf16_networks_keep_float32_outputs_and_weights() -> None:
+    # A Q-value of 1000.3 must survive: rounded to bfloat16 it would read 1000.
+    critic = TwinCritic(6, 2, (16, 16), compute_dtype=torch.bfloat16)
+    with torch.no_grad():
+        critic.out.weight.zero_()
+        critic.out.bias.fill_(1000.3)
+    q = critic(torch.randn(4, 6), torch.randn(4, 2))
+    assert q.dtype == torch.float32
+    assert torch.all(q == torch.tensor(1000.3))
+    # The hidden layers do multiply in bfloat16: outputs differ from a float32 twin's.
+    twin = TwinCritic(6, 2, (16, 16))
+    twin.load_state_dict(critic.state_dict())
+    with torch.no_grad():
+        critic.out.weight.normal_()
+        twin.out.weight.copy_(critic.out.weight)
+    obs, act = torch.randn(64, 6), torch.randn(64, 2)
+    diff = (critic(obs, act) - twin(obs, act)).abs().max()
+    assert 0 < diff < 0.1
+    actor = SquashedGaussianActor(6, 2, (16, 16), (-5.0, 2.0), compute_dtype=torch.bfloat16)
+    a, logp = actor.sample(torch.randn(5, 6))
+    assert a.dtype == torch.float32 and logp.dtype == torch.float32
+    logp.sum().backward()
+    assert all(p.grad is not None and p.grad.dtype == torch.float32 for p in actor.parameters())

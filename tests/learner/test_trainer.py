@@ -88,6 +88,7 @@ def test_phases_and_schedule(tmp_path: Path) -> None:
     start = next(r for r in records if r.get("phase") == "learning_started")
     # Pre-training ends at the first episode end after random + entropy steps (40-step episodes).
     assert start["env_steps"] == 160
+    assert start["sac_precision"] == str(tr.sac.compute_dtype).removeprefix("torch.")
     rounds = [r for r in records if "feedback/queries_asked" in r]
     assert [r["step"] for r in rounds] == [0, 120, 240, 360]
     assert all(r["feedback/queries_asked"] == 4 for r in rounds)
