@@ -86,20 +86,55 @@ def run_sb3(task: str, seed: int, steps: int, eval_interval: int, threads: int) 
     return curve
 
 
-def summary() -> None:
+def summary(task: str) -> None:
+    """Mean curves per implementation, and per-seed figures: the mean of the last two
+    evaluations' success and return (one evaluation is noisy: 10 episodes of a binary
+    success). Also written to ``learning_comparison_summary.json``."""
     by_impl: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for line in RESULTS.read_text().splitlines():
         r = json.loads(line)
-        by_impl[r["impl"]].append(r)
+        if r["task"] == task:
+            by_impl[r["impl"]].append(r)
+    out: dict[str, Any] = {"task": task, "impls": {}}
     for impl, runs in sorted(by_impl.items()):
-        rate = np.mean([r["steps_per_second"] for r in runs])
-        print(f"{impl}: seeds {[r['seed'] for r in runs]}, env steps/s {rate:.1f}")
-        for s in sorted({p["step"] for r in runs for p in r["curve"]}):
+        runs.sort(key=lambda r: r["seed"])
+        steps = sorted({p["step"] for r in runs for p in r["curve"]})
+        curve = []
+        for s in steps:
             pts = [p for r in runs for p in r["curve"] if p["step"] == s]
-            print(
-                f"  step {s:6d}  success {np.mean([p['success'] for p in pts]):.2f}"
-                f"  return {np.mean([p['return'] for p in pts]):7.1f}  (n={len(pts)})"
+            curve.append(
+                {
+                    "step": s,
+                    "success": float(np.mean([p["success"] for p in pts])),
+                    "return": float(np.mean([p["return"] for p in pts])),
+                    "n": len(pts),
+                }
             )
+        late = [
+            {
+                "seed": r["seed"],
+                "success": float(np.mean([p["success"] for p in r["curve"][-2:]])),
+                "return": float(np.mean([p["return"] for p in r["curve"][-2:]])),
+            }
+            for r in runs
+        ]
+        rate = float(np.mean([r["steps_per_second"] for r in runs]))
+        out["impls"][impl] = {
+            "seeds": [r["seed"] for r in runs],
+            "steps_per_second": rate,
+            "curve": curve,
+            "last_two_evals_per_seed": late,
+            "last_two_evals_success_mean": float(np.mean([x["success"] for x in late])),
+            "last_two_evals_return_mean": float(np.mean([x["return"] for x in late])),
+        }
+        print(f"{impl}: seeds {[r['seed'] for r in runs]}, env steps/s {rate:.1f} (incl. evaluations)")
+        for c in curve:
+            print(f"  step {c['step']:6d}  success {c['success']:.2f}  return {c['return']:7.1f}  (n={c['n']})")
+        per_seed = "  ".join(f"s{x['seed']} {x['success']:.2f}/{x['return']:.0f}" for x in late)
+        print(f"  last two evals, success/return per seed: {per_seed}")
+    path = RESULTS.with_name("learning_comparison_summary.json")
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {path}")
 
 
 def main() -> None:
@@ -113,7 +148,7 @@ def main() -> None:
     p.add_argument("--summary", action="store_true")
     args = p.parse_args()
     if args.summary:
-        summary()
+        summary(args.task)
         return
     if args.impl is None:
         p.error("--impl is required (or --summary)")

@@ -272,6 +272,10 @@ def validate(cfg: RunConfig) -> None:
         (cfg.sac.lr > 0, "sac.lr: must be > 0"),
         (cfg.sac.init_temperature > 0, "sac.init_temperature: must be > 0"),
         (cfg.sac.buffer_capacity > 0, "sac.buffer_capacity: must be > 0"),
+        (
+            len(cfg.sac.hidden_sizes) >= 1 and min(cfg.sac.hidden_sizes) >= 1,
+            "sac.hidden_sizes: must be one or more positive layer widths",
+        ),
         (cfg.ldre.alpha >= 0, "ldre.alpha: must be >= 0"),
         (cfg.ldre.margin >= 0, "ldre.margin: must be >= 0"),
         (cfg.ldre.update_interval > 0, "ldre.update_interval: must be > 0"),

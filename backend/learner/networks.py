@@ -1,9 +1,11 @@
 """Neural networks of the learner: MLPs, a batched twin critic, a tanh-Gaussian actor.
 
-The SAC networks take a ``compute_dtype``: their hidden layers multiply in it (bfloat16 is
-2-3x faster on CPUs with native bfloat16 dot products), while weights stay float32 and the
-output layer always runs in float32, so Q-values, means and log-stds are not rounded to
-bfloat16's 8 bits (a Q of 500 would be off by up to 2, the size of a step's reward).
+The SAC networks take a ``compute_dtype`` for the products *between* hidden layers (256x256:
+nearly all of the FLOPs; bfloat16 runs them 3-4x faster on CPUs with native bfloat16 dot
+products). The input layer and the output layer always run in float32, and weights stay
+float32: raw observations rounded to bfloat16's 3 significant digits would blur positions by
+~4 mm at 0.7 m (enough to miss a button), and a Q of 500 would be off by up to 2, the size of
+a step's reward.
 """
 
 from __future__ import annotations
@@ -63,9 +65,9 @@ class TwinCritic(nn.Module):
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """(B, obs), (B, act) -> (E, B) Q-values."""
-        x = torch.cat([obs, act], dim=-1).to(self.compute_dtype)
-        x = x.unsqueeze(0).expand(self.ensemble, -1, -1)
-        for layer in self.hidden:
+        x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(self.ensemble, -1, -1)
+        x = F.relu(self.hidden[0](x)).to(self.compute_dtype)
+        for layer in self.hidden[1:]:
             x = F.relu(layer(x))
         return self.out(x.float()).squeeze(-1)
 
@@ -90,10 +92,11 @@ class SquashedGaussianActor(nn.Module):
     def _head(self, obs: torch.Tensor) -> torch.Tensor:
         if self.compute_dtype == torch.float32:
             return self.trunk(obs)
-        x, dt = obs.to(self.compute_dtype), self.compute_dtype
-        for layer in self._linears[:-1]:
+        dt, first, last = self.compute_dtype, self._linears[0], self._linears[-1]
+        x = F.relu(first(obs)).to(dt)
+        for layer in self._linears[1:-1]:
             x = F.relu(F.linear(x, layer.weight.to(dt), layer.bias.to(dt)))
-        return F.linear(x.float(), self._linears[-1].weight, self._linears[-1].bias)
+        return F.linear(x.float(), last.weight, last.bias)
 
     def _dist(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mu, log_std = self._head(obs).chunk(2, dim=-1)

@@ -109,3 +109,20 @@ def test_bf16_networks_keep_float32_outputs_and_weights() -> None:
     assert a.dtype == torch.float32 and logp.dtype == torch.float32
     logp.sum().backward()
     assert all(p.grad is not None and p.grad.dtype == torch.float32 for p in actor.parameters())
+
+
+def test_bf16_input_layers_see_millimetres() -> None:
+    # 0.700 and 0.701 are one bfloat16 number; the float32 input layer tells them apart (a
+    # network with bfloat16 inputs gives both exactly the same output, for any weights).
+    obs = torch.full((1, 6), 0.700)
+    near = obs + 0.001
+    assert torch.equal(obs.bfloat16(), near.bfloat16())
+    act = torch.zeros(1, 2)
+    critics, actors = [], []
+    for seed in range(5):
+        torch.manual_seed(seed)
+        critic = TwinCritic(6, 2, (64, 64), compute_dtype=torch.bfloat16)
+        critics.append(not torch.equal(critic(obs, act), critic(near, act)))
+        actor = SquashedGaussianActor(6, 2, (64, 64), (-5.0, 2.0), compute_dtype=torch.bfloat16)
+        actors.append(not torch.equal(actor.mean_action(obs), actor.mean_action(near)))
+    assert sum(critics) >= 3 and sum(actors) >= 3
