@@ -125,13 +125,21 @@ def summary(task: str) -> None:
             "curve": curve,
             "last_two_evals_per_seed": late,
             "last_two_evals_success_mean": float(np.mean([x["success"] for x in late])),
+            "last_two_evals_success_std": float(np.std([x["success"] for x in late])),
             "last_two_evals_return_mean": float(np.mean([x["return"] for x in late])),
+            "last_two_evals_return_std": float(np.std([x["return"] for x in late])),
         }
         print(f"{impl}: seeds {[r['seed'] for r in runs]}, env steps/s {rate:.1f} (incl. evaluations)")
         for c in curve:
             print(f"  step {c['step']:6d}  success {c['success']:.2f}  return {c['return']:7.1f}  (n={c['n']})")
         per_seed = "  ".join(f"s{x['seed']} {x['success']:.2f}/{x['return']:.0f}" for x in late)
         print(f"  last two evals, success/return per seed: {per_seed}")
+        o = out["impls"][impl]
+        print(
+            f"  last two evals, mean over seeds: success {o['last_two_evals_success_mean']:.2f}"
+            f" +- {o['last_two_evals_success_std']:.2f}, return {o['last_two_evals_return_mean']:.0f}"
+            f" +- {o['last_two_evals_return_std']:.0f}"
+        )
     path = RESULTS.with_name("learning_comparison_summary.json")
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {path}")
