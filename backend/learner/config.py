@@ -68,10 +68,10 @@ class SACConfig:
     fused_adam: bool = True
     """Adam as one fused kernel per step (same maths, fewer Python round trips)."""
     precision: Precision = Precision.AUTO
-    """Float type of the hidden layers' matrix products (inputs and outputs of each product;
-    accumulation is float32). Output layers, losses, weights, gradients' updates and Adam
-    stay float32 in every mode; ``bench/learning_comparison.py`` shows bfloat16 learns as
-    float32 does, at 2-3x the speed."""
+    """Float type of the products between hidden layers (accumulation is float32). Input and
+    output layers, losses, weights and Adam stay float32 in every mode. bfloat16 trains ~1.75x
+    faster on a CPU with AVX512-BF16; its learning curves beside float32's and SB3's are in
+    ``bench/results/learning_comparison_summary.json``."""
     buffer_capacity: int = 1_000_000
     """Replay buffer size in transitions."""
 
