@@ -97,7 +97,7 @@ def load_demos(cfg: RunConfig) -> tuple[list[Trajectory], float | None]:
 def pretrain_cache_path(cfg: RunConfig) -> Path:
     import torch
 
-    from backend.learner.precision import compute_dtype
+    from backend.learner.precision import compute_dtype, dtype_name
 
     # "auto" is keyed by what it resolves to here: machines without native bfloat16 pre-train
     # in float32 and must not share a cache with those that pre-train in bfloat16.
@@ -107,7 +107,7 @@ def pretrain_cache_path(cfg: RunConfig) -> Path:
             "task": cfg.task,
             "seed": cfg.seed,
             "pretrain": {**to_dict(cfg.pretrain), "cache": None},
-            "sac": {**to_dict(cfg.sac), "precision": str(dtype).removeprefix("torch.")},
+            "sac": {**to_dict(cfg.sac), "precision": dtype_name(dtype)},
             "device": cfg.device,
             "v": 1,
         },

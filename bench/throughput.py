@@ -35,7 +35,7 @@ from backend.learner.config import (
     RunConfig,
     SACConfig,
 )
-from backend.learner.precision import compute_dtype
+from backend.learner.precision import compute_dtype, dtype_name
 from backend.learner.trainer import Progress
 
 RANDOM_STEPS = 1000
@@ -129,7 +129,7 @@ def main() -> None:
         "threads": args.threads,
         "device": args.device,
         "repeats": args.repeats,
-        "default_precision": str(default_dtype).removeprefix("torch."),
+        "default_precision": dtype_name(default_dtype),
         "cpu": platform.processor() or platform.machine(),
         "torch": torch.__version__,
     }

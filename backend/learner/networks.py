@@ -90,8 +90,7 @@ class SquashedGaussianActor(nn.Module):
         self._linears = [m for m in self.trunk if isinstance(m, nn.Linear)]
 
     def _head(self, obs: torch.Tensor) -> torch.Tensor:
-        if self.compute_dtype == torch.float32:
-            return self.trunk(obs)
+        # In float32 every cast below is a no-op and this is exactly ``self.trunk(obs)``.
         dt, first, last = self.compute_dtype, self._linears[0], self._linears[-1]
         x = F.relu(first(obs)).to(dt)
         for layer in self._linears[1:-1]:

@@ -31,3 +31,8 @@ def compute_dtype(precision: Precision, device: torch.device) -> torch.dtype:
     if precision is Precision.AUTO and native_bfloat16(device):
         return torch.bfloat16
     return torch.float32
+
+
+def dtype_name(dtype: torch.dtype) -> str:
+    """``torch.bfloat16`` -> ``"bfloat16"`` (for logs and cache keys)."""
+    return str(dtype).removeprefix("torch.")

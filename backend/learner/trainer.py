@@ -28,6 +28,7 @@ from backend.learner.evaluation import evaluate
 from backend.learner.feedback import FeedbackSource, Query
 from backend.learner.ldre import LDRE
 from backend.learner.metrics import Averager, MetricsLog
+from backend.learner.precision import dtype_name
 from backend.learner.preferences import Preference, PreferenceBuffer
 from backend.learner.query import QuerySelector
 from backend.learner.replay import ReplayBuffer
@@ -193,7 +194,7 @@ class Trainer:
             self.sac.reset_critic()
         self.next_query_at = 0
         self.next_eval_at = 0
-        precision = str(self.sac.compute_dtype).removeprefix("torch.")
+        precision = dtype_name(self.sac.compute_dtype)
         self.log.write({**self._base(), "phase": "learning_started", "sac_precision": precision})
 
     def _env_step(self) -> None:
