@@ -78,7 +78,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
                 p.send_signal(signal.SIGTERM)  # they checkpoint and hand their runs back
             for p in procs:
                 try:
-                    p.wait(120)
+                    p.wait(30)  # a worker checkpoints after its current step: seconds
                 except subprocess.TimeoutExpired:
                     p.kill()
 
@@ -87,7 +87,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if token is not None:
         print(f"ailp: admin token (shown once): {token}", flush=True)
     print(f"ailp: serving on http://{settings.host}:{settings.port} (API docs at /docs)", flush=True)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning")
+    # Open event streams (dashboards) would hold a graceful shutdown forever.
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="warning", timeout_graceful_shutdown=2)
     return 0
 
 
@@ -99,7 +100,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
     worker = Worker(_settings(args), args.name, args.parent_pid)
 
     def stop(signum: int, _frame: Any) -> None:
-        worker.stop_event.set()
+        worker.request_shutdown()
 
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)

@@ -37,7 +37,12 @@ class Settings(BaseSettings):
     heartbeat_seconds: Annotated[float, Field(gt=0)] = 2.0
     """How often a worker reports progress and reads pause/stop requests."""
     stale_after_seconds: Annotated[float, Field(gt=0)] = 60.0
-    """A running run whose worker has not reported for this long is taken over."""
+    """A running run whose worker has not reported for this long is taken over. Heartbeats come
+    from a timer thread, so only a dead or frozen worker goes this long without one."""
+    checkpoint_seconds: Annotated[float, Field(gt=0)] = 300.0
+    """A worker also checkpoints its run at the first episode end after this many seconds since
+    its last checkpoint (besides every ``checkpoint_interval`` environment steps), so that a
+    taken-over run on a slow machine, pre-training included, redoes little."""
     poll_seconds: Annotated[float, Field(gt=0)] = 1.0
     """How often an idle worker looks for a queued run."""
     clip_width: Annotated[int, Field(ge=16, le=1920)] = 320

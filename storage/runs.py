@@ -72,8 +72,16 @@ def heartbeat(session: Session, run_id: int, epoch: int, progress: dict[str, Any
     return session.scalar(select(Run.control).where(Run.id == run_id))
 
 
-def release(session: Session, run_id: int, epoch: int, status: RunStatus, error: str | None = None) -> bool:
-    values: dict[str, Any] = {"status": status, "worker_id": None, "control": None, "error": error}
+def release(
+    session: Session,
+    run_id: int,
+    epoch: int,
+    status: RunStatus,
+    error: str | None = None,
+    progress: dict[str, Any] | None = None,
+) -> bool:
+    """Hand the run back in ``status``, with the learner's final ``progress`` columns."""
+    values: dict[str, Any] = {**(progress or {}), "status": status, "worker_id": None, "control": None, "error": error}
     if status in (RunStatus.COMPLETED, RunStatus.STOPPED, RunStatus.FAILED):
         values["finished_at"] = utcnow()
     res = session.execute(

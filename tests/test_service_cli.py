@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import httpx
+from sqlalchemy import create_engine, func, select
 
-from tests.processes import free_port
+from storage.models import CheckpointRecord, Run, RunStatus
+from tests.processes import free_port, wait_until
 
 AILP = [sys.executable, "-m", "backend.cli"]
 
@@ -19,6 +23,23 @@ AILP = [sys.executable, "-m", "backend.cli"]
 def _env(tmp: Path, **extra: str) -> dict[str, str]:
     return {**os.environ, "DATABASE_URL": f"sqlite:///{tmp / 'ailp.db'}", "ARTIFACT_DIR": str(tmp / "art"),
             "DATA_DIR": str(tmp / "data"), **extra}  # fmt: skip
+
+
+TRAINING_RUN = {"task": "point-reach", "steps": 100_000, "config": {"sac": {"hidden_sizes": [32, 32], "batch_size": 32},
+                "pretrain": {"random_steps": 50, "entropy_steps": 100}}}  # fmt: skip
+
+
+def _run(port: int, token: str, run_id: int) -> dict:
+    r = httpx.get(f"http://127.0.0.1:{port}/api/runs/{run_id}", headers={"Authorization": f"Bearer {token}"})
+    return dict(r.json())
+
+
+def _follow_events(port: int, token: str, run_id: int) -> None:
+    url = f"http://127.0.0.1:{port}/api/runs/{run_id}/events"
+    with contextlib.suppress(httpx.HTTPError), httpx.stream("GET", url, headers={"Authorization": f"Bearer {token}"},
+                                                             timeout=None) as r:  # fmt: skip
+        for _ in r.iter_lines():
+            pass
 
 
 def _children(pid: int) -> list[int]:
@@ -45,9 +66,26 @@ def test_serve_prints_the_admin_token_once_starts_a_worker_and_stops_cleanly(tmp
         assert r.status_code == 200 and r.json()["role"] == "admin"
         workers = _children(proc.pid)
         assert len(workers) == 1  # one training worker by default
+        run = httpx.post(f"http://127.0.0.1:{port}/api/runs", headers={"Authorization": f"Bearer {token}"},
+                         json=TRAINING_RUN).json()  # fmt: skip
+        wait_until(lambda: _run(port, token, run["id"])["env_steps"] > 0, 120, "the worker training")
+        # A dashboard's open event stream must not hold the shutdown up.
+        threading.Thread(target=_follow_events, args=(port, token, run["id"]), daemon=True).start()
+        time.sleep(1)
     finally:
+        t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         proc.wait(120)
+        stopped_in = time.monotonic() - t0
+    assert stopped_in < 10, f"ailp serve took {stopped_in:.1f} s to exit"
+    engine = create_engine(env["DATABASE_URL"])
+    with engine.connect() as conn:
+        status, steps = conn.execute(select(Run.status, Run.env_steps).where(Run.id == run["id"])).one()
+        checkpointed = conn.scalar(
+            select(func.max(CheckpointRecord.env_steps)).where(CheckpointRecord.run_id == run["id"])
+        )
+    engine.dispose()
+    assert status == RunStatus.QUEUED and checkpointed == steps > 0  # checkpointed and handed back
     for w in workers:
         assert not Path(f"/proc/{w}").exists() or "zombie" in Path(f"/proc/{w}/status").read_text()
     # Second start: same database, no new token printed.

@@ -115,6 +115,13 @@ class Trainer:
         """The last ``train`` call ended on request, not because the budget was spent."""
         self.on_evaluation: Callable[[list[Trajectory]], None] | None = None
         """Receives each evaluation's rollouts (the service renders one for its dashboard)."""
+        self.interrupt_requested = False
+        """Set from any thread: ``train`` checkpoints after the current environment step and
+        returns (stopped). The episode in progress is cut short: its transitions stay in the
+        replay buffer, it never becomes a trajectory, and a resumed run starts a new episode.
+        Unlike a checkpoint between episodes, this one does not resume bit-identically."""
+        self.checkpoint_requested = False
+        """Set from any thread: checkpoint at the next episode end (time-based checkpoints)."""
         self._t0 = time.perf_counter()
         self._steps_at_t0 = 0
 
@@ -158,7 +165,20 @@ class Trainer:
                     break
                 self._recorder = TrajectoryRecorder(self.env, self.env.reset())
             self._env_step()
+            if self.interrupt_requested:
+                self._interrupt(on_progress)
+                break
         return dict(self.log.last)
+
+    def _interrupt(self, on_progress: ProgressCallback | None) -> None:
+        self.interrupt_requested = False
+        self._recorder = None
+        if on_progress is not None:
+            on_progress(self.progress())  # it may raise: e.g. a worker that lost its claim
+        self.stopped = True
+        if self.uses_preferences and not self.pretraining:
+            self._pull_feedback()
+        self._checkpoint()
 
     def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
         """Work done between episodes. Returns True when the run is complete."""
@@ -178,12 +198,17 @@ class Trainer:
         if done and self.uses_preferences and not self.pretraining:
             # Labels that arrived since the last LDRE update belong in the final state.
             self._pull_feedback()
-        if self.env_steps >= self.next_checkpoint_at or done:
-            if self.checkpoint_fn is not None:
-                self.checkpoint_fn(self)
-            while self.next_checkpoint_at <= self.env_steps:
-                self.next_checkpoint_at += self.cfg.checkpoint_interval
+        if self.env_steps >= self.next_checkpoint_at or done or self.checkpoint_requested:
+            self._checkpoint()
         return done
+
+    def _checkpoint(self) -> None:
+        self.checkpoint_requested = False
+        # Advanced first, so that the saved state does not ask to checkpoint again on resume.
+        while self.next_checkpoint_at <= self.env_steps:
+            self.next_checkpoint_at += self.cfg.checkpoint_interval
+        if self.checkpoint_fn is not None:
+            self.checkpoint_fn(self)
 
     def _finish_pretraining(self) -> None:
         if self.pretrain_cache is not None:

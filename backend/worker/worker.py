@@ -10,7 +10,6 @@ import multiprocessing as mp
 import os
 import socket
 import threading
-import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -20,15 +19,16 @@ from sqlalchemy.orm import Session, sessionmaker
 from backend.compose import build_trainer, check_config, resume_trainer
 from backend.learner.checkpoint import CHECKPOINT_NAME
 from backend.learner.config import ConfigError, RunConfig, from_dict
-from backend.learner.trainer import Progress, Trainer
+from backend.learner.trainer import Trainer
 from backend.settings import Settings
 from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
+from backend.worker.heartbeat import Heartbeat, progress_values
 from backend.worker.rendering import render_forever
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
 from storage.events import add_event
 from storage.models import CheckpointRecord, Run, RunControl, RunStatus
-from storage.runs import Claim, LostClaim, claim_run, heartbeat, release
+from storage.runs import Claim, LostClaim, claim_run, release
 
 log = logging.getLogger("ailp.worker")
 
@@ -55,6 +55,8 @@ class Worker:
         self.artifacts = ArtifactStore(settings.artifact_dir)
         self.stop_event = threading.Event()
         self._render_proc: mp.process.BaseProcess | None = None
+        self._beats: Heartbeat | None = None
+        """The heartbeat of the run being trained, if any."""
 
     # ----- process lifetime -------------------------------------------------------------
     def start_renderer(self) -> None:
@@ -81,11 +83,22 @@ class Worker:
                         return
                     self.stop_event.wait(self.settings.poll_seconds)
                     continue
-                self.execute(claim)
+                try:
+                    self.execute(claim)
+                finally:
+                    self._beats = None
                 if once:
                     return
         finally:
             self.close()
+
+    def request_shutdown(self) -> None:
+        """Checkpoint the run being trained after its current step, hand it back, and exit
+        (safe to call from a signal handler)."""
+        self.stop_event.set()
+        beats = self._beats
+        if beats is not None and beats.trainer is not None:
+            beats.trainer.interrupt_requested = True
 
     def _should_stop(self) -> bool:
         if self.parent_pid is not None and os.getppid() != self.parent_pid:
@@ -99,12 +112,18 @@ class Worker:
     # ----- one run ----------------------------------------------------------------------
     def execute(self, claim: Claim) -> None:
         log.info("run %s: claimed (epoch %s, was %s)", claim.run_id, claim.epoch, claim.resumed_from.value)
+        s = self.settings
+        beats = Heartbeat(self.factory, claim, s.heartbeat_seconds, s.checkpoint_seconds, self._should_stop)
+        self._beats = beats
         try:
-            trainer, feedback = self._build(claim)
-            recovered = feedback.recover()
-            trainer.on_evaluation = lambda trajs: feedback.record_evaluation(trajs[0], trainer.env_steps)
-            log.info("run %s: at env step %s; returned to the learner: %s", claim.run_id, trainer.env_steps, recovered)
-            trainer.train(self._progress_callback(claim))
+            with beats:
+                trainer, feedback = self._build(claim, beats)
+                recovered = feedback.recover()
+                trainer.on_evaluation = lambda trajs: feedback.record_evaluation(trajs[0], trainer.env_steps)
+                log.info("run %s: at env step %s; returned to the learner: %s", claim.run_id, trainer.env_steps,
+                         recovered)  # fmt: skip
+                beats.trainer = trainer
+                trainer.train(lambda _p: beats.check())
         except LostClaim as exc:
             log.warning("run %s: %s; letting it go", claim.run_id, exc)
             return
@@ -115,20 +134,21 @@ class Worker:
             log.exception("run %s failed", claim.run_id)
             self._release(claim, RunStatus.FAILED, f"{type(exc).__name__}: {exc}")
             return
+        final = progress_values(trainer.progress())
         if not trainer.stopped:
-            self._release(claim, RunStatus.COMPLETED)
+            self._release(claim, RunStatus.COMPLETED, progress=final)
             return
         with self.factory() as s:
             run = s.get(Run, claim.run_id)
             control = run.control if run is not None else None
-        self._release(claim, RunStatus.PAUSED if control is RunControl.PAUSE else RunStatus.STOPPED)
+        self._release(claim, RunStatus.PAUSED if control is RunControl.PAUSE else RunStatus.STOPPED, progress=final)
 
-    def _build(self, claim: Claim) -> tuple[Trainer, DatabaseFeedback]:
+    def _build(self, claim: Claim, beats: Heartbeat) -> tuple[Trainer, DatabaseFeedback]:
         cfg = check_config(run_config_for_worker(claim.config, self.settings))
         run_dir = self.artifacts.run_dir(claim.run_id)
         feedback = DatabaseFeedback(self.factory, self.artifacts, claim.run_id, self.settings.undo_window_seconds)
         sink = DatabaseMetrics(self.factory, claim.run_id)
-        hook = self._checkpoint_hook(claim, feedback)
+        hook = self._checkpoint_hook(claim, feedback, beats)
         if (run_dir / CHECKPOINT_NAME).is_file():
             # The run's config from the database with this machine's paths (not the config.json
             # of whichever machine wrote the checkpoint).
@@ -138,8 +158,9 @@ class Worker:
             trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=sink, on_checkpoint=hook)
         return trainer, feedback
 
-    def _checkpoint_hook(self, claim: Claim, feedback: DatabaseFeedback) -> Any:
+    def _checkpoint_hook(self, claim: Claim, feedback: DatabaseFeedback, beats: Heartbeat) -> Any:
         def on_checkpoint(trainer: Trainer, path: Path) -> None:
+            beats.checkpointed()
             with transaction(self.factory) as s:
                 s.add(
                     CheckpointRecord(
@@ -155,30 +176,9 @@ class Worker:
 
         return on_checkpoint
 
-    def _progress_callback(self, claim: Claim) -> Any:
-        last = [0.0]
-
-        def on_progress(p: Progress) -> bool:
-            now = time.monotonic()
-            if now - last[0] < self.settings.heartbeat_seconds and not self._should_stop():
-                return True
-            last[0] = now
-            values = {
-                "env_steps": p.env_steps,
-                "learning_steps": p.learning_steps,
-                "phase": p.phase,
-                "steps_per_second": round(p.steps_per_second, 2),
-                "last_success": p.last_success,
-            }
-            with transaction(self.factory) as s:
-                control = heartbeat(s, claim.run_id, claim.epoch, values)
-                add_event(s, claim.run_id, "progress", {**values, "labels": p.labels, "pending": p.pending})
-            # A worker asked to shut down checkpoints and hands its run back to the queue.
-            return control is None and not self.stop_event.is_set()
-
-        return on_progress
-
-    def _release(self, claim: Claim, status: RunStatus, error: str | None = None) -> None:
+    def _release(
+        self, claim: Claim, status: RunStatus, error: str | None = None, progress: dict[str, Any] | None = None
+    ) -> None:
         if self.stop_event.is_set() and status in (RunStatus.STOPPED, RunStatus.PAUSED):
             with self.factory() as s:
                 run = s.get(Run, claim.run_id)
@@ -186,5 +186,5 @@ class Worker:
             if requested is None:
                 status = RunStatus.QUEUED  # the worker is shutting down, not the run
         with transaction(self.factory) as s:
-            ok = release(s, claim.run_id, claim.epoch, status, error)
+            ok = release(s, claim.run_id, claim.epoch, status, error, progress)
         log.info("run %s: %s%s", claim.run_id, status.value, "" if ok else " (claim already lost)")

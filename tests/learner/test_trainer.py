@@ -163,3 +163,24 @@ def test_answers_to_queries_of_a_lost_state_are_adopted(tmp_path: Path) -> None:
     assert adopted and all(p.label is Label.SECOND for p in adopted)
     first = trainer.store[adopted[0].first]
     assert np.allclose(first.actions, 0.0) and len(first) == 40
+
+
+def test_an_interrupt_checkpoints_mid_episode_and_the_run_resumes_from_there(tmp_path: Path) -> None:
+    cfg = tiny_config(tmp_path, steps=300)
+    first = build_trainer(cfg, tmp_path / "run")
+    episode = first.env.max_episode_steps
+    learning_from = cfg.pretrain.random_steps + cfg.pretrain.entropy_steps
+
+    def interrupt_soon(p: object) -> bool:
+        # As a worker's heartbeat thread would, at any moment: here one step into an episode.
+        if first.env_steps >= learning_from + episode:
+            first.interrupt_requested = True
+        return True
+
+    first.train(interrupt_soon)
+    assert first.stopped and first.env_steps % episode == 1  # mid-episode
+    assert all(len(first.store[i]) == episode for i in first.store.recent_ids(10**6))  # whole episodes only
+    second = resume_trainer(tmp_path / "run")
+    assert second.env_steps == first.env_steps and second.replay.size == first.replay.size
+    second.train()
+    assert not second.stopped and second.learning_steps >= cfg.steps

@@ -1,0 +1,72 @@
+"""A live worker keeps its run however slow its episodes are; only a silent one loses it."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+
+from backend.learner.config import FeedbackConfig, PretrainConfig, to_dict
+from backend.settings import Settings
+from backend.worker.worker import Worker
+from storage.db import transaction
+from storage.models import EventRecord, Role, Run, RunStatus
+from tests import factories as f
+from tests.conftest import tiny_config
+from tests.processes import wait_until
+from tests.worker import slow_env
+
+
+def test_a_worker_with_episodes_longer_than_the_stale_timeout_keeps_its_run(
+    db: Any, database_url: str, tmp_path: Path
+) -> None:
+    slow_env.register()
+    _, factory = db
+    stale = 1.0
+    episode_seconds = slow_env.STEP_SECONDS * slow_env.EPISODE_STEPS
+    assert episode_seconds > stale  # the premise of the test
+    cfg = replace(
+        tiny_config(tmp_path, task=slow_env.SLOW_TASK, demos=0, steps=10_000, checkpoint_interval=10_000),
+        pretrain=PretrainConfig(random_steps=24, entropy_steps=10_000),
+        feedback=FeedbackConfig(prefs_per_round=0, query_interval=10_000, pool_size=6),
+    )
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        r = f.run(s, admin)
+        r.config = to_dict(cfg)
+        rid = r.id
+    settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
+                        heartbeat_seconds=0.2, stale_after_seconds=stale, poll_seconds=0.1,
+                        worker_threads=1)  # fmt: skip
+    first, second = Worker(settings, "first"), Worker(settings, "second")
+    threads = [threading.Thread(target=first.run_forever, kwargs={"render": False})]
+    threads[0].start()
+
+    def run() -> Run:
+        with factory() as s:
+            row = s.get(Run, rid)
+            assert row is not None
+            return row
+
+    try:
+        wait_until(lambda: run().status is RunStatus.RUNNING and run().worker_id == "first", 60, "the first claim")
+        threads.append(threading.Thread(target=second.run_forever, kwargs={"render": False}))
+        threads[1].start()  # polls every 0.1 s for a claimable run
+        t_end = time.monotonic() + 3.5 * episode_seconds
+        while time.monotonic() < t_end:
+            row = run()
+            assert row.worker_id == "first" and row.epoch == 1, f"taken over: {row.worker_id} at epoch {row.epoch}"
+            time.sleep(0.05)
+        assert run().env_steps >= 2 * slow_env.EPISODE_STEPS  # it kept training meanwhile
+    finally:
+        first.stop_event.set()
+        second.stop_event.set()
+        for t in threads:
+            t.join(60)
+    with factory() as s:
+        claims = s.scalars(select(EventRecord).where(EventRecord.run_id == rid, EventRecord.kind == "status")).all()
+    assert [e.payload.get("worker") for e in claims if e.payload.get("status") == "running"] == ["first"]
