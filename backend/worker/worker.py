@@ -112,8 +112,8 @@ class Worker:
     # ----- one run ----------------------------------------------------------------------
     def execute(self, claim: Claim) -> None:
         log.info("run %s: claimed (epoch %s, was %s)", claim.run_id, claim.epoch, claim.resumed_from.value)
-        s = self.settings
-        beats = Heartbeat(self.factory, claim, s.heartbeat_seconds, s.checkpoint_seconds, self._should_stop)
+        st = self.settings
+        beats = Heartbeat(self.factory, claim, st.heartbeat_seconds, st.checkpoint_seconds, self._should_stop)
         self._beats = beats
         try:
             with beats:
