@@ -271,8 +271,6 @@ def _as_option(message: str) -> str:
     if message.startswith("--") or ": " not in message:
         return message
     field_name, problem = message.split(": ", 1)
-    if field_name.startswith("unknown config field"):
-        return message
     flag = _FLAG_OF_FIELD.get(field_name)
     return f"{flag}: {problem}" if flag else f"config field {field_name}: {problem}"
 

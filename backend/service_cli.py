@@ -41,6 +41,13 @@ def add_parsers(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
 
     sub.add_parser("admin-token", help="revoke the admin's tokens and print a new one")
 
+    t = sub.add_parser("tokens", help="list tokens, or revoke one (a teacher's, an oracle's)")
+    t_sub = t.add_subparsers(dest="tokens_command", required=True, metavar="{list,revoke}")
+    tl = t_sub.add_parser("list", help="every token: id, prefix, user, role, runs, revoked")
+    tl.add_argument("--live", action="store_true", help="only tokens not revoked")
+    tr = t_sub.add_parser("revoke", help="revoke a token by its id (API processes refuse it within seconds)")
+    tr.add_argument("token_id", type=positive_int, metavar="TOKEN_ID")
+
 
 def _settings(args: argparse.Namespace) -> Any:
     from pydantic import ValidationError
@@ -156,4 +163,32 @@ def cmd_admin_token(args: argparse.Namespace) -> int:
     return 0
 
 
-HANDLERS = {"serve": cmd_serve, "worker": cmd_worker, "oracle": cmd_oracle, "admin-token": cmd_admin_token}
+def cmd_tokens(args: argparse.Namespace) -> int:
+    from backend.service.auth import list_tokens, revoke_token
+    from storage.db import make_engine, make_sessionmaker, migrate, transaction
+
+    settings = _settings(args)
+    engine = make_engine(settings.database_url)
+    migrate(engine)
+    try:
+        with transaction(make_sessionmaker(engine)) as s:
+            if args.tokens_command == "revoke":
+                try:
+                    found = revoke_token(s, args.token_id)
+                except ValueError as exc:
+                    raise ConfigError(f"TOKEN_ID: {exc}") from None
+                if found is None:
+                    raise ConfigError(f"TOKEN_ID: no token {args.token_id}")
+                print(f"revoked token {args.token_id} (refused within {settings.token_cache_seconds:g} s)")
+                return 0
+            for t in list_tokens(s, include_revoked=not args.live):
+                revoked = t.revoked_at.isoformat(timespec="seconds") if t.revoked_at else "-"
+                runs = ",".join(map(str, t.run_ids)) or "-"
+                print(f"{t.id}\t{t.prefix}\t{t.user_name}\t{t.role.value}\truns={runs}\trevoked={revoked}")
+    finally:
+        engine.dispose()
+    return 0
+
+
+HANDLERS = {"serve": cmd_serve, "worker": cmd_worker, "oracle": cmd_oracle, "admin-token": cmd_admin_token,
+            "tokens": cmd_tokens}  # fmt: skip

@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     """If set, the admin token created at first start is this value (else a random one)."""
     secret_key: str | None = None
     """Signs clip URLs; by default a random key kept in the artifact folder."""
+    token_cache_seconds: Annotated[float, Field(ge=0, le=300)] = 5.0
+    """An API process trusts a token it checked for this long: a token revoked through another
+    API process is refused within this time (at once on the one that revoked it)."""
     lease_seconds: Annotated[float, Field(gt=0)] = 300.0
     """How long a teacher holds a query before it returns to the queue."""
     undo_window_seconds: Annotated[float, Field(ge=0)] = 5.0
@@ -59,8 +62,15 @@ class Settings(BaseSettings):
     """Off-screen GL backend of the renderer; auto tries EGL, then OSMesa."""
     max_upload_bytes: Annotated[int, Field(gt=0)] = 64 * 1024 * 1024
     """Largest accepted demonstration upload."""
+    max_upload_array_bytes: Annotated[int, Field(gt=0)] = 64 * 1024 * 1024
+    """Largest total size of an upload's arrays once decompressed, read from the zip directory
+    and the .npy headers before anything is decompressed (a 250-step Meta-World episode holds
+    about 0.3 MB, so the default admits some 200 of them)."""
     worker_threads: Annotated[int, Field(ge=1)] = 2
     """Torch threads of a training worker."""
+    public_docs: bool = False
+    """Serve /openapi.json without a token (``/docs`` then works for anyone who can reach the
+    API); otherwise the schema needs a token, and /docs signs its requests with the UI's."""
     frontend_dir: Path = Path(__file__).resolve().parents[1] / "frontend" / "dist"
     """The built browser UI (``npm run build``), served at /; absent: the API alone."""
     train_niceness: Annotated[int, Field(ge=0, le=19)] = 10

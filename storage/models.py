@@ -53,21 +53,19 @@ class RunStatus(enum.StrEnum):
     QUEUED = "queued"
     """Waiting for a worker (new, or resumed after a pause)."""
     RUNNING = "running"
+    PAUSING = "pausing"
+    """Pause requested; the worker checkpoints after its current step, then it is paused."""
     PAUSED = "paused"
     """Checkpointed and released; ``resume`` queues it again."""
+    STOPPING = "stopping"
+    """Stop requested; the worker checkpoints after its current step, then it is stopped."""
     COMPLETED = "completed"
     STOPPED = "stopped"
     FAILED = "failed"
+    """Only a bad configuration or a bug ends a run so; nothing a teacher sends can."""
 
 
 TERMINAL_STATUSES = (RunStatus.COMPLETED, RunStatus.STOPPED, RunStatus.FAILED)
-
-
-class RunControl(enum.StrEnum):
-    """What the API asked the worker holding a run to do at its next episode end."""
-
-    PAUSE = "pause"
-    STOP = "stop"
 
 
 class QueryStatus(enum.StrEnum):
@@ -140,7 +138,7 @@ class Run(Base):
     config: Mapped[dict[str, Any]] = mapped_column(JSON)
     """The full learner RunConfig as a dict."""
     status: Mapped[RunStatus] = mapped_column(_enum(RunStatus), default=RunStatus.QUEUED, index=True)
-    control: Mapped[RunControl | None] = mapped_column(_enum(RunControl), default=None)
+    """Moved only by ``storage.run_states``."""
     owner_id: Mapped[int] = mapped_column(ForeignKey("users.id"))
     worker_id: Mapped[str | None] = mapped_column(String(120), default=None)
     epoch: Mapped[int] = mapped_column(Integer, default=0)
@@ -232,6 +230,9 @@ class DemonstrationRecord(Base):
     array_path: Mapped[str] = mapped_column(String(300))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     used_gen: Mapped[int | None] = mapped_column(Integer, default=None)
+    rejected_at: Mapped[datetime | None] = mapped_column(default=None)
+    """Set when the learner could not use the file (quarantined; the run goes on)."""
+    rejected_reason: Mapped[str | None] = mapped_column(Text, default=None)
 
 
 class CheckpointRecord(Base):

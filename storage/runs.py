@@ -1,4 +1,5 @@
-"""Run ownership by training workers: atomic claims, fenced heartbeats, releases.
+"""Run ownership by training workers: atomic claims and fenced heartbeats (releases, like every
+status change, are in ``run_states``).
 
 A claim increments the run's ``epoch``; every later write by the worker is conditional on that
 epoch, so a worker that lost its run (it stalled, another took over) finds out at its next
@@ -15,8 +16,8 @@ from sqlalchemy import and_, or_, select, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
-from storage.models import Run, RunControl, RunStatus, utcnow
-from storage.queue import expire_open_queries
+from storage.models import Run, RunStatus, utcnow
+from storage.run_states import ACTIVE_STATUSES, reap_abandoned
 
 
 @dataclass(frozen=True)
@@ -28,20 +29,23 @@ class Claim:
 
 
 def claim_run(session: Session, worker_id: str, stale_after_seconds: float) -> Claim | None:
-    """Take the oldest queued run, or a running one whose worker stopped reporting (or that
-    this very worker held before it was restarted)."""
+    """Take the oldest queued run, or a held one whose worker stopped reporting (or that this
+    very worker held before it was restarted). A silent worker's pause or stop takes effect
+    instead (``run_states.ABANDONED``)."""
     now = utcnow()
     stale = now - timedelta(seconds=stale_after_seconds)
     claimable = or_(
         Run.status == RunStatus.QUEUED,
-        and_(Run.status == RunStatus.RUNNING, or_(Run.heartbeat_at < stale, Run.worker_id == worker_id)),
+        and_(Run.status.in_(ACTIVE_STATUSES), or_(Run.heartbeat_at < stale, Run.worker_id == worker_id)),
     )
-    for _ in range(5):
+    for _ in range(10):
         run = session.scalars(
             select(Run).where(claimable).order_by(Run.id).limit(1).with_for_update(skip_locked=True)
         ).first()
         if run is None:
             return None
+        if run.status is not RunStatus.QUEUED and reap_abandoned(session, run) is not RunStatus.RUNNING:
+            continue
         previous, epoch = run.status, run.epoch
         res = session.execute(
             update(Run)
@@ -59,40 +63,17 @@ class LostClaim(Exception):
     """Another worker owns the run now."""
 
 
-def heartbeat(session: Session, run_id: int, epoch: int, progress: dict[str, Any]) -> RunControl | None:
-    """Report progress; returns what the API asked for (pause/stop), raises LostClaim."""
+def heartbeat(session: Session, run_id: int, epoch: int, progress: dict[str, Any]) -> RunStatus:
+    """Report progress; returns the run's status (pausing or stopping: the admin asked for it),
+    raises LostClaim."""
     res = session.execute(
         update(Run)
-        .where(Run.id == run_id, Run.epoch == epoch, Run.status == RunStatus.RUNNING)
+        .where(Run.id == run_id, Run.epoch == epoch, Run.status.in_(ACTIVE_STATUSES))
         .values(heartbeat_at=utcnow(), **progress)
         .execution_options(synchronize_session=False)
     )
     if res.rowcount != 1:  # type: ignore[attr-defined]
         raise LostClaim(f"run {run_id} is no longer held at epoch {epoch}")
-    return session.scalar(select(Run.control).where(Run.id == run_id))
-
-
-def release(
-    session: Session,
-    run_id: int,
-    epoch: int,
-    status: RunStatus,
-    error: str | None = None,
-    progress: dict[str, Any] | None = None,
-) -> bool:
-    """Hand the run back in ``status``, with the learner's final ``progress`` columns."""
-    values: dict[str, Any] = {**(progress or {}), "status": status, "worker_id": None, "control": None, "error": error}
-    if status in (RunStatus.COMPLETED, RunStatus.STOPPED, RunStatus.FAILED):
-        values["finished_at"] = utcnow()
-    res = session.execute(
-        update(Run)
-        .where(Run.id == run_id, Run.epoch == epoch)
-        .values(**values)
-        .execution_options(synchronize_session=False)
-    )
-    if res.rowcount != 1:  # type: ignore[attr-defined]
-        return False
-    if status in (RunStatus.COMPLETED, RunStatus.STOPPED, RunStatus.FAILED):
-        expire_open_queries(session, run_id)
-    add_event(session, run_id, "status", {"status": status.value, "error": error})
-    return True
+    status = session.scalar(select(Run.status).where(Run.id == run_id))
+    assert status is not None
+    return status

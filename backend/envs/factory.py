@@ -26,9 +26,23 @@ def validate_task(task: str) -> str:
     import gymnasium as gym
 
     if task in gym.registry:
+        _check_spaces(task)
         return task
     known = ", ".join((*METAWORLD_TASKS, *TOY_TASKS, "HalfCheetah-v5"))
     raise UnknownTaskError(f"unknown task {task!r}; known: {known}, or any registered Gymnasium id")
+
+
+def _check_spaces(env_id: str) -> None:
+    """The learner needs continuous (Box) observations and actions; only making the
+    environment tells (a registration does not declare its spaces)."""
+    from backend.envs.gym_env import GymTaskEnv
+
+    try:
+        GymTaskEnv(env_id, 0).close()
+    except ValueError:
+        raise
+    except Exception as exc:  # a missing optional dependency, a broken registration
+        raise UnknownTaskError(f"{env_id}: cannot be created here ({type(exc).__name__}: {exc})"[:300]) from None
 
 
 def make_env(task: str, seed: int) -> TaskEnv:

@@ -4,10 +4,63 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """The documented range of a numeric config field (of each element, for a tuple)."""
+
+    ge: float | None = None
+    gt: float | None = None
+    le: float | None = None
+    lt: float | None = None
+    max_len: int | None = None
+    """Most elements of a tuple field."""
+
+    def describe(self) -> str:
+        def num(v: float) -> str:
+            return str(int(v)) if float(v).is_integer() and abs(v) < 1e15 else f"{v:g}"
+
+        lo = f"[{num(self.ge)}" if self.ge is not None else f"({num(self.gt)}" if self.gt is not None else "(-inf"
+        hi = f"{num(self.le)}]" if self.le is not None else f"{num(self.lt)})" if self.lt is not None else "inf)"
+        return f"{lo}, {hi}"
+
+    def contains(self, value: float) -> bool:
+        try:
+            v = float(value)
+        except OverflowError:  # an int beyond any float
+            return False
+        return (
+            math.isfinite(v)
+            and (self.ge is None or v >= self.ge)
+            and (self.gt is None or v > self.gt)
+            and (self.le is None or v <= self.le)
+            and (self.lt is None or v < self.lt)
+        )
+
+
+def bounded(default: Any, **bounds: Any) -> Any:
+    """A dataclass field with a documented range, checked by :func:`validate` (the one place)."""
+    return field(default=default, metadata={"bounds": Bounds(**bounds)})
+
+
+def bounds_of(cls: type, name: str) -> Bounds | None:
+    f = next(f for f in fields(cls) if f.name == name)
+    b = f.metadata.get("bounds")
+    return b if isinstance(b, Bounds) else None
+
+
+def pydantic_bounds(cls: type, name: str) -> dict[str, Any]:
+    """The range of ``cls.name`` as pydantic ``Field`` keywords (API schemas restate no bound)."""
+    b = bounds_of(cls, name)
+    if b is None:
+        return {}
+    return {k: getattr(b, k) for k in ("ge", "gt", "le", "lt") if getattr(b, k) is not None}
 
 
 class PrefLoss(enum.StrEnum):
@@ -45,25 +98,25 @@ class DemoKind(enum.StrEnum):
 
 @dataclass(frozen=True)
 class SACConfig:
-    lr: float = 3e-4
+    lr: float = bounded(3e-4, gt=0, le=1)
     """Learning rate of actor, critics and temperature (paper Table 2)."""
-    betas: tuple[float, float] = (0.9, 0.999)
+    betas: tuple[float, float] = bounded((0.9, 0.999), ge=0, lt=1)
     """Adam betas (Table 2)."""
-    batch_size: int = 512
+    batch_size: int = bounded(512, ge=1, le=65_536)
     """Replay minibatch size (Table 2)."""
-    gamma: float = 0.99
+    gamma: float = bounded(0.99, gt=0, lt=1)
     """Discount factor (Table 2)."""
-    init_temperature: float = 0.1
+    init_temperature: float = bounded(0.1, gt=0, le=100)
     """Initial entropy temperature alpha_SAC (Table 2)."""
-    tau: float = 0.005
+    tau: float = bounded(0.005, gt=0, le=1)
     """Critic target EMA rate (Table 2)."""
-    target_update_interval: int = 2
+    target_update_interval: int = bounded(2, ge=1, le=1_000_000)
     """Critic target update every this many updates (Table 2)."""
-    actor_update_interval: int = 1
+    actor_update_interval: int = bounded(1, ge=1, le=1_000_000)
     """Actor and temperature update every this many critic updates (PEBBLE's default)."""
-    hidden_sizes: tuple[int, ...] = (256, 256, 256)
+    hidden_sizes: tuple[int, ...] = bounded((256, 256, 256), ge=1, le=4096, max_len=8)
     """Hidden layers of the actor and of each critic (Table 2)."""
-    log_std_bounds: tuple[float, float] = (-5.0, 2.0)
+    log_std_bounds: tuple[float, float] = bounded((-5.0, 2.0), ge=-20, le=20)
     """Clamp of the actor's log standard deviation (PEBBLE's default)."""
     fused_adam: bool = True
     """Adam as one fused kernel per step (same maths, fewer Python round trips)."""
@@ -72,57 +125,57 @@ class SACConfig:
     output layers, losses, weights and Adam stay float32 in every mode. bfloat16 trains ~1.75x
     faster on a CPU with AVX512-BF16; its learning curves beside float32's and SB3's are in
     ``bench/results/learning_comparison_summary.json``."""
-    buffer_capacity: int = 1_000_000
+    buffer_capacity: int = bounded(1_000_000, ge=1, le=10_000_000)
     """Replay buffer size in transitions."""
 
 
 @dataclass(frozen=True)
 class LDREConfig:
-    hidden_sizes: tuple[int, ...] = (64, 64)
+    hidden_sizes: tuple[int, ...] = bounded((64, 64), ge=1, le=4096, max_len=8)
     """Hidden layers of phi(s, a) (paper section 5: 2x64)."""
-    lr: float = 3e-4
+    lr: float = bounded(3e-4, gt=0, le=1)
     """Adam learning rate of phi."""
-    update_interval: int = 20
+    update_interval: int = bounded(20, ge=1, le=1_000_000)
     """One LDRE gradient step every this many environment steps (section 5)."""
-    batch_size: int = 256
+    batch_size: int = bounded(256, ge=1, le=65_536)
     """Demonstration and replay (s, a) pairs per demonstration-loss update, each; replay pairs
     are drawn uniformly from the whole buffer (the policy samples M of eq. 8)."""
-    pref_batch_size: int = 16
+    pref_batch_size: int = bounded(16, ge=1, le=4096)
     """Preference pairs per preference-loss update (a minibatch of the preference window)."""
-    alpha: float = 1.0
+    alpha: float = bounded(1.0, ge=0, le=1e6)
     """Weight of the preference loss (section 4.3, appendix D.3)."""
     pref_loss: PrefLoss = PrefLoss.HINGE
     """Hinge (AILP) or sigmoid/Bradley-Terry (ablation)."""
     use_log_pi: bool = True
     """R(xi) includes log pi_k(a|s); False is the 'without log pi' ablation."""
-    margin: float = 0.1
+    margin: float = bounded(0.1, ge=0, le=1000)
     """Hinge margin m, on the per-step mean scale of R (see ``preferences.py``)."""
-    max_preferences: int = 300
+    max_preferences: int = bounded(300, ge=1, le=1_000_000)
     """Only the most recent this many (non-skipped) preferences are used (section 5)."""
-    action_clip: float = 1.0 - 1e-4
+    action_clip: float = bounded(1.0 - 1e-4, gt=0, lt=1)
     """Stored actions are clipped to +-this before atanh in log pi (experts act at exactly +-1)."""
 
 
 @dataclass(frozen=True)
 class FeedbackConfig:
-    prefs_per_round: int = 20
+    prefs_per_round: int = bounded(20, ge=0, le=1000)
     """Preference queries asked per round (section 5)."""
-    query_interval: int = 5000
+    query_interval: int = bounded(5000, ge=1, le=100_000_000)
     """Environment steps between query rounds (section 5); the first round follows pre-training."""
     selection: QuerySelection = QuerySelection.ENTROPY
     """Entropy-based (largest entropy of P(xi1 > xi2)) or uniform query selection."""
-    pool_size: int = 40
+    pool_size: int = bounded(40, ge=2, le=10_000)
     """Queries are pairs among the most recent this many trajectories."""
 
 
 @dataclass(frozen=True)
 class PretrainConfig:
-    random_steps: int = 1000
+    random_steps: int = bounded(1000, ge=0, le=10_000_000)
     """Uniform random actions, and no updates, at the start of every run (PEBBLE: 1000)."""
-    entropy_steps: int = 9000
+    entropy_steps: int = bounded(9000, ge=0, le=10_000_000)
     """SAC steps on the state-entropy intrinsic reward after the random ones (PEBBLE: 9000);
     pre-training ends at the first episode end after random_steps + entropy_steps."""
-    knn_k: int = 5
+    knn_k: int = bounded(5, ge=1, le=100)
     """k of the k-nearest-neighbour state-entropy estimate."""
     cache: bool = True
     """Reuse one pre-training per (task, seed, settings) across runs (paper section 5)."""
@@ -130,9 +183,9 @@ class PretrainConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    interval: int = 10_000
+    interval: int = bounded(10_000, ge=1, le=100_000_000)
     """Evaluate every this many learning steps (pre-training excluded)."""
-    episodes: int = 10
+    episodes: int = bounded(10, ge=0, le=1000)
     """Evaluation rollouts, deterministic (mean) actions."""
 
 
@@ -142,11 +195,11 @@ class RunConfig:
     """A Meta-World v3 task, point-reach, or any Gymnasium id."""
     method: Method = Method.AILP
     """The learning method."""
-    seed: int = 0
+    seed: int = bounded(0, ge=0, le=2**32 - 1)
     """Seeds every generator of the run."""
-    steps: int = 300_000
+    steps: int = bounded(300_000, ge=1, le=100_000_000)
     """Learning steps after pre-training (the paper does not count pre-training)."""
-    demos: int = 1
+    demos: int = bounded(1, ge=0, le=100)
     """Demonstrations given at the start."""
     demo_kind: DemoKind = DemoKind.EXPERT
     """Scripted expert or degraded (imperfect) expert."""
@@ -154,11 +207,11 @@ class RunConfig:
     """Load demonstrations from this .npz instead of generating them."""
     teacher: str = "oracle"
     """Simulated teacher: oracle, stochastic, myopic, mistake, skip, equal."""
-    checkpoint_interval: int = 10_000
+    checkpoint_interval: int = bounded(10_000, ge=1, le=100_000_000)
     """Save a resumable checkpoint every this many environment steps (at an episode end)."""
     device: str = "cpu"
     """Torch device."""
-    threads: int = 2
+    threads: int = bounded(2, ge=1, le=256)
     """Torch intra-op threads."""
     data_dir: str = "data"
     """Cache folder for generated demonstrations and shared pre-trainings."""
@@ -176,27 +229,33 @@ class ConfigError(ValueError):
     """A config value is wrong; the message names the field."""
 
 
+def short_repr(value: Any, limit: int = 40) -> str:
+    """``repr`` cut to ``limit`` characters: error messages never echo a megabyte back."""
+    r = repr(value)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
+
 def _coerce(name: str, tp: Any, value: Any) -> Any:
     origin = get_origin(tp)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         if not isinstance(value, dict):
-            raise ConfigError(f"{name}: expected a table, got {value!r}")
+            raise ConfigError(f"{name}: expected a table, got {short_repr(value)}")
         return from_dict(tp, value, prefix=f"{name}.")
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         try:
             return tp(value)
         except ValueError:
             allowed = ", ".join(str(m.value) for m in tp)
-            raise ConfigError(f"{name}: {value!r} is not one of {allowed}") from None
+            raise ConfigError(f"{name}: {short_repr(value)} is not one of {allowed}") from None
     if origin is tuple:
         if not isinstance(value, list | tuple):
-            raise ConfigError(f"{name}: expected a list, got {value!r}")
+            raise ConfigError(f"{name}: expected a list, got {short_repr(value)}")
         args = get_args(tp)
         inner = args[0]
         return tuple(_coerce(name, inner, v) for v in value)
     if origin is Literal:
         if value not in get_args(tp):
-            raise ConfigError(f"{name}: {value!r} is not one of {get_args(tp)}")
+            raise ConfigError(f"{name}: {short_repr(value)} is not one of {get_args(tp)}")
         return value
     args = get_args(tp)
     if args and type(None) in args:  # Optional
@@ -211,7 +270,7 @@ def _coerce(name: str, tp: Any, value: Any) -> Any:
         return value
     if tp is str and isinstance(value, str):
         return value
-    raise ConfigError(f"{name}: expected {getattr(tp, '__name__', tp)}, got {value!r}")
+    raise ConfigError(f"{name}: expected {getattr(tp, '__name__', tp)}, got {short_repr(value)}")
 
 
 def from_dict(cls: type[_T], data: dict[str, Any], prefix: str = "") -> _T:
@@ -220,7 +279,7 @@ def from_dict(cls: type[_T], data: dict[str, Any], prefix: str = "") -> _T:
     names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ConfigError(f"unknown config field {prefix}{unknown[0]}")
+        raise ConfigError(f"{prefix}{short_repr(unknown[0])[1:-1]}: not a config field")
     kwargs = {k: _coerce(prefix + k, hints[k], v) for k, v in data.items()}
     return cls(**kwargs)
 
@@ -261,36 +320,37 @@ def merge_config(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
+def _check_bounds(cfg: Any, prefix: str = "") -> None:
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        name = prefix + f.name
+        if dataclasses.is_dataclass(value):
+            _check_bounds(value, name + ".")
+            continue
+        b = f.metadata.get("bounds")
+        if not isinstance(b, Bounds):
+            continue
+        values = value if isinstance(value, tuple) else (value,)
+        if isinstance(value, tuple):
+            if not 1 <= len(value) <= (b.max_len or len(value)):
+                raise ConfigError(f"{name}: must have 1 to {b.max_len} elements, got {len(value)}")
+            what = "every element must be"
+        else:
+            what = "must be"
+        for v in values:
+            if not b.contains(v):
+                raise ConfigError(f"{name}: {what} in {b.describe()}, got {short_repr(v)}")
+
+
 def validate(cfg: RunConfig) -> None:
-    """Range checks that types alone cannot express."""
+    """Every field's documented range (``bounded``), and what one field alone cannot say."""
+    _check_bounds(cfg)
     checks: list[tuple[bool, str]] = [
-        (cfg.steps > 0, "steps: must be > 0"),
-        (cfg.demos >= 0, "demos: must be >= 0"),
-        (cfg.sac.batch_size > 0, "sac.batch_size: must be > 0"),
-        (0 < cfg.sac.gamma < 1, "sac.gamma: must be in (0, 1)"),
-        (0 < cfg.sac.tau <= 1, "sac.tau: must be in (0, 1]"),
-        (cfg.sac.lr > 0, "sac.lr: must be > 0"),
-        (cfg.sac.init_temperature > 0, "sac.init_temperature: must be > 0"),
-        (cfg.sac.buffer_capacity > 0, "sac.buffer_capacity: must be > 0"),
+        (len(cfg.sac.betas) == 2, "sac.betas: must be two numbers"),
         (
-            len(cfg.sac.hidden_sizes) >= 1 and min(cfg.sac.hidden_sizes) >= 1,
-            "sac.hidden_sizes: must be one or more positive layer widths",
+            len(cfg.sac.log_std_bounds) == 2 and cfg.sac.log_std_bounds[0] < cfg.sac.log_std_bounds[1],
+            "sac.log_std_bounds: must be two numbers, low < high",
         ),
-        (cfg.ldre.alpha >= 0, "ldre.alpha: must be >= 0"),
-        (cfg.ldre.margin >= 0, "ldre.margin: must be >= 0"),
-        (cfg.ldre.update_interval > 0, "ldre.update_interval: must be > 0"),
-        (cfg.ldre.max_preferences > 0, "ldre.max_preferences: must be > 0"),
-        (0 < cfg.ldre.action_clip < 1, "ldre.action_clip: must be in (0, 1)"),
-        (cfg.feedback.prefs_per_round >= 0, "feedback.prefs_per_round: must be >= 0"),
-        (cfg.feedback.query_interval > 0, "feedback.query_interval: must be > 0"),
-        (cfg.feedback.pool_size >= 2, "feedback.pool_size: must be >= 2"),
-        (cfg.pretrain.random_steps >= 0, "pretrain.random_steps: must be >= 0"),
-        (cfg.pretrain.entropy_steps >= 0, "pretrain.entropy_steps: must be >= 0"),
-        (cfg.pretrain.knn_k >= 1, "pretrain.knn_k: must be >= 1"),
-        (cfg.eval.interval > 0, "eval.interval: must be > 0"),
-        (cfg.eval.episodes >= 0, "eval.episodes: must be >= 0"),
-        (cfg.checkpoint_interval > 0, "checkpoint_interval: must be > 0"),
-        (cfg.threads >= 1, "threads: must be >= 1"),
     ]
     for ok, msg in checks:
         if not ok:

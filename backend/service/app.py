@@ -8,9 +8,11 @@ from contextlib import AbstractContextManager, asynccontextmanager, nullcontext
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
+from backend.service import errors
 from backend.service.auth import ClipSigner, ensure_admin
 from backend.service.deps import CallerCache
-from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs
+from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs, tokens
+from backend.service.web import SecurityHeaders, install_docs
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
@@ -41,15 +43,22 @@ def create_app(
         version="0.1.0",
         description="Teach a simulated robot by demonstrations and preferences (AILP).",
         lifespan=lifespan,
+        # Our own routes (web.install_docs): served offline, and private unless PUBLIC_DOCS.
+        docs_url=None,
+        redoc_url=None,
+        openapi_url=None,
     )
+    errors.install(app)
+    app.add_middleware(SecurityHeaders)
+    install_docs(app, settings.public_docs)
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessionmaker = factory
     app.state.artifacts = ArtifactStore(settings.artifact_dir)
     app.state.signer = ClipSigner.from_settings(settings.secret_key, settings.artifact_dir)
     app.state.new_admin_token = admin_token
-    app.state.caller_cache = CallerCache()
-    for r in (health, me, runs, queries, clips, demonstrations, metrics):
+    app.state.caller_cache = CallerCache(settings.token_cache_seconds)
+    for r in (health, me, runs, queries, clips, demonstrations, metrics, tokens):
         app.include_router(r.router, prefix=API_PREFIX)
     if (settings.frontend_dir / "index.html").is_file():
         # After the API routes, so /api/... never falls through to the UI.

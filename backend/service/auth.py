@@ -6,12 +6,14 @@ import hashlib
 import hmac
 import secrets
 import time
+from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from storage.models import Role, Token, User
+from storage.models import Role, RunAccess, Token, User, utcnow
 
 TOKEN_PREFIX = "ailp_"
 
@@ -85,3 +87,44 @@ class ClipSigner:
 
     def verify(self, trajectory_id: int, expires: int, signature: str) -> bool:
         return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires), signature)
+
+
+@dataclass(frozen=True)
+class TokenInfo:
+    id: int
+    user_id: int
+    user_name: str
+    role: Role
+    prefix: str
+    created_at: datetime
+    revoked_at: datetime | None
+    run_ids: list[int]
+
+
+def list_tokens(session: Session, include_revoked: bool = True) -> list[TokenInfo]:
+    rows = session.execute(select(Token, User).join(User, User.id == Token.user_id).order_by(Token.id)).all()
+    access: dict[int, list[int]] = {}
+    for user_id, run_id in session.execute(select(RunAccess.user_id, RunAccess.run_id).order_by(RunAccess.run_id)):
+        access.setdefault(int(user_id), []).append(int(run_id))
+    return [
+        TokenInfo(t.id, u.id, u.name, u.role, t.prefix, t.created_at, t.revoked_at, access.get(u.id, []))
+        for t, u in rows
+        if include_revoked or t.revoked_at is None
+    ]
+
+
+def revoke_token(session: Session, token_id: int) -> str | None:
+    """Revoke one token; returns its hash (to evict from caches), or None if there is no such
+    token. Revoking twice is harmless; the admin's last live token cannot be revoked here
+    (``ailp admin-token`` replaces it)."""
+    tok = session.get(Token, token_id)
+    if tok is None:
+        return None
+    user = session.get(User, tok.user_id)
+    if user is not None and user.role is Role.ADMIN and tok.revoked_at is None:
+        live = session.scalars(select(Token.id).where(Token.user_id == user.id, Token.revoked_at.is_(None))).all()
+        if len(live) <= 1:
+            raise ValueError("this is the admin's last token; `ailp admin-token` replaces it")
+    if tok.revoked_at is None:
+        tok.revoked_at = utcnow()
+    return tok.token_hash

@@ -84,7 +84,8 @@ class Caller:
 
 class CallerCache:
     """Token -> (user, runs) for a few seconds: two fewer database round trips per request.
-    A revoked token or a new invitation takes effect within ``ttl`` seconds."""
+    A revocation or an invitation takes effect at once on the API process that made it
+    (:meth:`evict`) and within ``ttl`` seconds (``TOKEN_CACHE_SECONDS``) on the others."""
 
     def __init__(self, ttl: float = 5.0) -> None:
         self.ttl = ttl
@@ -97,6 +98,12 @@ class CallerCache:
         if hit is None or hit[0] < time.monotonic():
             return None
         return hit[1], hit[2]
+
+    def evict(self, token_hash: str | None = None, user_id: int | None = None) -> None:
+        """Forget a token (revoked) or every token of a user (their runs changed), at once."""
+        with self._lock:
+            for key in [k for k, v in self._entries.items() if k == token_hash or v[1].user.id == user_id]:
+                del self._entries[key]
 
     def put(self, token: str, caller: Caller, run_ids: list[int] | None) -> None:
         with self._lock:
@@ -159,8 +166,19 @@ def visible_run_ids(session: Session, caller: Caller) -> list[int] | None:
     return _run_ids(session, caller)
 
 
+MAX_ID = 2**31 - 1
+"""Largest row id (PostgreSQL's INTEGER); a larger one names nothing (404), and is never sent
+to the database (SQLite cannot even bind integers beyond 64 bits)."""
+MAX_INT = 2**31 - 1
+"""Largest value of any other integer parameter that is compared with a column."""
+
+
+def valid_id(row_id: int) -> bool:
+    return 1 <= row_id <= MAX_ID
+
+
 def get_run_for(session: Session, caller: Caller, run_id: int) -> Run:
-    run = session.get(Run, run_id)
+    run = session.get(Run, run_id) if valid_id(run_id) else None
     allowed = visible_run_ids(session, caller)
     if run is None or (allowed is not None and run_id not in allowed):
         # Not 403: a teacher must not learn which run ids exist.

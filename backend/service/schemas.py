@@ -8,8 +8,24 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from backend.learner.config import DemoKind, Method, PrefLoss, QuerySelection
-from storage.models import QueryStatus, Role, RunControl, RunStatus
+from backend.learner.config import (
+    DemoKind,
+    FeedbackConfig,
+    LDREConfig,
+    Method,
+    PrefLoss,
+    QuerySelection,
+    RunConfig,
+    pydantic_bounds,
+)
+from storage.models import QueryStatus, Role, RunStatus
+from storage.run_states import RunAction
+
+
+class Body(BaseModel):
+    """A request body: unknown fields, NaN and Infinity are refused (422)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class TeacherLabel(enum.StrEnum):
@@ -22,25 +38,36 @@ class TeacherLabel(enum.StrEnum):
     """Can't tell."""
 
 
-LEARNER_LABEL = {TeacherLabel.LEFT: "first", TeacherLabel.RIGHT: "second", TeacherLabel.EQUAL: "equal",
-                 TeacherLabel.SKIP: "skip"}  # fmt: skip
+LEARNER_LABEL = {
+    TeacherLabel.LEFT: "first",
+    TeacherLabel.RIGHT: "second",
+    TeacherLabel.EQUAL: "equal",
+    TeacherLabel.SKIP: "skip",
+}
 TEACHER_LABEL = {v: k for k, v in LEARNER_LABEL.items()}
 
 
-class RunCreate(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+def ranged(cls: type, name: str, default: Any, description: str | None = None) -> Any:
+    """A pydantic ``Field`` with the range of the learner config field ``cls.name``."""
+    return Field(default, description=description, **pydantic_bounds(cls, name))
+
+
+class RunCreate(Body):
+    # Ranges come from RunConfig's fields (one definition); the learner checks them again.
     name: str | None = Field(None, max_length=200, description="Display name (default: task-method)")
-    task: str = Field(description="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id")
+    task: str = Field(max_length=100, description="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id")
     method: Method = Method.AILP
-    demos: int = Field(1, ge=0, le=100, description="Scripted demonstrations to start with")
+    demos: int = ranged(RunConfig, "demos", 1, "Scripted demonstrations to start with")
     demo_kind: DemoKind = DemoKind.EXPERT
-    prefs_per_round: int | None = Field(None, ge=0, le=1000, description="Preference queries per round")
-    query_interval: int | None = Field(None, gt=0, description="Environment steps between query rounds")
+    prefs_per_round: int | None = ranged(FeedbackConfig, "prefs_per_round", None, "Preference queries per round")
+    query_interval: int | None = ranged(
+        FeedbackConfig, "query_interval", None, "Environment steps between query rounds"
+    )
     query_selection: QuerySelection | None = None
-    alpha: float | None = Field(None, ge=0, description="Weight of the preference loss")
+    alpha: float | None = ranged(LDREConfig, "alpha", None, "Weight of the preference loss")
     pref_loss: PrefLoss | None = None
-    steps: int = Field(300_000, gt=0, le=10_000_000, description="Learning budget in environment steps")
-    seed: int = Field(0, ge=0)
+    steps: int = ranged(RunConfig, "steps", 300_000, "Learning budget in environment steps")
+    seed: int = ranged(RunConfig, "seed", 0)
     config: dict[str, Any] | None = Field(None, description="Any further RunConfig fields (nested tables)")
 
 
@@ -52,6 +79,8 @@ class FeedbackCounts(BaseModel):
     labels: dict[str, int]
     labels_used: int
     demonstrations: int
+    demonstrations_rejected: int
+    """Uploaded demonstrations the learner could not use (see the run's demonstrations)."""
 
 
 class RunOut(BaseModel):
@@ -60,7 +89,8 @@ class RunOut(BaseModel):
     task: str
     method: str
     status: RunStatus
-    control: RunControl | None
+    actions: list[RunAction]
+    """What the admin may ask of the run in this status (storage.run_states)."""
     phase: str
     env_steps: int
     learning_steps: int
@@ -117,8 +147,7 @@ class NextQuery(BaseModel):
     queue: QueueState
 
 
-class AnswerIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class AnswerIn(Body):
     label: TeacherLabel
     time_taken_ms: int | None = Field(None, ge=0, le=86_400_000, description="Time from shown to answered")
 
@@ -139,9 +168,8 @@ class AnsweredNext(BaseModel):
     next: NextQuery
 
 
-class UndoIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    run_id: int | None = None
+class UndoIn(Body):
+    run_id: int | None = Field(None, description="Only this run's last answer")
 
 
 class DemonstrationOut(BaseModel):
@@ -152,6 +180,12 @@ class DemonstrationOut(BaseModel):
     success: bool
     created_at: datetime
     used: bool
+    """The learner has taken it."""
+    rejected: bool
+    """The learner could not use it (quarantined); the run went on without it."""
+    rejected_reason: str | None
+    """Why, for the admin and the uploader (null for other teachers)."""
+    uploaded_by: int
 
 
 class MetricPoint(BaseModel):
@@ -172,8 +206,7 @@ class MetricsOut(BaseModel):
     series: dict[str, list[MetricPoint]]
 
 
-class InviteIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class InviteIn(Body):
     name: str = Field(min_length=1, max_length=120)
     role: Literal["teacher", "oracle"] = "teacher"
 
@@ -199,3 +232,23 @@ class TaskOut(BaseModel):
     name: str
     family: str
     expert_return: float | None
+
+
+class TokenOut(BaseModel):
+    id: int
+    user_id: int
+    user_name: str
+    role: Role
+    prefix: str
+    """The token's first characters, to tell tokens apart (the token itself is never stored)."""
+    created_at: datetime
+    revoked_at: datetime | None
+    run_ids: list[int]
+    """Runs the token's user is invited to (empty for the admin, who sees all)."""
+
+
+class InvitedOut(BaseModel):
+    user_id: int
+    name: str
+    role: Role
+    invited_at: datetime

@@ -19,6 +19,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from backend.learner.feedback import Answer, Label, Query
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
+from backend.learner.trajectory_check import TaskShape, check_file, shape_of_task
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
 from storage.events import add_event
@@ -39,9 +40,19 @@ ROUND_PRIORITY = 10_000
 
 class DatabaseFeedback:
     def __init__(
-        self, factory: sessionmaker[Session], artifacts: ArtifactStore, run_id: int, undo_window: float = 0.0
+        self,
+        factory: sessionmaker[Session],
+        artifacts: ArtifactStore,
+        run_id: int,
+        task: str,
+        undo_window: float = 0.0,
+        max_array_bytes: int = 64 * 1024 * 1024,
     ) -> None:
         self.factory = factory
+        self.task = task
+        self.task_shape: TaskShape | None = None
+        self.max_array_bytes = max_array_bytes
+        """Demonstration files beyond this size (decompressed) are quarantined unread."""
         self.undo_window = undo_window
         """Seconds a label waits before the learner takes it (the teacher may still undo it)."""
         self.artifacts = artifacts
@@ -145,17 +156,43 @@ class DatabaseFeedback:
         return traj
 
     def collect_demonstrations(self) -> list[Trajectory]:
+        """New demonstrations. One that cannot be used (the API checked it at upload; this is
+        the second line of defence) is quarantined with its reason, and the run goes on."""
         with transaction(self.factory) as s:
             rows = s.execute(
                 update(DemonstrationRecord)
-                .where(DemonstrationRecord.run_id == self.run_id, DemonstrationRecord.used_gen.is_(None))
+                .where(
+                    DemonstrationRecord.run_id == self.run_id,
+                    DemonstrationRecord.used_gen.is_(None),
+                    DemonstrationRecord.rejected_at.is_(None),
+                )
                 .values(used_gen=self.gen)
                 .returning(DemonstrationRecord.id, DemonstrationRecord.array_path)
             ).all()
         demos: list[Trajectory] = []
-        for _, path in sorted(rows):
-            demos.extend(load_trajectories(self.artifacts.path(path))[0])
+        for demo_id, path in sorted(rows):
+            try:
+                file = self.artifacts.path(path)
+                check_file(file, self._shape(), self.max_array_bytes)
+                demos.extend(load_trajectories(file)[0])
+            except Exception as exc:
+                self._reject(demo_id, str(exc) if isinstance(exc, ValueError) else type(exc).__name__)
         return demos
+
+    def _shape(self) -> TaskShape:
+        if self.task_shape is None:
+            self.task_shape = shape_of_task(self.task)
+        return self.task_shape
+
+    def _reject(self, demo_id: int, reason: str) -> None:
+        reason = reason.replace(str(self.artifacts.root), "")[:300]
+        with transaction(self.factory) as s:
+            s.execute(
+                update(DemonstrationRecord)
+                .where(DemonstrationRecord.id == demo_id)
+                .values(used_gen=None, rejected_at=utcnow(), rejected_reason=reason)
+            )
+            add_event(s, self.run_id, "demonstration_rejected", {"id": demo_id, "reason": reason})
 
     def state_dict(self) -> dict[str, Any]:
         """Taken at each checkpoint: the checkpoint holds everything used up to ``gen``."""

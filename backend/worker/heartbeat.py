@@ -19,7 +19,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from backend.learner.trainer import Progress, Trainer
 from storage.db import transaction
 from storage.events import add_event
-from storage.models import RunControl
+from storage.models import RunStatus
 from storage.runs import Claim, LostClaim, heartbeat
 
 log = logging.getLogger("ailp.worker")
@@ -63,7 +63,8 @@ class Heartbeat:
         self.interval = interval
         self.checkpoint_seconds = checkpoint_seconds
         self.should_stop = should_stop
-        self.control: RunControl | None = None
+        self.requested = False
+        """The admin asked to pause or stop the run (it is pausing or stopping)."""
         self.lost = False
         self.last_confirmed = time.monotonic()
         self.last_checkpoint = time.monotonic()
@@ -92,7 +93,7 @@ class Heartbeat:
         values = progress_values(p) if p is not None else {}
         try:
             with transaction(self.factory) as s:
-                control = heartbeat(s, self.claim.run_id, self.claim.epoch, values)
+                status = heartbeat(s, self.claim.run_id, self.claim.epoch, values)
                 if p is not None:
                     add_event(s, self.claim.run_id, "progress", {**values, "labels": p.labels, "pending": p.pending})
         except LostClaim as exc:
@@ -105,9 +106,9 @@ class Heartbeat:
             log.warning("run %s: heartbeat failed (%s); retrying", self.claim.run_id, type(exc).__name__)
             return False
         self.last_confirmed = time.monotonic()
-        self.control = control
+        self.requested = status is not RunStatus.RUNNING
         if trainer is not None:
-            if control is not None or self.should_stop():
+            if self.requested or self.should_stop():
                 trainer.interrupt_requested = True
             if self.last_confirmed - self.last_checkpoint >= self.checkpoint_seconds:
                 trainer.checkpoint_requested = True
@@ -127,4 +128,4 @@ class Heartbeat:
             self.beat()
         if self.lost:
             raise LostClaim(f"run {self.claim.run_id} is no longer held at epoch {self.claim.epoch}")
-        return self.control is None and not self.should_stop()
+        return not self.requested and not self.should_stop()

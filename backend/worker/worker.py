@@ -27,8 +27,9 @@ from backend.worker.rendering import render_forever
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
 from storage.events import add_event
-from storage.models import CheckpointRecord, Run, RunControl, RunStatus
-from storage.runs import Claim, LostClaim, claim_run, release
+from storage.models import CheckpointRecord
+from storage.run_states import WorkerOutcome, release
+from storage.runs import Claim, LostClaim, claim_run
 
 log = logging.getLogger("ailp.worker")
 
@@ -128,25 +129,22 @@ class Worker:
             log.warning("run %s: %s; letting it go", claim.run_id, exc)
             return
         except ConfigError as exc:
-            self._release(claim, RunStatus.FAILED, str(exc))
+            self._release(claim, WorkerOutcome.FAILED, str(exc))
             return
         except Exception as exc:
             log.exception("run %s failed", claim.run_id)
-            self._release(claim, RunStatus.FAILED, f"{type(exc).__name__}: {exc}")
+            self._release(claim, WorkerOutcome.FAILED, f"{type(exc).__name__}: {exc}")
             return
-        final = progress_values(trainer.progress())
-        if not trainer.stopped:
-            self._release(claim, RunStatus.COMPLETED, progress=final)
-            return
-        with self.factory() as s:
-            run = s.get(Run, claim.run_id)
-            control = run.control if run is not None else None
-        self._release(claim, RunStatus.PAUSED if control is RunControl.PAUSE else RunStatus.STOPPED, progress=final)
+        outcome = WorkerOutcome.INTERRUPTED if trainer.stopped else WorkerOutcome.FINISHED
+        self._release(claim, outcome, progress=progress_values(trainer.progress()))
 
     def _build(self, claim: Claim, beats: Heartbeat) -> tuple[Trainer, DatabaseFeedback]:
         cfg = check_config(run_config_for_worker(claim.config, self.settings))
         run_dir = self.artifacts.run_dir(claim.run_id)
-        feedback = DatabaseFeedback(self.factory, self.artifacts, claim.run_id, self.settings.undo_window_seconds)
+        st = self.settings
+        feedback = DatabaseFeedback(
+            self.factory, self.artifacts, claim.run_id, cfg.task, st.undo_window_seconds, st.max_upload_array_bytes
+        )
         sink = DatabaseMetrics(self.factory, claim.run_id)
         hook = self._checkpoint_hook(claim, feedback, beats)
         if (run_dir / CHECKPOINT_NAME).is_file():
@@ -177,14 +175,8 @@ class Worker:
         return on_checkpoint
 
     def _release(
-        self, claim: Claim, status: RunStatus, error: str | None = None, progress: dict[str, Any] | None = None
+        self, claim: Claim, outcome: WorkerOutcome, error: str | None = None, progress: dict[str, Any] | None = None
     ) -> None:
-        if self.stop_event.is_set() and status in (RunStatus.STOPPED, RunStatus.PAUSED):
-            with self.factory() as s:
-                run = s.get(Run, claim.run_id)
-                requested = run.control if run is not None else None
-            if requested is None:
-                status = RunStatus.QUEUED  # the worker is shutting down, not the run
         with transaction(self.factory) as s:
-            ok = release(s, claim.run_id, claim.epoch, status, error, progress)
-        log.info("run %s: %s%s", claim.run_id, status.value, "" if ok else " (claim already lost)")
+            status = release(s, claim.run_id, claim.epoch, outcome, error, progress)
+        log.info("run %s: %s", claim.run_id, status.value if status else "claim already lost")

@@ -32,29 +32,101 @@ def test_upload_list_and_delete_demonstrations(api: Any, tmp_path: Path) -> None
     assert api.client.delete(f"/api/demonstrations/{demos[1]['id']}", headers=api.h("outsider")).status_code == 404
 
 
-def test_bad_uploads_are_refused_whole(api: Any, tmp_path: Path) -> None:
+def _arrays(tmp: Path) -> dict[str, np.ndarray]:
+    with np.load(io.BytesIO(_npz(tmp))) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _pack(arrays: dict[str, Any]) -> bytes:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def _with(arrays: dict[str, np.ndarray], name: str, change: Any) -> dict[str, Any]:
+    out = dict(arrays)
+    out[name] = change(arrays[name].copy())
+    return out
+
+
+def _set(index: Any, value: Any) -> Any:
+    def change(a: np.ndarray) -> np.ndarray:
+        a[index] = value
+        return a
+
+    return change
+
+
+# (what the teacher sent, loc under body.file, words of the message)
+BAD_FILES: list[tuple[str, Any, list[str], str]] = [
+    ("negative lengths", lambda a: _with(a, "lengths", lambda x: np.array([42, -2])), ["lengths"], "at least one step"),
+    ("NaN in obs", lambda a: _with(a, "obs", _set((3, 1), np.nan)), ["obs"], "NaN or infinite"),
+    ("inf in next_obs", lambda a: _with(a, "next_obs", _set((0, 0), np.inf)), ["next_obs"], "NaN or infinite"),
+    ("NaN in qpos", lambda a: _with(a, "qpos", _set((5, 0), np.nan)), ["qpos"], "NaN or infinite"),
+    ("NaN in rewards", lambda a: _with(a, "rewards", _set(7, np.nan)), ["rewards"], "NaN or infinite"),
+    ("obs as strings", lambda a: _with(a, "obs", lambda x: x.astype(str)), ["obs"], "must be numeric"),
+    ("obs as complex", lambda a: _with(a, "obs", lambda x: x.astype(complex)), ["obs"], "must be numeric"),
+    ("lengths not summing to rows", lambda a: _with(a, "lengths", lambda x: x - 1), ["obs"], "expected (78, 4)"),
+    ("another task's observations", lambda a: _with(a, "obs", lambda x: np.zeros((80, 7))), ["obs"], "(80, 4)"),
+    ("actions beyond 1", lambda a: _with(a, "actions", _set((2, 0), 1.5)), ["actions"], "[-1, 1]"),
+    ("qpos without the extra state", lambda a: _with(a, "qpos", lambda x: x[:-2]), ["qpos"], "expected (82"),
+    ("qvel of another model", lambda a: _with(a, "qvel", lambda x: np.zeros((82, 9))), ["qvel"], "expected (82, 2)"),
+    ("an array missing", lambda a: {k: v for k, v in a.items() if k != "actions"}, ["actions"], "missing"),
+    ("a stray array", lambda a: {**a, "evil": np.zeros(3)}, ["evil"], "not an array"),
+    ("meta not JSON", lambda a: {**a, "meta": np.array("{oops")}, ["meta"], "not a JSON"),
+]
+
+
+def test_every_bad_file_is_refused_whole_naming_the_array(api: Any, tmp_path: Path) -> None:
+    rid = api.ids["run"]
+    good = _arrays(tmp_path)
+    for what, make, loc, words in BAD_FILES:
+        r = api.post(f"/api/runs/{rid}/demonstrations", "teacher", files={"file": ("x.npz", _pack(make(good)))})
+        assert r.status_code == 422, (what, r.text)
+        (err,) = r.json()["detail"]
+        assert err["loc"] == ["body", "file", *loc] and words in err["msg"], (what, err)
+    assert api.get(f"/api/runs/{rid}/demonstrations", "teacher").json() == []
+    assert api.post(f"/api/runs/{rid}/demonstrations", "teacher",
+                    files={"file": ("x.npz", _pack(good))}).status_code == 201  # fmt: skip
+
+
+def test_not_an_npz_too_big_or_a_decompression_bomb(api: Any, tmp_path: Path) -> None:
     rid = api.ids["run"]
 
     def upload(data: bytes) -> Any:
         return api.post(f"/api/runs/{rid}/demonstrations", "teacher", files={"file": ("x.npz", data)})
 
     r = upload(b"not a zip file")
-    assert r.status_code == 422 and "file" in r.json()["detail"]
-    buf = io.BytesIO()
-    np.savez(buf, obs=np.zeros((3, 4)))
-    r = upload(buf.getvalue())
-    assert r.status_code == 422 and "missing arrays" in r.json()["detail"]
-    # The right format for another task: wrong observation size.
-    traj = f.point_reach_trajectory(0)
-    traj.obs = np.zeros((40, 7), dtype=np.float32)
-    save_trajectories(tmp_path / "bad.npz", [traj], {})
-    r = upload((tmp_path / "bad.npz").read_bytes())
-    assert r.status_code == 422 and "obs has shape (40, 7), expected (T, 4)" in r.json()["detail"]
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"]
+    assert "allow_pickle" not in r.text and "pickle" not in r.text
+    r = upload(np.random.default_rng(0).bytes(5000))
+    assert r.status_code == 422 and "pickle" not in r.text
     r = upload(b"x" * 2_000_001)
     assert r.status_code == 413 and "limit" in r.json()["detail"]
+    # 0.5 MB that would decompress to 1 GiB (the limit here is the default, 64 MiB): refused
+    # from the zip directory, before anything is inflated.
+    bomb = _pack({"obs": np.zeros((2**27,), dtype=np.float64)})
+    assert len(bomb) < 2_000_000
+    r = upload(bomb)
+    assert r.status_code == 422 and "more than the limit" in r.json()["detail"][0]["msg"], r.text
     r = api.post(f"/api/runs/{rid}/demonstrations", "teacher")
-    assert r.status_code == 422 and "file" in r.text
-    assert api.get(f"/api/runs/{rid}/demonstrations", "teacher").json() == []
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"]
+
+
+def test_teachers_delete_only_their_own_uploads(api: Any, tmp_path: Path) -> None:
+    rid = api.ids["run"]
+
+    def upload(who: str) -> int:
+        r = api.post(f"/api/runs/{rid}/demonstrations", who, files={"file": ("d.npz", _npz(tmp_path, 1))})
+        assert r.status_code == 201, r.text
+        return int(r.json()[0]["id"])
+
+    def delete(demo_id: int, who: str) -> int:
+        return int(api.client.delete(f"/api/demonstrations/{demo_id}", headers=api.h(who)).status_code)
+
+    admins, teachers = upload("admin"), upload("teacher")
+    assert delete(admins, "teacher") == 403 and delete(teachers, "teacher2") == 403
+    assert delete(teachers, "admin") == 204 and delete(admins, "admin") == 204
 
 
 def test_metrics_series_and_event_stream(api: Any) -> None:

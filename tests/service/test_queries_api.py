@@ -55,7 +55,7 @@ def test_clips_are_signed_and_support_range_requests(api: Any, point_clip: Any) 
 
 
 def test_openapi_documents_every_resource(api: Any) -> None:
-    paths = api.client.get("/openapi.json").json()["paths"]
+    paths = api.get("/openapi.json").json()["paths"]
     for p in ("/api/runs", "/api/runs/{run_id}", "/api/queries/next", "/api/queries/{query_id}/answer",
               "/api/queries/undo", "/api/clips/{trajectory_id}", "/api/runs/{run_id}/demonstrations",
               "/api/demonstrations/{demo_id}", "/api/runs/{run_id}/metrics", "/api/runs/{run_id}/events"):  # fmt: skip

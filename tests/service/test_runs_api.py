@@ -18,6 +18,7 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
     assert cfg["sac"]["hidden_sizes"] == [32, 32]
     rid = run["id"]
     assert rid in [x["id"] for x in api.get("/api/runs").json()]
+    assert run["actions"] == ["pause", "stop"]
     assert api.post(f"/api/runs/{rid}/pause").json()["status"] == "paused"
     assert api.post(f"/api/runs/{rid}/resume").json()["status"] == "queued"
     assert api.post(f"/api/runs/{rid}/stop").json()["status"] == "stopped"
@@ -32,18 +33,20 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
         ({"task": "no-such-task"}, "task"),
         ({"task": "button-press", "method": "magic"}, "method"),
         ({"task": "button-press", "alpha": -1}, "alpha"),
-        ({"task": "button-press", "config": {"ldre": {"margin": "wide"}}}, "ldre.margin"),
-        ({"task": "button-press", "config": {"sac": {"nope": 1}}}, "sac.nope"),
-        ({"task": "button-press", "config": {"demo_file": "/etc/passwd"}}, "demo_file"),
+        ({"task": "button-press", "config": {"ldre": {"margin": "wide"}}}, "config.ldre.margin"),
+        ({"task": "button-press", "config": {"sac": {"nope": 1}}}, "config.sac.nope"),
+        ({"task": "button-press", "config": {"demo_file": "/etc/passwd"}}, "config.demo_file"),
         ({"task": "button-press", "steps": 0}, "steps"),
         ({"task": "button-press", "colour": "red"}, "colour"),
+        ({"task": "button-press", "seed": 3, "config": {"seed": 4}}, "seed"),
     ],
 )
 def test_bad_run_requests_name_the_field(api: Any, body: dict[str, Any], field: str) -> None:
     before = len(api.get("/api/runs").json())
     r = api.post("/api/runs", json=body)
     assert r.status_code == 422
-    assert field in r.text
+    (err,) = r.json()["detail"]
+    assert err["loc"] == ["body", *field.split(".")], err
     assert len(api.get("/api/runs").json()) == before  # nothing half-written
 
 

@@ -9,7 +9,8 @@ from sqlalchemy import update
 
 from storage.db import transaction
 from storage.models import Role, Run, RunStatus, utcnow
-from storage.runs import LostClaim, claim_run, heartbeat, release
+from storage.run_states import WorkerOutcome, release
+from storage.runs import LostClaim, claim_run, heartbeat
 from tests import factories as f
 
 
@@ -54,9 +55,9 @@ def test_stale_runs_are_taken_over_and_the_old_worker_fenced(db: Any) -> None:
     with transaction(factory) as s, pytest.raises(LostClaim):
         heartbeat(s, run_id, first.epoch, {"env_steps": 5})
     with transaction(factory) as s:
-        assert not release(s, run_id, first.epoch, RunStatus.COMPLETED)
-        assert heartbeat(s, run_id, second.epoch, {"env_steps": 7}) is None
-        assert release(s, run_id, second.epoch, RunStatus.COMPLETED)
+        assert release(s, run_id, first.epoch, WorkerOutcome.FINISHED) is None
+        assert heartbeat(s, run_id, second.epoch, {"env_steps": 7}) is RunStatus.RUNNING
+        assert release(s, run_id, second.epoch, WorkerOutcome.FINISHED) is RunStatus.COMPLETED
     with factory() as s:
         run = s.get(Run, run_id)
         assert run.status is RunStatus.COMPLETED and run.env_steps == 7 and run.finished_at is not None

@@ -51,7 +51,7 @@ def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
         teacher, _ = f.user(s, Role.ORACLE)
         run_id = f.run(s, admin).id
         uid = teacher.id
-    src = DatabaseFeedback(factory, artifacts, run_id)
+    src = DatabaseFeedback(factory, artifacts, run_id, "point-reach")
     src.recover()
     src.submit_queries(_queries(0, 3))
     with factory() as s:
@@ -80,7 +80,7 @@ def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
     save_trajectories(artifacts.path("runs/1/demonstrations/1.npz"), [demo], {})
     assert len(src.collect_demonstrations()) == 1
     # ... and then the worker is killed. A new one restores the checkpoint:
-    restored = DatabaseFeedback(factory, artifacts, run_id)
+    restored = DatabaseFeedback(factory, artifacts, run_id, "point-reach")
     restored.load_state_dict(checkpoint)
     back = restored.recover()
     assert back == {"labels": 1, "demonstrations": 1, "queries": 2}  # the equal label was never taken

@@ -8,13 +8,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import select
 
 from backend.learner.config import to_dict
 from backend.settings import Settings
 from backend.worker.worker import Worker
 from storage.db import transaction
-from storage.models import CheckpointRecord, Role, Run, RunControl, RunStatus
+from storage.models import CheckpointRecord, Role, Run, RunStatus
+from storage.run_states import RunAction, request
 from tests import factories as f
 from tests.conftest import tiny_config
 from tests.processes import wait_until
@@ -40,21 +41,23 @@ def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Pa
             assert row is not None
             return row
 
-    def set_(**values: Any) -> None:
+    def act(action: RunAction) -> RunStatus:  # what POST /runs/{id}/<action> does
         with transaction(factory) as s:
-            s.execute(update(Run).where(Run.id == rid).values(**values))
+            row = s.get(Run, rid)
+            assert row is not None
+            return request(s, row, action)
 
     try:
         wait_until(lambda: run().env_steps > 0, 120)
-        set_(control=RunControl.PAUSE)
+        assert act(RunAction.PAUSE) is RunStatus.PAUSING
         wait_until(lambda: run().status is RunStatus.PAUSED, 120)
         paused_at = run().env_steps
         with factory() as s:
             ck = s.scalars(select(CheckpointRecord).where(CheckpointRecord.run_id == rid)).all()
-        assert ck and ck[-1].env_steps == paused_at and run().control is None
+        assert ck and ck[-1].env_steps == paused_at
         time.sleep(0.5)
         assert run().env_steps == paused_at  # nothing trains a paused run
-        set_(status=RunStatus.QUEUED)  # what POST /resume does
+        assert act(RunAction.RESUME) is RunStatus.QUEUED
         wait_until(lambda: run().status is RunStatus.RUNNING and run().env_steps > paused_at, 120)
         assert run().epoch == 2
         worker.stop_event.set()  # the worker shuts down: the run goes back to the queue
@@ -64,7 +67,7 @@ def test_pause_resume_stop_and_shutdown(db: Any, database_url: str, tmp_path: Pa
         thread = threading.Thread(target=worker2.run_forever, kwargs={"render": False})
         thread.start()
         wait_until(lambda: run().status is RunStatus.RUNNING and run().worker_id == "w2", 120)
-        set_(control=RunControl.STOP)
+        assert act(RunAction.STOP) is RunStatus.STOPPING
         wait_until(lambda: run().status is RunStatus.STOPPED, 120)
         assert run().finished_at is not None
         worker2.stop_event.set()

@@ -10,7 +10,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from backend.service.auth import user_for_token
-from backend.service.deps import ArtifactsDep, Caller, Principal, SessionDep, SignerDep, visible_run_ids
+from backend.service.deps import ArtifactsDep, Caller, Principal, SessionDep, SignerDep, valid_id, visible_run_ids
+from backend.service.errors import ERROR_RESPONSES
 from storage.models import ClipStatus, TrajectoryRecord
 
 router = APIRouter(prefix="/clips", tags=["clips"])
@@ -32,7 +33,12 @@ def _authorised(session: Session, rec: TrajectoryRecord, credentials: HTTPAuthor
     name="get_clip",
     summary="A trajectory's clip: a signed URL from a query, or a bearer token",
     response_class=FileResponse,
-    responses={200: {"content": {"video/mp4": {}}}, 206: {"description": "Partial content (range request)"}},
+    responses={
+        200: {"content": {"video/mp4": {}}},
+        206: {"description": "Partial content (range request)", "content": {"video/mp4": {}}},
+        416: {"description": "The range is outside the clip"},
+        **ERROR_RESPONSES,
+    },
 )
 def get_clip(
     trajectory_id: int,
@@ -40,10 +46,10 @@ def get_clip(
     signer: SignerDep,
     artifacts: ArtifactsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-    expires: Annotated[int | None, Query()] = None,
+    expires: Annotated[int | None, Query(ge=0, le=2**63 - 1, description="Expiry of a signed URL (Unix time)")] = None,
     sig: Annotated[str | None, Query(max_length=64)] = None,
 ) -> FileResponse:
-    rec = session.get(TrajectoryRecord, trajectory_id)
+    rec = session.get(TrajectoryRecord, trajectory_id) if valid_id(trajectory_id) else None
     signed = expires is not None and sig is not None and signer.verify(trajectory_id, expires, sig)
     if rec is None or not (signed or _authorised(session, rec, credentials)):
         # One answer for "missing" and "not yours", so ids cannot be probed.

@@ -9,22 +9,34 @@ from typing import Annotated
 from fastapi import APIRouter, File, HTTPException, UploadFile, status
 from sqlalchemy import delete, select
 
-from backend.envs import make_env
-from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
-from backend.service.deps import ArtifactsDep, CallerDep, SessionDep, SettingsDep, get_run_for, visible_run_ids
+from backend.learner.trajectory import load_trajectories, save_trajectories
+from backend.learner.trajectory_check import check_file, shape_of_task
+from backend.service.deps import (
+    ArtifactsDep,
+    Caller,
+    CallerDep,
+    SessionDep,
+    SettingsDep,
+    get_run_for,
+    valid_id,
+    visible_run_ids,
+)
+from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
 from backend.service.schemas import DemonstrationOut
 from storage.models import TERMINAL_STATUSES, DemonstrationRecord
 
-router = APIRouter(tags=["demonstrations"])
+router = APIRouter(tags=["demonstrations"], responses=ERROR_RESPONSES)
 
 UPLOAD_FORMAT = (
     "An .npz as written by `ailp demos` (backend/learner/trajectory.py): `lengths` (N,) int; `obs`, `actions`, "
     "`next_obs`, `rewards`, `successes`, `terminated` with sum(lengths) rows; `qpos`, `qvel` with sum(lengths) + N "
-    "rows; optional `context` (N, k) and `meta` (a JSON string). Actions in [-1, 1]."
+    "rows; optional `context` (N, k) and `meta` (a JSON string). Numbers only, all finite; every length > 0; "
+    "actions in [-1, 1]; dimensions those of the run's task."
 )
 
 
-def _out(rec: DemonstrationRecord) -> DemonstrationOut:
+def _out(rec: DemonstrationRecord, caller: Caller) -> DemonstrationOut:
+    mine = caller.is_admin or rec.user_id == caller.user.id
     return DemonstrationOut(
         id=rec.id,
         run_id=rec.run_id,
@@ -33,27 +45,10 @@ def _out(rec: DemonstrationRecord) -> DemonstrationOut:
         success=rec.success,
         created_at=rec.created_at,
         used=rec.used_gen is not None,
+        rejected=rec.rejected_at is not None,
+        rejected_reason=rec.rejected_reason if mine else None,
+        uploaded_by=rec.user_id,
     )
-
-
-def _check_shapes(task: str, demos: list[Trajectory]) -> None:
-    env = make_env(task, 0)
-    try:
-        env.reset()
-        qpos, qvel = env.physics_state()
-        expect = {"obs": env.obs_dim, "next_obs": env.obs_dim, "actions": env.act_dim, "qpos": len(qpos),
-                  "qvel": len(qvel)}  # fmt: skip
-    finally:
-        env.close()
-    for i, d in enumerate(demos):
-        for name, dim in expect.items():
-            arr = getattr(d, name)
-            if arr.ndim != 2 or arr.shape[1] != dim:
-                raise ValueError(f"file: demonstration {i}: {name} has shape {arr.shape}, expected (T, {dim})")
-        if len(d) == 0:
-            raise ValueError(f"file: demonstration {i} is empty")
-        if not (abs(d.actions) <= 1.0 + 1e-6).all():
-            raise ValueError(f"file: demonstration {i}: actions must lie in [-1, 1]")
 
 
 @router.post(
@@ -61,6 +56,7 @@ def _check_shapes(task: str, demos: list[Trajectory]) -> None:
     status_code=status.HTTP_201_CREATED,
     summary="Upload demonstrations; the learner takes them at its next LDRE update",
     description=UPLOAD_FORMAT,
+    responses=responses(409, 413),
 )
 def upload(
     run_id: int,
@@ -82,21 +78,18 @@ def upload(
         path = Path(tmp) / "upload.npz"
         path.write_bytes(data)
         try:
+            check_file(path, shape_of_task(run.task), settings.max_upload_array_bytes)
             demos, _ = load_trajectories(path)
-            _check_shapes(run.task, demos)
-        except ValueError as exc:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc).replace(str(path), "file")) from None
-        except Exception as exc:  # np.load on something that is not an .npz
-            raise HTTPException(
-                status.HTTP_422_UNPROCESSABLE_CONTENT,
-                f"file: not a readable .npz trajectory file ({type(exc).__name__})",
-            ) from None
+        except ValueError as exc:  # TrajectoryFileError: "<array or file>: <problem>"
+            array, _, problem = str(exc).replace(str(path), "file").partition(": ")
+            loc = ("body", "file") if array == "file" else ("body", "file", array)
+            raise unprocessable(loc, problem or array) from None
     out = []
     for i, d in enumerate(demos):
         rec = DemonstrationRecord(
             run_id=run_id,
             user_id=caller.user.id,
-            name=f"{file.filename or 'upload'}#{i}",
+            name=f"{file.filename or 'upload'}"[:180] + f"#{i}",
             length=len(d),
             true_return=d.true_return,
             success=d.success,
@@ -107,7 +100,7 @@ def upload(
         rec.array_path = artifacts.demonstration_key(run_id, rec.id)
         d.task = run.task
         save_trajectories(artifacts.path(rec.array_path), [d], {"task": run.task})
-        out.append(_out(rec))
+        out.append(_out(rec, caller))
     return out
 
 
@@ -117,19 +110,22 @@ def list_demos(run_id: int, session: SessionDep, caller: CallerDep) -> list[Demo
     rows = session.scalars(
         select(DemonstrationRecord).where(DemonstrationRecord.run_id == run_id).order_by(DemonstrationRecord.id)
     )
-    return [_out(r) for r in rows]
+    return [_out(r, caller) for r in rows]
 
 
 @router.delete(
     "/demonstrations/{demo_id}",
     status_code=status.HTTP_204_NO_CONTENT,
-    summary="Delete a demonstration the learner has not taken yet",
+    summary="Delete a demonstration the learner has not taken yet (teachers: only their own uploads)",
+    responses=responses(409),
 )
 def delete_demo(demo_id: int, session: SessionDep, caller: CallerDep, artifacts: ArtifactsDep) -> None:
-    rec = session.get(DemonstrationRecord, demo_id)
+    rec = session.get(DemonstrationRecord, demo_id) if valid_id(demo_id) else None
     allowed = visible_run_ids(session, caller)
     if rec is None or (allowed is not None and rec.run_id not in allowed):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"demonstration {demo_id} not found")
+    if not caller.is_admin and rec.user_id != caller.user.id:
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "teachers may delete only the demonstrations they uploaded")
     if rec.used_gen is not None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"demonstration {demo_id} is already in the learner's data")
     path = rec.array_path

@@ -7,9 +7,10 @@ from fastapi import APIRouter
 from backend.demos import expert_mean_return
 from backend.envs.metaworld_env import METAWORLD_TASKS
 from backend.service.deps import CallerDep, SessionDep, visible_run_ids
+from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import MeOut, TaskOut
 
-router = APIRouter(tags=["me"])
+router = APIRouter(tags=["me"], responses=ERROR_RESPONSES)
 
 
 @router.get("/me", summary="Who this token belongs to, and which runs it may teach")

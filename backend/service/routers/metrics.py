@@ -13,11 +13,12 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 
-from backend.service.deps import CallerDep, SessionDep, SignerDep, get_run_for
+from backend.service.deps import MAX_ID, MAX_INT, CallerDep, SessionDep, SignerDep, get_run_for
+from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
 from storage.models import ClipStatus, EventRecord, MetricRecord, TrajectoryKind, TrajectoryRecord
 
-router = APIRouter(prefix="/runs/{run_id}", tags=["metrics"])
+router = APIRouter(prefix="/runs/{run_id}", tags=["metrics"], responses=ERROR_RESPONSES)
 
 
 @router.get("/metrics", summary="Metric time series (eval/, train/, feedback/ names)")
@@ -26,7 +27,7 @@ def get_metrics(
     session: SessionDep,
     caller: CallerDep,
     name: Annotated[list[str] | None, Query(description="Series names or prefixes ending in '/'")] = None,
-    since_env_steps: Annotated[int, Query(ge=-1)] = -1,
+    since_env_steps: Annotated[int, Query(ge=-1, le=MAX_INT)] = -1,
 ) -> MetricsOut:
     get_run_for(session, caller, run_id)
     q = select(MetricRecord).where(MetricRecord.run_id == run_id, MetricRecord.env_steps > since_env_steps)
@@ -72,8 +73,10 @@ def stream_events(
     request: Request,
     session: SessionDep,
     caller: CallerDep,
-    last_event_id: Annotated[int | None, Header()] = None,
-    after: Annotated[int | None, Query(description="Only events after this id (else: new ones only)")] = None,
+    last_event_id: Annotated[int | None, Header(ge=0, le=MAX_ID)] = None,
+    after: Annotated[
+        int | None, Query(ge=0, le=MAX_ID, description="Only events after this id (else: new ones only)")
+    ] = None,
     timeout: Annotated[float, Query(ge=0, le=86_400, description="End the stream after this long (0: never)")] = 0,
 ) -> StreamingResponse:
     get_run_for(session, caller, run_id)

@@ -5,12 +5,14 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
+from pydantic import Field
 from sqlalchemy import and_, case, func, select, true
 from sqlalchemy.orm import Session
 
 from backend.learner.trajectory import load_trajectories
 from backend.service.auth import ClipSigner
 from backend.service.deps import (
+    MAX_ID,
     ArtifactsDep,
     Caller,
     CallerDep,
@@ -18,8 +20,10 @@ from backend.service.deps import (
     SettingsDep,
     SignerDep,
     get_run_for,
+    valid_id,
     visible_run_ids,
 )
+from backend.service.errors import ERROR_RESPONSES, responses
 from backend.service.schemas import (
     LEARNER_LABEL,
     TEACHER_LABEL,
@@ -36,9 +40,12 @@ from backend.service.schemas import (
 from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, TrajectoryRecord
 from storage.queue import QueueConflict, answer, lease_next, undo_last
 
-router = APIRouter(prefix="/queries", tags=["queries"])
+router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[int | None, Query(description="Only this run")]
-ExcludeFilter = Annotated[list[int] | None, Query(description="Pairs the client already has (prefetch)")]
+ExcludeFilter = Annotated[
+    list[Annotated[int, Field(ge=0, le=MAX_ID)]] | None,
+    Query(max_length=100, description="Pairs the client already has (prefetch)"),
+]
 
 
 def _scope(session: Session, caller: Caller, run_id: int | None) -> list[int] | None:
@@ -137,7 +144,7 @@ def next_query(
 
 
 def _query_for(session: Session, caller: Caller, query_id: int) -> QueryRecord:
-    q = session.get(QueryRecord, query_id)
+    q = session.get(QueryRecord, query_id) if valid_id(query_id) else None
     allowed = visible_run_ids(session, caller)
     if q is None or (allowed is not None and q.run_id not in allowed):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"query {query_id} not found")
@@ -164,7 +171,7 @@ def get_query(query_id: int, request: Request, session: SessionDep, caller: Call
 @router.post(
     "/{query_id}/answer",
     summary="Answer a held query; repeating the same answer is harmless",
-    responses={409: {"description": "The caller does not hold this query, or it was answered otherwise"}},
+    responses=responses(409),
 )
 def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: CallerDep) -> LabelOut:
     q = _query_for(session, caller, query_id)
@@ -179,7 +186,7 @@ def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: Cal
 @router.post(
     "/{query_id}/answer-and-next",
     summary="Answer a held query and lease the next pair, in one round trip",
-    responses={409: {"description": "The caller does not hold this query, or it was answered otherwise"}},
+    responses=responses(409),
 )
 def answer_and_next(
     query_id: int,
@@ -197,7 +204,8 @@ def answer_and_next(
     return AnsweredNext(label=label, next=nxt)
 
 
-@router.post("/undo", summary="Take back your last answer, if the learner has not used it yet")
+@router.post("/undo", summary="Take back your last answer, if the learner has not used it yet",
+             responses=responses(409))  # fmt: skip
 def undo(request: Request, body: UndoIn, session: SessionDep, caller: CallerDep, settings: SettingsDep,
          signer: SignerDep) -> QueryOut:  # fmt: skip
     allowed = _scope(session, caller, body.run_id)

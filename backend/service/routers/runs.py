@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import enum
+import json
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, status
+from fastapi import APIRouter, HTTPException, Request, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.compose import check_config
-from backend.learner.config import ConfigError, RunConfig, from_dict, merge_config, to_dict
+from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
 from backend.service.auth import create_user
-from backend.service.deps import AdminDep, CallerDep, SessionDep, get_run_for, visible_run_ids
+from backend.service.deps import AdminDep, Caller, CallerDep, SessionDep, get_run_for, valid_id, visible_run_ids
+from backend.service.errors import ERROR_RESPONSES, config_error, responses
 from backend.service.schemas import (
     TEACHER_LABEL,
     FeedbackCounts,
+    InvitedOut,
     InviteIn,
     InviteOut,
     RunCreate,
@@ -22,7 +26,6 @@ from backend.service.schemas import (
 )
 from storage.events import add_event
 from storage.models import (
-    TERMINAL_STATUSES,
     DemonstrationRecord,
     LabelRecord,
     QueryRecord,
@@ -30,39 +33,66 @@ from storage.models import (
     Role,
     Run,
     RunAccess,
-    RunControl,
     RunStatus,
+    User,
 )
-from storage.queue import expire_open_queries
+from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
 
-router = APIRouter(prefix="/runs", tags=["runs"])
+router = APIRouter(prefix="/runs", tags=["runs"], responses=ERROR_RESPONSES)
 
 SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device")
 """Config fields the server decides (paths and resources of the worker machines)."""
 
 
+TOP_LEVEL_FIELDS = {
+    "task": "task",
+    "method": "method",
+    "demos": "demos",
+    "demo_kind": "demo_kind",
+    "steps": "steps",
+    "seed": "seed",
+    "prefs_per_round": "feedback.prefs_per_round",
+    "query_interval": "feedback.query_interval",
+    "query_selection": "feedback.selection",
+    "alpha": "ldre.alpha",
+    "pref_loss": "ldre.pref_loss",
+}
+"""RunCreate's top-level fields (the common ones) -> the RunConfig field each one sets."""
+
+
+def _dig(data: dict[str, Any], path: str) -> tuple[dict[str, Any], str]:
+    *sections, leaf = path.split(".")
+    for sec in sections:
+        data = data.setdefault(sec, {}) if isinstance(data.get(sec, {}), dict) else {}
+    return data, leaf
+
+
 def build_config(body: RunCreate) -> RunConfig:
-    data: dict[str, Any] = {
-        "task": body.task,
-        "method": body.method.value,
-        "demos": body.demos,
-        "demo_kind": body.demo_kind.value,
-        "steps": body.steps,
-        "seed": body.seed,
-    }
-    if body.config:
-        for name in SERVER_OWNED_FIELDS:
-            if name in body.config:
-                raise ConfigError(f"config.{name}: set by the server, not per run")
-        data = merge_config(body.config, data)
-    feedback: dict[str, Any] = {"prefs_per_round": body.prefs_per_round, "query_interval": body.query_interval}
-    feedback["selection"] = body.query_selection.value if body.query_selection else None
-    ldre = {"alpha": body.alpha, "pref_loss": body.pref_loss.value if body.pref_loss else None}
-    for section, values in (("feedback", feedback), ("ldre", ldre)):
-        given = {k: v for k, v in values.items() if v is not None}
-        if given:
-            data = merge_config(data, {section: given})
+    """``config`` with the top-level fields that were given laid over it (one field, one value:
+    giving a field both ways is refused rather than one silently winning)."""
+    data: dict[str, Any] = json.loads(json.dumps(body.config or {}))  # a deep copy
+    for name in SERVER_OWNED_FIELDS:
+        if name in data:
+            raise ConfigError(f"{name}: set by the server, not per run")
+    for attr in body.model_fields_set & set(TOP_LEVEL_FIELDS):
+        value = getattr(body, attr)
+        if value is None:
+            continue
+        section, leaf = _dig(data, TOP_LEVEL_FIELDS[attr])
+        if leaf in section:
+            raise ConfigError(f"{TOP_LEVEL_FIELDS[attr]}: given twice (as {attr} and in config); give it once")
+        section[leaf] = value.value if isinstance(value, enum.Enum) else value
     return check_config(from_dict(RunConfig, data))
+
+
+def config_error_loc(exc: ConfigError, body: RunCreate) -> HTTPException:
+    """A 422 at the field the caller wrote: ``body.alpha`` if given at the top, else under
+    ``body.config``."""
+    field = str(exc).partition(": ")[0]
+    top = {v: k for k, v in TOP_LEVEL_FIELDS.items()}.get(field)
+    if top is not None and (top in body.model_fields_set or field == "task"):
+        return config_error(ConfigError(str(exc).replace(field, top, 1)))
+    return config_error(exc, ("body", "config"))
 
 
 def feedback_counts(session: Session, run_id: int) -> FeedbackCounts:
@@ -81,7 +111,13 @@ def feedback_counts(session: Session, run_id: int) -> FeedbackCounts:
         session.execute(select(LabelRecord.label, func.count()).where(live).group_by(LabelRecord.label)).all()
     )
     used = session.scalar(select(func.count()).where(live, LabelRecord.used_gen.is_not(None)))
-    demos = session.scalar(select(func.count()).where(DemonstrationRecord.run_id == run_id))
+    demos = dict(
+        session.execute(
+            select(DemonstrationRecord.rejected_at.is_not(None), func.count())
+            .where(DemonstrationRecord.run_id == run_id)
+            .group_by(DemonstrationRecord.rejected_at.is_not(None))
+        ).all()
+    )
     return FeedbackCounts(
         queries_pending=int(q.get(QueryStatus.PENDING, 0)),
         queries_ready=int(ready or 0),
@@ -89,11 +125,17 @@ def feedback_counts(session: Session, run_id: int) -> FeedbackCounts:
         queries_answered=int(q.get(QueryStatus.ANSWERED, 0)),
         labels={TEACHER_LABEL[k].value: int(v) for k, v in labels.items()},
         labels_used=int(used or 0),
-        demonstrations=int(demos or 0),
+        demonstrations=int(demos.get(False, 0)),
+        demonstrations_rejected=int(demos.get(True, 0)),
     )
 
 
-def run_out(session: Session, run: Run, detail: bool = False) -> RunOut:
+def public_error(error: str | None) -> str | None:
+    """What a teacher sees of a run's error: one sentence, no paths, SQL or tracebacks."""
+    return None if error is None else "The run stopped because of an error; the admin can see the details."
+
+
+def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) -> RunOut:
     steps = int(run.config.get("steps", 1))
     return RunOut(
         id=run.id,
@@ -101,7 +143,7 @@ def run_out(session: Session, run: Run, detail: bool = False) -> RunOut:
         task=run.task,
         method=run.method,
         status=run.status,
-        control=run.control,
+        actions=allowed_actions(run.status),
         phase=run.phase,
         env_steps=run.env_steps,
         learning_steps=run.learning_steps,
@@ -109,7 +151,7 @@ def run_out(session: Session, run: Run, detail: bool = False) -> RunOut:
         progress=min(1.0, run.learning_steps / steps) if run.status is not RunStatus.COMPLETED else 1.0,
         steps_per_second=run.steps_per_second,
         last_success=run.last_success,
-        error=run.error,
+        error=run.error if caller.is_admin else public_error(run.error),
         created_at=run.created_at,
         updated_at=run.updated_at,
         heartbeat_at=run.heartbeat_at,
@@ -123,7 +165,7 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep) -> RunOut:
     try:
         cfg = build_config(body)
     except ConfigError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, str(exc)) from None
+        raise config_error_loc(exc, body) from None
     run = Run(
         name=body.name or f"{cfg.task}-{cfg.method.value}",
         task=cfg.task,
@@ -134,7 +176,7 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep) -> RunOut:
     session.add(run)
     session.flush()
     add_event(session, run.id, "status", {"status": RunStatus.QUEUED.value})
-    return run_out(session, run, detail=True)
+    return run_out(session, run, admin, detail=True)
 
 
 @router.get("", summary="Runs the caller may see")
@@ -143,58 +185,42 @@ def list_runs(session: SessionDep, caller: CallerDep) -> list[RunOut]:
     q = select(Run).order_by(Run.id.desc())
     if allowed is not None:
         q = q.where(Run.id.in_(allowed))
-    return [run_out(session, r) for r in session.scalars(q)]
+    return [run_out(session, r, caller) for r in session.scalars(q)]
 
 
 @router.get("/{run_id}", summary="One run: status, progress, feedback counts, config")
 def get_run(run_id: int, session: SessionDep, caller: CallerDep) -> RunOut:
-    return run_out(session, get_run_for(session, caller, run_id), detail=True)
+    return run_out(session, get_run_for(session, caller, run_id), caller, detail=True)
 
 
-def _conflict(run: Run, action: str) -> HTTPException:
-    return HTTPException(status.HTTP_409_CONFLICT, f"run {run.id} is {run.status.value}; cannot {action} it")
+def _act(run_id: int, action: RunAction, session: Session, admin: Caller) -> RunOut:
+    run = get_run_for(session, admin, run_id)
+    try:
+        request(session, run, action)
+    except TransitionRefused as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+    return run_out(session, run, admin)
 
 
-@router.post("/{run_id}/pause", summary="Checkpoint at the next episode end and release the run")
+_ACTION_RESPONSES = responses(409)
+
+
+@router.post("/{run_id}/pause", summary="Checkpoint after the current step and release the run (pausing, then "
+             "paused)", responses=_ACTION_RESPONSES)  # fmt: skip
 def pause_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
-    run = get_run_for(session, admin, run_id)
-    if run.status is RunStatus.RUNNING:
-        run.control = RunControl.PAUSE
-    elif run.status is RunStatus.QUEUED:
-        run.status = RunStatus.PAUSED
-    elif run.status is not RunStatus.PAUSED:
-        raise _conflict(run, "pause")
-    add_event(session, run.id, "control", {"request": "pause"})
-    return run_out(session, run)
+    return _act(run_id, RunAction.PAUSE, session, admin)
 
 
-@router.post("/{run_id}/resume", summary="Queue a paused run again (it continues from its checkpoint)")
+@router.post("/{run_id}/resume", summary="Queue a paused run again (it continues from its checkpoint)",
+             responses=_ACTION_RESPONSES)  # fmt: skip
 def resume_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
-    run = get_run_for(session, admin, run_id)
-    if run.status is RunStatus.PAUSED:
-        run.status = RunStatus.QUEUED
-    elif run.status in (RunStatus.RUNNING, RunStatus.QUEUED):
-        if run.control is RunControl.PAUSE:
-            run.control = None
-    else:
-        raise _conflict(run, "resume")
-    add_event(session, run.id, "control", {"request": "resume"})
-    return run_out(session, run)
+    return _act(run_id, RunAction.RESUME, session, admin)
 
 
-@router.post("/{run_id}/stop", summary="End the run for good (it keeps its checkpoint and data)")
+@router.post("/{run_id}/stop", summary="End the run for good (it keeps its checkpoint and data)",
+             responses=_ACTION_RESPONSES)  # fmt: skip
 def stop_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
-    run = get_run_for(session, admin, run_id)
-    if run.status is RunStatus.RUNNING:
-        run.control = RunControl.STOP
-    elif run.status in (RunStatus.QUEUED, RunStatus.PAUSED):
-        run.status = RunStatus.STOPPED
-        expire_open_queries(session, run.id)
-        add_event(session, run.id, "status", {"status": RunStatus.STOPPED.value})
-    elif run.status in TERMINAL_STATUSES:
-        raise _conflict(run, "stop")
-    add_event(session, run.id, "control", {"request": "stop"})
-    return run_out(session, run)
+    return _act(run_id, RunAction.STOP, session, admin)
 
 
 @router.post("/{run_id}/invites", status_code=status.HTTP_201_CREATED, summary="Invite a teacher to this run")
@@ -203,3 +229,28 @@ def invite(run_id: int, body: InviteIn, session: SessionDep, admin: AdminDep) ->
     user, token = create_user(session, body.name, Role(body.role))
     session.add(RunAccess(user_id=user.id, run_id=run.id))
     return InviteOut(user_id=user.id, name=user.name, role=user.role, run_id=run.id, token=token)
+
+
+@router.get("/{run_id}/invites", summary="Who is invited to teach this run")
+def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[InvitedOut]:
+    run = get_run_for(session, admin, run_id)
+    rows = session.execute(
+        select(User, RunAccess.created_at).join(RunAccess, RunAccess.user_id == User.id)
+        .where(RunAccess.run_id == run.id).order_by(User.id)
+    ).all()  # fmt: skip
+    return [InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at) for u, at in rows]
+
+
+@router.delete(
+    "/{run_id}/invites/{user_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    summary="Withdraw an invitation: the teacher no longer sees this run (their answers stay)",
+)
+def withdraw_invite(run_id: int, user_id: int, request: Request, session: SessionDep, admin: AdminDep) -> None:
+    run = get_run_for(session, admin, run_id)
+    access = session.get(RunAccess, (user_id, run.id)) if valid_id(user_id) else None
+    if access is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"user {user_id} is not invited to run {run.id}")
+    session.delete(access)
+    session.flush()
+    request.app.state.caller_cache.evict(user_id=user_id)

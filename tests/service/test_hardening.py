@@ -1,0 +1,184 @@
+"""No input gets a 5xx: ids beyond any column, NaN and Infinity, absurd configurations, huge
+bodies; errors are short and shaped as the schema says; tokens can be revoked; headers."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from backend.service.app import create_app
+from backend.settings import Settings
+from storage.db import transaction
+from storage.models import Run, RunStatus
+from tests.service.conftest import ADMIN
+
+HUGE = 99999999999999999999999  # beyond 64 bits
+
+
+def test_ids_beyond_any_column_are_404_and_other_integers_422(api: Any) -> None:
+    rid = api.ids["run"]
+    for method, path in [
+        ("GET", f"/api/runs/{HUGE}"),
+        ("POST", f"/api/runs/{HUGE}/pause"),
+        ("GET", f"/api/runs/{HUGE}/metrics"),
+        ("GET", f"/api/runs/{HUGE}/events"),
+        ("GET", f"/api/runs/{HUGE}/demonstrations"),
+        ("GET", f"/api/queries/{HUGE}"),
+        ("POST", f"/api/queries/{HUGE}/answer"),
+        ("GET", f"/api/clips/{HUGE}"),
+        ("DELETE", f"/api/demonstrations/{HUGE}"),
+        ("POST", f"/api/tokens/{HUGE}/revoke"),
+        ("DELETE", f"/api/runs/{rid}/invites/{HUGE}"),
+        ("GET", f"/api/runs/{-HUGE}"),
+        ("GET", "/api/runs/0"),
+    ]:
+        body = {"label": "left"} if path.endswith("/answer") else None
+        r = api.client.request(method, path, headers=api.h("admin"), json=body)
+        assert r.status_code == 404, (method, path, r.status_code, r.text)
+    assert api.get("/api/queries/next", "teacher", params={"run_id": HUGE}).status_code == 404
+    assert api.post("/api/queries/undo", "teacher", json={"run_id": HUGE}).status_code == 404
+    for path, params in [
+        (f"/api/runs/{rid}/metrics", {"since_env_steps": HUGE}),
+        (f"/api/runs/{rid}/events", {"after": HUGE}),
+        ("/api/queries/next", {"exclude": [HUGE]}),
+    ]:
+        r = api.get(path, "teacher", params=params)
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"][0] == "query", (path, r.text)
+    r = api.client.get(f"/api/runs/{rid}/events", headers={**api.h("teacher"), "Last-Event-ID": str(HUGE)})
+    assert r.status_code == 422
+
+
+def _raw(api: Any, path: str, text: str, who: str = "admin") -> Any:
+    return api.client.post(path, headers={**api.h(who), "Content-Type": "application/json"}, content=text)
+
+
+def test_nan_and_infinity_are_422_naming_the_field(api: Any) -> None:
+    for text, field in [
+        ('{"task": "point-reach", "steps": 100, "alpha": NaN}', ["body", "alpha"]),
+        ('{"task": "point-reach", "steps": Infinity}', ["body", "steps"]),
+        ('{"task": "point-reach", "alpha": 1e999}', ["body", "alpha"]),
+        ('{"task": "point-reach", "config": {"sac": {"lr": NaN}}}', ["body", "config", "sac", "lr"]),
+    ]:
+        r = _raw(api, "/api/runs", text)
+        assert r.status_code == 422, (text, r.text)
+        assert r.json()["detail"][0]["loc"] == field, (text, r.json())
+    q = api.get("/api/queries/next", "teacher").json()["query"]
+    r = _raw(api, f"/api/queries/{q['id']}/answer", '{"label": "left", "time_taken_ms": NaN}', "teacher")
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "time_taken_ms"]
+
+
+@pytest.mark.parametrize(
+    ("body", "loc", "words"),
+    [
+        ({"alpha": float("inf")}, ["body", "alpha"], ""),
+        ({"config": {"sac": {"lr": 1e400}}}, ["body", "config", "sac", "lr"], ""),
+        ({"task": "CartPole-v1"}, ["body", "task"], "continuous (Box)"),
+        ({"config": {"sac": {"hidden_sizes": [1e7, 1e7]}}}, ["body", "config", "sac", "hidden_sizes"], "expected int"),
+        ({"config": {"sac": {"hidden_sizes": [10**7]}}}, ["body", "config", "sac", "hidden_sizes"], "[1, 4096]"),
+        ({"config": {"sac": {"buffer_capacity": 10**12}}}, ["body", "config", "sac", "buffer_capacity"], "[1, "),
+        ({"config": {"eval": {"episodes": 10**9}}}, ["body", "config", "eval", "episodes"], "[0, 1000]"),
+        ({"seed": 2**100}, ["body", "seed"], ""),
+        ({"config": {"seed": 2**100}}, ["body", "config", "seed"], "[0, 4294967295]"),
+        ({"config": {"ldre": {"alpha": -1}}}, ["body", "config", "ldre", "alpha"], "[0, "),
+        ({"config": {"nonsense": 1}}, ["body", "config", "nonsense"], "not a config field"),
+        ({"config": {"sac": {"log_std_bounds": [2, -5]}}}, ["body", "config", "sac", "log_std_bounds"], "low < high"),
+    ],
+)
+def test_absurd_configurations_are_refused(api: Any, body: dict[str, Any], loc: list[str], words: str) -> None:
+    text = json.dumps({"task": "point-reach", "steps": 100, **body}).replace("Infinity", "1e999")
+    r = _raw(api, "/api/runs", text)
+    assert r.status_code == 422, r.text
+    (err,) = r.json()["detail"]
+    assert err["loc"] == loc and words in err["msg"], err
+    with api.factory() as s:
+        assert s.query(Run).count() == 2  # nothing was created (the fixture's two runs)
+
+
+def test_a_422_never_echoes_the_input(api: Any) -> None:
+    r = api.post("/api/runs", json={"task": "point-reach", "name": "x" * 1_000_000})
+    assert r.status_code == 422 and len(r.content) < 2000 and "xxxxxxxx" not in r.text
+    r = api.post("/api/runs", json={"task": "y" * 1_000_000})
+    assert r.status_code == 422 and len(r.content) < 2000
+    r = api.post("/api/runs", json={"task": "point-reach", "config": {"z" * 100_000: 1}})
+    assert r.status_code == 422 and len(r.content) < 2000
+
+
+def test_teachers_see_a_short_error_and_the_admin_the_detail(api: Any) -> None:
+    secret = "OperationalError: (sqlite3) near SELECT: /srv/data/artifacts/runs/1/checkpoint.pt"
+    with transaction(api.factory) as s:
+        run = s.get(Run, api.ids["run"])
+        assert run is not None
+        run.status, run.error = RunStatus.FAILED, secret
+    teacher = api.get(f"/api/runs/{api.ids['run']}", "teacher").json()["error"]
+    assert "/" not in teacher and "SELECT" not in teacher and teacher.count(".") == 1
+    assert api.get(f"/api/runs/{api.ids['run']}").json()["error"] == secret
+    listed = api.get("/api/runs", "teacher").json()
+    assert all(r["error"] is None or "/" not in r["error"] for r in listed)
+
+
+def test_security_headers_on_the_api_and_the_ui(api: Any) -> None:
+    for path in ("/api/health", "/api/runs/1", "/api/nothing-here"):
+        h = api.client.get(path).headers
+        assert h["x-content-type-options"] == "nosniff" and h["referrer-policy"] == "no-referrer"
+        assert "frame-ancestors 'none'" in h["content-security-policy"]
+        assert "script-src 'self'" in h["content-security-policy"]
+
+
+def _app(tmp_path: Path, database_url: str, **settings: Any) -> Any:
+    s = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
+                 admin_token=ADMIN, **settings)  # fmt: skip
+    return create_app(s)
+
+
+def test_api_docs_are_offline_and_private_unless_a_setting_says_so(tmp_path: Path, database_url: str) -> None:
+    with TestClient(_app(tmp_path, database_url)) as c:
+        assert c.get("/openapi.json").status_code == 401
+        assert c.get("/openapi.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()["info"]["title"]
+        page = c.get("/docs")
+        assert page.status_code == 200 and "cdn" not in page.text and "http" not in page.text.split("<body>")[1]
+        assert "/docs-assets/swagger-ui-bundle.js" in page.text
+        assert c.get("/redoc").status_code in (404, 405) or "swagger" not in c.get("/redoc").text
+    with TestClient(_app(tmp_path, database_url, public_docs=True)) as c:
+        assert c.get("/openapi.json").status_code == 200
+
+
+def test_a_revoked_token_is_refused_here_at_once_and_elsewhere_within_the_cache_time(
+    tmp_path: Path, database_url: str
+) -> None:
+    ttl = 1.0
+    here, elsewhere = _app(tmp_path, database_url, token_cache_seconds=ttl), _app(tmp_path, database_url)
+    elsewhere.state.caller_cache.ttl = ttl
+    with TestClient(here) as a, TestClient(elsewhere) as b:
+        admin = {"Authorization": f"Bearer {ADMIN}"}
+        run = a.post("/api/runs", headers=admin, json={"task": "point-reach", "steps": 100}).json()
+        invite = a.post(f"/api/runs/{run['id']}/invites", headers=admin, json={"name": "Ada"}).json()
+        teacher = {"Authorization": f"Bearer {invite['token']}"}
+        assert a.get("/api/me", headers=teacher).status_code == 200
+        assert b.get("/api/me", headers=teacher).status_code == 200  # now cached by the other process
+        (tok,) = [t for t in a.get("/api/tokens", headers=admin).json() if t["user_id"] == invite["user_id"]]
+        assert tok["run_ids"] == [run["id"]] and tok["revoked_at"] is None
+        assert a.post(f"/api/tokens/{tok['id']}/revoke", headers=teacher).status_code == 403
+        revoked = a.post(f"/api/tokens/{tok['id']}/revoke", headers=admin)
+        assert revoked.status_code == 200 and revoked.json()["revoked_at"] is not None
+        assert a.get("/api/me", headers=teacher).status_code == 401  # at once where it was revoked
+        t0 = time.monotonic()
+        while b.get("/api/me", headers=teacher).status_code == 200:
+            assert time.monotonic() - t0 < ttl + 0.5, "the other API process kept accepting a revoked token"
+            time.sleep(0.05)
+        (admin_tok,) = [t for t in a.get("/api/tokens", headers=admin).json() if t["role"] == "admin"]
+        last = a.post(f"/api/tokens/{admin_tok['id']}/revoke", headers=admin)
+        assert last.status_code == 409 and "admin-token" in last.json()["detail"]
+
+
+def test_withdrawn_invitations_hide_the_run_at_once(api: Any) -> None:
+    rid = api.ids["run"]
+    assert api.get(f"/api/runs/{rid}", "teacher").status_code == 200
+    invited = api.get(f"/api/runs/{rid}/invites").json()
+    (ada,) = [i for i in invited if i["name"] == "teacher"]
+    assert api.client.delete(f"/api/runs/{rid}/invites/{ada['user_id']}", headers=api.h("admin")).status_code == 204
+    assert api.get(f"/api/runs/{rid}", "teacher").status_code == 404
