@@ -46,13 +46,13 @@ def check_config(cfg: RunConfig) -> RunConfig:
         raise ConfigError(f"task: {exc}") from None
     if cfg.teacher not in TEACHER_PRESETS:
         raise ConfigError(f"teacher: unknown {cfg.teacher!r}; known: {', '.join(TEACHER_PRESETS)}")
-    _check_device(cfg.device)
+    check_device(cfg.device)
     if cfg.demo_file is not None and not Path(cfg.demo_file).is_file():
         raise ConfigError(f"demo-file: no such file {cfg.demo_file}")
     return replace(cfg, task=task)
 
 
-def _check_device(device: str) -> None:
+def check_device(device: str) -> None:
     import torch
 
     try:

@@ -68,6 +68,8 @@ class Settings(BaseSettings):
     about 0.3 MB, so the default admits some 200 of them)."""
     worker_threads: Annotated[int, Field(ge=1)] = 2
     """Torch threads of a training worker."""
+    worker_device: str = "cpu"
+    """Torch device a worker trains on: cpu, cuda, cuda:1 (checked when the worker starts)."""
     public_docs: bool = False
     """Serve /openapi.json without a token (``/docs`` then works for anyone who can reach the
     API); otherwise the schema needs a token, and /docs signs its requests with the UI's."""

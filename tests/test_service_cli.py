@@ -99,9 +99,34 @@ def test_service_commands_give_one_line_errors(tmp_path: Path) -> None:
         ([*AILP, "oracle", "--api", "http://127.0.0.1:9", "--token", "x"], _env(tmp_path), "--api"),
         ([*AILP, "oracle", "--api", "http://x", "--token", "x", "--teacher", "nobody"], _env(tmp_path), "--teacher"),
         ([*AILP, "oracle", "--token", "x"], _env(tmp_path), "--api"),
+        ([*AILP, "worker", "--once"], _env(tmp_path, WORKER_DEVICE="tpu"), "WORKER_DEVICE"),
+        ([*AILP, "tokens", "revoke", "999"], _env(tmp_path), "TOKEN_ID"),
     ]
     for cmd, env, flag in cases:
         r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
         assert r.returncode == 2, (cmd, r.stderr)
         lines = r.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("ailp: error:") and flag in lines[0], r.stderr
+
+
+def test_tokens_can_be_listed_and_revoked_from_the_cli(tmp_path: Path) -> None:
+    from backend.service.auth import create_user
+    from storage.db import make_engine, make_sessionmaker, migrate, transaction
+    from storage.models import Role
+
+    env = _env(tmp_path)
+    engine = make_engine(env["DATABASE_URL"])
+    migrate(engine)
+    with transaction(make_sessionmaker(engine)) as s:
+        create_user(s, "admin", Role.ADMIN)
+        _, token = create_user(s, "Ada", Role.TEACHER)
+    engine.dispose()
+    listed = subprocess.run([*AILP, "tokens", "list"], env=env, capture_output=True, text=True, timeout=120)
+    assert listed.returncode == 0, listed.stderr
+    (line,) = [x for x in listed.stdout.splitlines() if "\tAda\t" in x]
+    token_id, prefix = line.split("\t")[:2]
+    assert token.startswith(prefix) and "revoked=-" in line
+    done = subprocess.run([*AILP, "tokens", "revoke", token_id], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "revoked" in done.stdout
+    live = subprocess.run([*AILP, "tokens", "list", "--live"], env=env, capture_output=True, text=True, timeout=120)
+    assert "\tAda\t" not in live.stdout and "\tadmin\t" in live.stdout

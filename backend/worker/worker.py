@@ -16,7 +16,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.compose import build_trainer, check_config, resume_trainer
+from backend.compose import build_trainer, check_config, check_device, resume_trainer
 from backend.learner.checkpoint import CHECKPOINT_NAME
 from backend.learner.config import ConfigError, RunConfig, from_dict
 from backend.learner.trainer import Trainer
@@ -40,12 +40,16 @@ def default_worker_name() -> str:
 
 def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:
     cfg = from_dict(RunConfig, config)
-    # Where caches live and how many threads train are the machine's business, not the run's.
-    return replace(cfg, data_dir=str(settings.data_dir), threads=settings.worker_threads)
+    # Where caches live, how many threads train and on which device are the machine's business.
+    return replace(cfg, data_dir=str(settings.data_dir), threads=settings.worker_threads, device=settings.worker_device)
 
 
 class Worker:
     def __init__(self, settings: Settings, name: str | None = None, parent_pid: int | None = None) -> None:
+        try:
+            check_device(settings.worker_device)
+        except ConfigError as exc:
+            raise ConfigError(f"WORKER_DEVICE: {str(exc).partition(': ')[2]}") from None
         self.settings = settings
         self.parent_pid = parent_pid
         """Stop when this process is no longer our parent (``ailp serve`` died)."""

@@ -88,3 +88,48 @@ def test_a_bad_config_fails_the_run_with_a_message(db: Any, database_url: str, t
     with factory() as s:
         row = s.get(Run, rid)
         assert row is not None and row.status is RunStatus.FAILED and "sac.batch_size" in (row.error or "")
+
+
+def test_a_demonstration_the_learner_cannot_use_is_quarantined_and_the_run_completes(
+    db: Any, database_url: str, tmp_path: Path
+) -> None:
+    import numpy as np
+
+    from backend.learner.trajectory import save_trajectories
+    from storage.artifacts import ArtifactStore
+    from storage.models import DemonstrationRecord, EventRecord
+
+    _, factory = db
+    settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
+                        heartbeat_seconds=0.2, worker_threads=1)  # fmt: skip
+    artifacts = ArtifactStore(settings.artifact_dir)
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        r = f.run(s, admin)
+        r.config = to_dict(tiny_config(tmp_path, steps=300))
+        rid = r.id
+        # Files that got past the upload checks (an older version, a disk fault): NaN in obs,
+        # and one that is not there at all.
+        bad = f.point_reach_trajectory(0)
+        bad.obs[3, 1] = np.nan
+        for i, traj in enumerate((bad, None)):
+            rec = DemonstrationRecord(run_id=rid, user_id=admin.id, name=f"bad{i}", length=40, true_return=0.0,
+                                      success=False, array_path=f"runs/{rid}/demos/bad{i}.npz")  # fmt: skip
+            s.add(rec)
+            if traj is not None:
+                save_trajectories(artifacts.path(rec.array_path), [traj], {"task": "point-reach"})
+        good = f.point_reach_trajectory(1)
+        rec = DemonstrationRecord(run_id=rid, user_id=admin.id, name="good", length=40, true_return=0.0,
+                                  success=False, array_path=f"runs/{rid}/demos/good.npz")  # fmt: skip
+        s.add(rec)
+        save_trajectories(artifacts.path(rec.array_path), [good], {"task": "point-reach"})
+    Worker(settings, "w").run_forever(render=False, once=True)
+    with factory() as s:
+        run = s.get(Run, rid)
+        assert run is not None and run.status is RunStatus.COMPLETED, run.error
+        demos = {d.name: d for d in s.scalars(select(DemonstrationRecord).where(DemonstrationRecord.run_id == rid))}
+        assert "obs: holds NaN" in (demos["bad0"].rejected_reason or "") and demos["bad0"].used_gen is None
+        assert demos["bad1"].rejected_at is not None and str(tmp_path) not in (demos["bad1"].rejected_reason or "")
+        assert demos["good"].rejected_at is None and demos["good"].used_gen is not None
+        rejected = s.scalars(select(EventRecord).where(EventRecord.kind == "demonstration_rejected")).all()
+        assert len(rejected) == 2
