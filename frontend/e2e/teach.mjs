@@ -20,7 +20,18 @@ const result = { steps: [] };
 const step = (name) => { result.steps.push(name); console.log("step:", name); };
 try {
   const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
-  page.on("console", (m) => { if (m.type() === "error") console.log("browser:", m.text()); });
+  // Offline, as on a machine without internet: anything not from the service is refused and counted.
+  result.external_requests = [];
+  await page.route((url) => !url.href.startsWith(BASE), (route) => {
+    result.external_requests.push(route.request().url());
+    return route.abort();
+  });
+  result.csp_violations = [];
+  page.on("console", (m) => {
+    if (m.type() !== "error") return;
+    console.log("browser:", m.text());
+    if (m.text().includes("Content Security Policy")) result.csp_violations.push(m.text());
+  });
   await page.goto(BASE);
   await page.fill("#token", TOKEN);
   await page.click("#sign-in");
@@ -95,6 +106,25 @@ try {
   await page.waitForSelector(".chart svg path", { timeout: 60_000 });
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
   step("dashboard");
+
+  // Pause from the runs list: the row shows the request at once, before the worker confirms.
+  await page.goto(`${BASE}/#/runs`);
+  await page.click(`tr[data-run="${result.run_id}"] button[data-action="pause"]`);
+  await page.waitForFunction((id) => {
+    const s = document.querySelector(`tr[data-run="${id}"] .status`)?.textContent;
+    return s === "pausing" || s === "paused";
+  }, result.run_id, { timeout: 5_000 });
+  result.status_after_pause = await page.textContent(`tr[data-run="${result.run_id}"] .status`);
+  await page.waitForFunction((id) => document.querySelector(`tr[data-run="${id}"] .status`)?.textContent === "paused",
+    result.run_id, { timeout: 60_000 });
+  result.resume_offered = await page.isVisible(`tr[data-run="${result.run_id}"] button[data-action="resume"]`);
+  step("paused");
+
+  // The API docs, offline, with the token the UI signed in with (the schema is private).
+  await page.goto(`${BASE}/docs`);
+  await page.waitForSelector(".opblock", { timeout: 30_000 });
+  result.docs_operations = await page.locator(".opblock").count();
+  step("docs");
 } finally {
   writeFileSync(join(OUT, "result.json"), JSON.stringify(result, null, 2));
   await browser.close();

@@ -10,6 +10,7 @@ export type TeacherLabel = components["schemas"]["TeacherLabel"];
 export type Me = components["schemas"]["MeOut"];
 export type Task = components["schemas"]["TaskOut"];
 export type RunCreate = components["schemas"]["RunCreate"];
+export type Demonstration = components["schemas"]["DemonstrationOut"];
 
 const TOKEN_KEY = "ailp.token";
 

@@ -66,6 +66,9 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
         assert result["evaluation_clip"], "the dashboard shows the latest evaluation clip"
         assert (OUT / "label.png").stat().st_size > 10_000 and (OUT / "dashboard.png").stat().st_size > 10_000
+        assert result["csp_violations"] == [] and result["external_requests"] == []  # works under its CSP, offline
+        assert result["status_after_pause"] in ("pausing", "paused") and result["resume_offered"]
+        assert result["docs_operations"] >= 20  # Swagger UI rendered the API's operations
         # In the database: four labels standing, the undone one kept as retracted.
         engine = create_engine(db_url)
         with engine.connect() as c:

@@ -14,7 +14,7 @@ from backend.learner.config import FeedbackConfig, PretrainConfig, to_dict
 from backend.settings import Settings
 from backend.worker.worker import Worker
 from storage.db import transaction
-from storage.models import EventRecord, Role, Run, RunStatus
+from storage.models import CheckpointRecord, EventRecord, Role, Run, RunStatus
 from tests import factories as f
 from tests.conftest import tiny_config
 from tests.processes import wait_until
@@ -41,7 +41,7 @@ def test_a_worker_with_episodes_longer_than_the_stale_timeout_keeps_its_run(
         rid = r.id
     settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
                         heartbeat_seconds=0.2, stale_after_seconds=stale, poll_seconds=0.1,
-                        worker_threads=1)  # fmt: skip
+                        checkpoint_seconds=2.0, worker_threads=1)  # fmt: skip
     first, second = Worker(settings, "first"), Worker(settings, "second")
     threads = [threading.Thread(target=first.run_forever, kwargs={"render": False})]
     threads[0].start()
@@ -62,6 +62,10 @@ def test_a_worker_with_episodes_longer_than_the_stale_timeout_keeps_its_run(
             assert row.worker_id == "first" and row.epoch == 1, f"taken over: {row.worker_id} at epoch {row.epoch}"
             time.sleep(0.05)
         assert run().env_steps >= 2 * slow_env.EPISODE_STEPS  # it kept training meanwhile
+        # Time-based checkpoints during pre-training (the step-based interval is far away).
+        with factory() as s:
+            saved = s.scalars(select(CheckpointRecord.env_steps).where(CheckpointRecord.run_id == rid)).all()
+        assert saved and run().phase == "pretrain" and max(saved) < cfg.checkpoint_interval
     finally:
         first.stop_event.set()
         second.stop_event.set()

@@ -1,4 +1,4 @@
-import { api, streamEvents, type Run } from "../api";
+import { api, streamEvents, type Demonstration, type Run } from "../api";
 import { renderChart, type Series } from "../logic/chart";
 import { h, mount } from "../dom";
 
@@ -38,7 +38,17 @@ function summary(run: Run): HTMLElement {
     cell("Used by the learner", String(fb?.labels_used ?? 0), "dash-used"),
     cell("Pairs ready", String(fb?.queries_ready ?? 0), "dash-ready"),
     cell("Last success", run.last_success == null ? "–" : `${Math.round(run.last_success * 100)}%`, "dash-success"),
+    cell("Demonstrations", `${fb?.demonstrations ?? 0}${fb?.demonstrations_rejected ? ` (${fb.demonstrations_rejected} rejected)` : ""}`, "dash-demos"),
   );
+}
+
+/** Uploads the learner could not use: quarantined with the reason, the run went on without them. */
+function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
+  const bad = demos.filter((d) => d.rejected);
+  if (!bad.length) return null;
+  return h("div", { class: "warning", id: "dash-rejected" },
+    h("strong", {}, `${bad.length} demonstration${bad.length > 1 ? "s" : ""} rejected by the learner`),
+    h("ul", {}, ...bad.map((d) => h("li", {}, `${d.name}: ${d.rejected_reason ?? "not usable"}`))));
 }
 
 export async function dashboardPage(root: HTMLElement, runId: number): Promise<() => void> {
@@ -50,12 +60,15 @@ export async function dashboardPage(root: HTMLElement, runId: number): Promise<(
     h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
   let clipId = -1;
   const refresh = async () => {
-    const [run, metrics, clip] = await Promise.all([
+    const [run, metrics, clip, demos] = await Promise.all([
       api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/metrics", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/evaluation-clip", { params: { path: { run_id: runId } } }),
+      api.GET("/api/runs/{run_id}/demonstrations", { params: { path: { run_id: runId } } }),
     ]);
     if (run.data) head.replaceChildren(h("h1", {}, `#${run.data.id} ${run.data.name}`), summary(run.data),
+      ...(run.data.error ? [h("p", { class: "warning", id: "dash-error" }, run.data.error)] : []),
+      ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
       h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")));
     if (metrics.data) grid.replaceChildren(...charts(metrics.data.series as SeriesMap));
     if (clip.data && clip.data.trajectory_id !== clipId) {

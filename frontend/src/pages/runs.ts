@@ -1,12 +1,6 @@
 import { api, errorText, type Run, type RunCreate } from "../api";
 import { h, mount } from "../dom";
 
-const STATUS_ACTIONS: Record<string, Array<"pause" | "resume" | "stop">> = {
-  queued: ["pause", "stop"],
-  running: ["pause", "stop"],
-  paused: ["resume", "stop"],
-};
-
 function progressBar(run: Run): HTMLElement {
   const pct = Math.round(run.progress * 100);
   return h("div", { class: "progress", title: `${run.learning_steps} / ${run.steps} learning steps` },
@@ -16,7 +10,7 @@ function progressBar(run: Run): HTMLElement {
 function runRow(run: Run, isAdmin: boolean, refresh: () => void): HTMLElement {
   const labels = Object.values(run.feedback?.labels ?? {}).reduce((a, b) => a + b, 0);
   const actions = isAdmin
-    ? (STATUS_ACTIONS[run.status] ?? []).map((a) =>
+    ? run.actions.map((a) => // what this status allows, from the service's run state machine
         h("button", {
           class: "small",
           "data-action": a,
