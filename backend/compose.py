@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.demos import DemoError, expert_mean_return, generate_demos
-from backend.envs import make_env, validate_task
+from backend.envs import TASKS_WITH_EXPERT, make_env, validate_task
 from backend.learner.checkpoint import load_checkpoint, save_checkpoint
 from backend.learner.config import (
     ConfigError,
@@ -44,6 +44,8 @@ def check_config(cfg: RunConfig) -> RunConfig:
         task = validate_task(cfg.task)
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
+    if cfg.demos > 0 and cfg.method is not Method.SAC and cfg.demo_file is None and task not in TASKS_WITH_EXPERT:
+        raise ConfigError(f"demos: {task} has no scripted expert; start with demos 0 and upload demonstrations")
     if cfg.teacher not in TEACHER_PRESETS:
         raise ConfigError(f"teacher: unknown {cfg.teacher!r}; known: {', '.join(TEACHER_PRESETS)}")
     check_device(cfg.device)

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import functools
+import warnings
+
 from backend.envs.base import TaskEnv
 from backend.envs.metaworld_env import METAWORLD_TASKS, MetaWorldTaskEnv
 from backend.envs.point_reach import PointReachEnv
 
 TOY_TASKS: tuple[str, ...] = ("point-reach",)
+TASKS_WITH_EXPERT: tuple[str, ...] = (*METAWORLD_TASKS, *TOY_TASKS)
+"""Tasks with a scripted expert (demonstrations can be generated; others need uploads)."""
 
 
 class UnknownTaskError(ValueError):
@@ -43,6 +48,24 @@ def _check_spaces(env_id: str) -> None:
         raise
     except Exception as exc:  # a missing optional dependency, a broken registration
         raise UnknownTaskError(f"{env_id}: cannot be created here ({type(exc).__name__}: {exc})"[:300]) from None
+
+
+@functools.cache
+def available_tasks() -> tuple[str, ...]:
+    """Every task this machine can train: Meta-World, the toy task, and each registered
+    Gymnasium id that can be created here with continuous spaces (HalfCheetah-v5, ...)."""
+    import gymnasium as gym
+
+    gym_ids = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for env_id in sorted(gym.registry):
+            try:
+                _check_spaces(env_id)
+            except ValueError:
+                continue
+            gym_ids.append(env_id)
+    return (*METAWORLD_TASKS, *TOY_TASKS, *gym_ids)
 
 
 def make_env(task: str, seed: int) -> TaskEnv:

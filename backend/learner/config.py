@@ -44,9 +44,13 @@ class Bounds:
         )
 
 
-def bounded(default: Any, **bounds: Any) -> Any:
-    """A dataclass field with a documented range, checked by :func:`validate` (the one place)."""
-    return field(default=default, metadata={"bounds": Bounds(**bounds)})
+def bounded(default: Any, items: tuple[Bounds, ...] | None = None, **bounds: Any) -> Any:
+    """A dataclass field with a documented range, checked by :func:`validate` (the one place);
+    ``items`` gives a fixed-length tuple one range per position instead."""
+    meta: dict[str, Any] = {"bounds": Bounds(**bounds)}
+    if items is not None:
+        meta["item_bounds"] = items
+    return field(default=default, metadata=meta)
 
 
 def bounds_of(cls: type, name: str) -> Bounds | None:
@@ -116,7 +120,7 @@ class SACConfig:
     """Actor and temperature update every this many critic updates (PEBBLE's default)."""
     hidden_sizes: tuple[int, ...] = bounded((256, 256, 256), ge=1, le=4096, max_len=8)
     """Hidden layers of the actor and of each critic (Table 2)."""
-    log_std_bounds: tuple[float, float] = bounded((-5.0, 2.0), ge=-20, le=20)
+    log_std_bounds: tuple[float, float] = bounded((-5.0, 2.0), items=(Bounds(ge=-20, le=0), Bounds(gt=0, le=20)))
     """Clamp of the actor's log standard deviation (PEBBLE's default)."""
     fused_adam: bool = True
     """Adam as one fused kernel per step (same maths, fewer Python round trips)."""
@@ -266,6 +270,8 @@ def _coerce(name: str, tp: Any, value: Any) -> Any:
         return float(value)
     if tp is int and isinstance(value, int) and not isinstance(value, bool):
         return value
+    if tp is int and isinstance(value, float) and value.is_integer():
+        return int(value)  # JSON has one number type: 512.0 is the integer 512
     if tp is bool and isinstance(value, bool):
         return value
     if tp is str and isinstance(value, str):
@@ -330,6 +336,14 @@ def _check_bounds(cfg: Any, prefix: str = "") -> None:
         b = f.metadata.get("bounds")
         if not isinstance(b, Bounds):
             continue
+        per_item = f.metadata.get("item_bounds")
+        if per_item is not None:
+            if len(value) != len(per_item):
+                raise ConfigError(f"{name}: must have {len(per_item)} elements, got {len(value)}")
+            for i, (v, ib) in enumerate(zip(value, per_item, strict=True)):
+                if not ib.contains(v):
+                    raise ConfigError(f"{name}: element {i} must be in {ib.describe()}, got {short_repr(v)}")
+            continue
         values = value if isinstance(value, tuple) else (value,)
         if isinstance(value, tuple):
             if not 1 <= len(value) <= (b.max_len or len(value)):
@@ -346,11 +360,7 @@ def validate(cfg: RunConfig) -> None:
     """Every field's documented range (``bounded``), and what one field alone cannot say."""
     _check_bounds(cfg)
     checks: list[tuple[bool, str]] = [
-        (len(cfg.sac.betas) == 2, "sac.betas: must be two numbers"),
-        (
-            len(cfg.sac.log_std_bounds) == 2 and cfg.sac.log_std_bounds[0] < cfg.sac.log_std_bounds[1],
-            "sac.log_std_bounds: must be two numbers, low < high",
-        ),
+        (len(cfg.sac.betas) == 2, "sac.betas: must have 2 elements"),
     ]
     for ok, msg in checks:
         if not ok:

@@ -6,13 +6,12 @@ from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractContextManager, asynccontextmanager, nullcontext
 
 from fastapi import FastAPI
-from fastapi.staticfiles import StaticFiles
 
 from backend.service import errors
 from backend.service.auth import ClipSigner, ensure_admin
 from backend.service.deps import CallerCache
 from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs, tokens
-from backend.service.web import SecurityHeaders, install_docs
+from backend.service.web import SecurityHeaders, install_docs, install_method_errors, install_ui
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
@@ -60,7 +59,7 @@ def create_app(
     app.state.caller_cache = CallerCache(settings.token_cache_seconds)
     for r in (health, me, runs, queries, clips, demonstrations, metrics, tokens):
         app.include_router(r.router, prefix=API_PREFIX)
+    install_method_errors(app)
     if (settings.frontend_dir / "index.html").is_file():
-        # After the API routes, so /api/... never falls through to the UI.
-        app.mount("/", StaticFiles(directory=settings.frontend_dir, html=True), name="ui")
+        install_ui(app, settings.frontend_dir)  # after the API routes: /api/... never reaches the UI
     return app

@@ -86,7 +86,8 @@ class ClipSigner:
         return hmac.new(self.key, f"{trajectory_id}:{expires}".encode(), hashlib.sha256).hexdigest()[:32]
 
     def verify(self, trajectory_id: int, expires: int, signature: str) -> bool:
-        return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires), signature)
+        return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires).encode(),
+                                                              signature.encode())  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Iterator
@@ -10,6 +11,7 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import BeforeValidator, Field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -171,6 +173,22 @@ MAX_ID = 2**31 - 1
 to the database (SQLite cannot even bind integers beyond 64 bits)."""
 MAX_INT = 2**31 - 1
 """Largest value of any other integer parameter that is compared with a column."""
+
+
+def _integer_text(value: object) -> object:
+    # Pydantic would read "0.0" or "1e3" in a query string as an integer; the schema says digits.
+    if isinstance(value, str) and not re.fullmatch(r"-?[0-9]{1,30}", value):
+        raise ValueError("must be an integer")
+    return value
+
+
+# Integer query parameters, written in digits, with their ranges in the schema too.
+BoundedId = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_integer_text)]
+"""A row id that is compared, not looked up (an event cursor, a pair to leave out)."""
+EnvStepsParam = Annotated[int, Field(ge=-1, le=MAX_INT), BeforeValidator(_integer_text)]
+UnixTimeParam = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(_integer_text)]
+IdText = Annotated[int, BeforeValidator(_integer_text)]
+"""A row id in a query string: any integer (one beyond MAX_ID names nothing: 404)."""
 
 
 def valid_id(row_id: int) -> bool:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import enum
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict
 
+from backend.envs import TASKS_WITH_EXPERT, available_tasks
 from backend.learner.config import (
     DemoKind,
     FeedbackConfig,
@@ -18,6 +19,7 @@ from backend.learner.config import (
     RunConfig,
     pydantic_bounds,
 )
+from backend.learner.config_schema import config_json_schema
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
 
@@ -26,6 +28,21 @@ class Body(BaseModel):
     """A request body: unknown fields, NaN and Infinity are refused (422)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+def _json_integer(value: object) -> object:
+    if isinstance(value, bool | str):
+        raise ValueError("must be a JSON integer")
+    return value
+
+
+JSON_INTEGER = BeforeValidator(_json_integer)
+PLAIN_TEXT = r"^[^\u0000-\u001f\u007f]*$"
+"""No control characters (PostgreSQL cannot store NUL; none belongs in a name)."""
+Int = Annotated[int, JSON_INTEGER]
+"""A JSON integer (512 or 512.0, as JSON Schema has it): not true (-> 1), not "3", not 2.5."""
+Float = Annotated[float, Strict()]
+"""A JSON number: not true (-> 1.0)."""
 
 
 class TeacherLabel(enum.StrEnum):
@@ -52,23 +69,81 @@ def ranged(cls: type, name: str, default: Any, description: str | None = None) -
     return Field(default, description=description, **pydantic_bounds(cls, name))
 
 
+def bound(cls: type, name: str) -> Any:
+    """The range of ``cls.name`` as ``Annotated`` metadata (for optional fields, whose schema
+    would otherwise lose it)."""
+    return Field(**pydantic_bounds(cls, name))
+
+
+TOP_LEVEL_FIELDS = {
+    "task": "task",
+    "method": "method",
+    "demos": "demos",
+    "demo_kind": "demo_kind",
+    "steps": "steps",
+    "seed": "seed",
+    "prefs_per_round": "feedback.prefs_per_round",
+    "query_interval": "feedback.query_interval",
+    "query_selection": "feedback.selection",
+    "alpha": "ldre.alpha",
+    "pref_loss": "ldre.pref_loss",
+}
+"""RunCreate's top-level fields (the common ones) -> the RunConfig field each one sets."""
+SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device", "teacher")
+"""Config fields the service decides: paths and resources of the worker machines, and the
+teacher (the service's teachers are the people and oracles invited to the run)."""
+NOT_IN_CONFIG = frozenset(TOP_LEVEL_FIELDS.values()) | frozenset(SERVER_OWNED_FIELDS)
+"""RunConfig fields that RunCreate.config may not hold."""
+
+
+def _config_schema(schema: dict[str, Any]) -> None:
+    schema.clear()
+    schema.update(
+        anyOf=[config_json_schema(RunConfig, NOT_IN_CONFIG), {"type": "null"}],
+        description="Any further RunConfig field (backend/learner/config.py), as nested tables",
+    )
+
+
+def _expert_rule(schema: dict[str, Any]) -> None:
+    # Only tasks with a scripted expert can start from generated demonstrations.
+    schema["allOf"] = [
+        {
+            "if": {"properties": {"task": {"not": {"enum": list(TASKS_WITH_EXPERT)}},
+                                  "method": {"not": {"const": Method.SAC.value}}}, "required": ["task"]},
+            "then": {"properties": {"demos": {"const": 0}}, "required": ["demos"]},
+        }
+    ]  # fmt: skip
+
+
 class RunCreate(Body):
     # Ranges come from RunConfig's fields (one definition); the learner checks them again.
-    name: str | None = Field(None, max_length=200, description="Display name (default: task-method)")
-    task: str = Field(max_length=100, description="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id")
+    name: str | None = Field(
+        None, max_length=200, pattern=PLAIN_TEXT, description="Display name (default: task-method)"
+    )
+    task: str = Field(
+        max_length=100,
+        description="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id with continuous spaces",
+        json_schema_extra={"enum": list(available_tasks())},
+    )
     method: Method = Method.AILP
-    demos: int = ranged(RunConfig, "demos", 1, "Scripted demonstrations to start with")
+    demos: Int = ranged(RunConfig, "demos", 1, "Scripted demonstrations to start with")
     demo_kind: DemoKind = DemoKind.EXPERT
-    prefs_per_round: int | None = ranged(FeedbackConfig, "prefs_per_round", None, "Preference queries per round")
-    query_interval: int | None = ranged(
-        FeedbackConfig, "query_interval", None, "Environment steps between query rounds"
+    prefs_per_round: Annotated[int, bound(FeedbackConfig, "prefs_per_round"), JSON_INTEGER] | None = Field(
+        None, description="Preference queries per round"
+    )
+    query_interval: Annotated[int, bound(FeedbackConfig, "query_interval"), JSON_INTEGER] | None = Field(
+        None, description="Environment steps between query rounds"
     )
     query_selection: QuerySelection | None = None
-    alpha: float | None = ranged(LDREConfig, "alpha", None, "Weight of the preference loss")
+    alpha: Annotated[Float, bound(LDREConfig, "alpha")] | None = Field(
+        None, description="Weight of the preference loss"
+    )
     pref_loss: PrefLoss | None = None
-    steps: int = ranged(RunConfig, "steps", 300_000, "Learning budget in environment steps")
-    seed: int = ranged(RunConfig, "seed", 0)
-    config: dict[str, Any] | None = Field(None, description="Any further RunConfig fields (nested tables)")
+    steps: Int = ranged(RunConfig, "steps", 300_000, "Learning budget in environment steps")
+    seed: Int = ranged(RunConfig, "seed", 0)
+    config: dict[str, Any] | None = Field(None, json_schema_extra=_config_schema)
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra=_expert_rule)
 
 
 class FeedbackCounts(BaseModel):
@@ -149,7 +224,9 @@ class NextQuery(BaseModel):
 
 class AnswerIn(Body):
     label: TeacherLabel
-    time_taken_ms: int | None = Field(None, ge=0, le=86_400_000, description="Time from shown to answered")
+    time_taken_ms: Annotated[int, Field(ge=0, le=86_400_000), JSON_INTEGER] | None = Field(
+        None, description="Time from shown to answered"
+    )
 
 
 class LabelOut(BaseModel):
@@ -169,7 +246,7 @@ class AnsweredNext(BaseModel):
 
 
 class UndoIn(Body):
-    run_id: int | None = Field(None, description="Only this run's last answer")
+    run_id: Int | None = Field(None, description="Only this run's last answer")
 
 
 class DemonstrationOut(BaseModel):
@@ -207,7 +284,7 @@ class MetricsOut(BaseModel):
 
 
 class InviteIn(Body):
-    name: str = Field(min_length=1, max_length=120)
+    name: str = Field(min_length=1, max_length=120, pattern=PLAIN_TEXT)
     role: Literal["teacher", "oracle"] = "teacher"
 
 

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter, Depends, FastAPI, Request
-from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, status
+from fastapi.exception_handlers import http_exception_handler
+from fastapi.responses import HTMLResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.service.deps import get_caller
@@ -69,6 +74,52 @@ DOCS_HTML = """<!doctype html>
 <script src="/docs-assets/swagger-ui-bundle.js"></script>
 <script src="/docs-assets/init.js"></script>
 </body></html>"""
+
+
+def install_ui(app: FastAPI, directory: Path) -> None:
+    """The built browser UI at /, as a GET route after the API's (a mount at / would also
+    answer the API's paths for methods they do not have, with a wrong ``Allow``)."""
+    files = StaticFiles(directory=directory, html=True)
+
+    @app.get(UI_ROUTE, include_in_schema=False)
+    async def ui(path: str, request: Request) -> Response:
+        if path == "api" or path.startswith("api/"):
+            if _allowed_methods(request):  # e.g. GET on a POST-only endpoint
+                raise HTTPException(status.HTTP_405_METHOD_NOT_ALLOWED)
+            raise HTTPException(status.HTTP_404_NOT_FOUND, "no such API endpoint")
+        return await files.get_response(path, request.scope)
+
+
+UI_ROUTE = "/{path:path}"
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """The methods some API route fully matches ``request``'s path with."""
+    methods = []
+    for method in ("GET", "POST", "PUT", "PATCH", "DELETE"):
+        scope = {**request.scope, "method": method}
+        for route in request.app.router.routes:
+            if getattr(route, "path", None) == UI_ROUTE:
+                continue
+            if route.matches(scope)[0] is Match.FULL:
+                methods.append(method)
+                break
+    return methods
+
+
+async def _method_not_allowed(request: Request, exc: Exception) -> Response:
+    """405 with ``Allow`` listing every method of the path, not only the first route's."""
+    assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code != status.HTTP_405_METHOD_NOT_ALLOWED:
+        return await http_exception_handler(request, exc)
+    allowed = _allowed_methods(request)
+    if not allowed:  # no API path of that shape (e.g. a non-numeric id): nothing is there
+        return JSONResponse({"detail": "Not Found"}, status_code=status.HTTP_404_NOT_FOUND)
+    return JSONResponse({"detail": "Method Not Allowed"}, status_code=405, headers={"Allow": ", ".join(allowed)})
+
+
+def install_method_errors(app: FastAPI) -> None:
+    app.add_exception_handler(StarletteHTTPException, _method_not_allowed)
 
 
 def install_docs(app: FastAPI, public: bool) -> None:

@@ -49,8 +49,13 @@ def test_ids_beyond_any_column_are_404_and_other_integers_422(api: Any) -> None:
     ]:
         r = api.get(path, "teacher", params=params)
         assert r.status_code == 422 and r.json()["detail"][0]["loc"][0] == "query", (path, r.text)
-    r = api.client.get(f"/api/runs/{rid}/events", headers={**api.h("teacher"), "Last-Event-ID": str(HUGE)})
-    assert r.status_code == 422
+    # A browser's Last-Event-ID that is not one of ours is ignored (the stream starts anew).
+    for junk in (str(HUGE), "null", "x"):
+        r = api.client.get(f"/api/runs/{rid}/events", headers={**api.h("teacher"), "Last-Event-ID": junk},
+                           params={"timeout": 0.3})  # fmt: skip
+        assert r.status_code == 200
+    assert api.get("/api/queries/next", "teacher", params={"exclude": ["0.0"]}).status_code == 422
+    assert api.get("/api/queries/undo", "teacher").status_code == 405  # not "undo is not an integer"
 
 
 def _raw(api: Any, path: str, text: str, who: str = "admin") -> Any:
@@ -78,15 +83,23 @@ def test_nan_and_infinity_are_422_naming_the_field(api: Any) -> None:
         ({"alpha": float("inf")}, ["body", "alpha"], ""),
         ({"config": {"sac": {"lr": 1e400}}}, ["body", "config", "sac", "lr"], ""),
         ({"task": "CartPole-v1"}, ["body", "task"], "continuous (Box)"),
-        ({"config": {"sac": {"hidden_sizes": [1e7, 1e7]}}}, ["body", "config", "sac", "hidden_sizes"], "expected int"),
+        ({"config": {"sac": {"hidden_sizes": [1e7, 1e7]}}}, ["body", "config", "sac", "hidden_sizes"], "[1, 4096]"),
         ({"config": {"sac": {"hidden_sizes": [10**7]}}}, ["body", "config", "sac", "hidden_sizes"], "[1, 4096]"),
         ({"config": {"sac": {"buffer_capacity": 10**12}}}, ["body", "config", "sac", "buffer_capacity"], "[1, "),
         ({"config": {"eval": {"episodes": 10**9}}}, ["body", "config", "eval", "episodes"], "[0, 1000]"),
         ({"seed": 2**100}, ["body", "seed"], ""),
-        ({"config": {"seed": 2**100}}, ["body", "config", "seed"], "[0, 4294967295]"),
-        ({"config": {"ldre": {"alpha": -1}}}, ["body", "config", "ldre", "alpha"], "[0, "),
+        ({"config": {"seed": 2**100}}, ["body", "config", "seed"], "give it as the top-level field seed"),
+        ({"config": {"ldre": {"alpha": 2}}}, ["body", "config", "ldre", "alpha"], "top-level field alpha"),
+        ({"config": {"ldre": {"margin": -1}}}, ["body", "config", "ldre", "margin"], "[0, 1000]"),
+        ({"config": {"eval": {"interval": 0.5}}}, ["body", "config", "eval", "interval"], "expected int"),
+        ({"config": {"teacher": "oracle"}}, ["body", "config", "teacher"], "set by the server"),
+        ({"task": "Pendulum-v1"}, ["body", "demos"], "no scripted expert"),
         ({"config": {"nonsense": 1}}, ["body", "config", "nonsense"], "not a config field"),
-        ({"config": {"sac": {"log_std_bounds": [2, -5]}}}, ["body", "config", "sac", "log_std_bounds"], "low < high"),
+        (
+            {"config": {"sac": {"log_std_bounds": [2, -5]}}},
+            ["body", "config", "sac", "log_std_bounds"],
+            "element 0 must be in [-20, 0]",
+        ),
     ],
 )
 def test_absurd_configurations_are_refused(api: Any, body: dict[str, Any], loc: list[str], words: str) -> None:
@@ -182,3 +195,21 @@ def test_withdrawn_invitations_hide_the_run_at_once(api: Any) -> None:
     (ada,) = [i for i in invited if i["name"] == "teacher"]
     assert api.client.delete(f"/api/runs/{rid}/invites/{ada['user_id']}", headers=api.h("admin")).status_code == 204
     assert api.get(f"/api/runs/{rid}", "teacher").status_code == 404
+
+
+def test_control_characters_never_reach_the_database(api: Any, tmp_path: Path) -> None:
+    r = api.post("/api/runs", json={"task": "point-reach", "name": "bad\u0000name"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "name"]
+    r = api.post(f"/api/runs/{api.ids['run']}/invites", json={"name": "Ada\u0000"})
+    assert r.status_code == 422
+    from tests.service.test_demos_metrics_api import _npz
+
+    r = api.post(f"/api/runs/{api.ids['run']}/demonstrations", "teacher",
+                 files={"file": ("../x\u0000y\n.npz", _npz(tmp_path, 1))})  # fmt: skip
+    name = r.json()[0]["name"]
+    assert r.status_code == 201 and name.isprintable() and "/" not in name and name.endswith(".npz#0")
+
+
+def test_a_run_not_evaluated_yet_has_no_clip_rather_than_a_404(api: Any) -> None:
+    r = api.get(f"/api/runs/{api.ids['run']}/evaluation-clip", "teacher")
+    assert r.status_code == 200 and r.json() is None

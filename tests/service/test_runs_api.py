@@ -38,7 +38,7 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
         ({"task": "button-press", "config": {"demo_file": "/etc/passwd"}}, "config.demo_file"),
         ({"task": "button-press", "steps": 0}, "steps"),
         ({"task": "button-press", "colour": "red"}, "colour"),
-        ({"task": "button-press", "seed": 3, "config": {"seed": 4}}, "seed"),
+        ({"task": "button-press", "seed": 3, "config": {"seed": 4}}, "config.seed"),
     ],
 )
 def test_bad_run_requests_name_the_field(api: Any, body: dict[str, Any], field: str) -> None:

@@ -10,7 +10,16 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from backend.service.auth import user_for_token
-from backend.service.deps import ArtifactsDep, Caller, Principal, SessionDep, SignerDep, valid_id, visible_run_ids
+from backend.service.deps import (
+    ArtifactsDep,
+    Caller,
+    Principal,
+    SessionDep,
+    SignerDep,
+    UnixTimeParam,
+    valid_id,
+    visible_run_ids,
+)
 from backend.service.errors import ERROR_RESPONSES
 from storage.models import ClipStatus, TrajectoryRecord
 
@@ -29,7 +38,7 @@ def _authorised(session: Session, rec: TrajectoryRecord, credentials: HTTPAuthor
 
 
 @router.get(
-    "/{trajectory_id}",
+    "/{trajectory_id:int}",
     name="get_clip",
     summary="A trajectory's clip: a signed URL from a query, or a bearer token",
     response_class=FileResponse,
@@ -46,8 +55,13 @@ def get_clip(
     signer: SignerDep,
     artifacts: ArtifactsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-    expires: Annotated[int | None, Query(ge=0, le=2**63 - 1, description="Expiry of a signed URL (Unix time)")] = None,
-    sig: Annotated[str | None, Query(max_length=64)] = None,
+    expires: Annotated[
+        UnixTimeParam | None,
+        Query(description="Expiry of a signed URL (Unix time)"),
+    ] = None,
+    sig: Annotated[
+        str | None, Query(max_length=64, pattern="^[0-9a-f]+$", description="Signature of a signed URL")
+    ] = None,
 ) -> FileResponse:
     rec = session.get(TrajectoryRecord, trajectory_id) if valid_id(trajectory_id) else None
     signed = expires is not None and sig is not None and signer.verify(trajectory_id, expires, sig)

@@ -35,6 +35,12 @@ UPLOAD_FORMAT = (
 )
 
 
+def _display_name(filename: str | None) -> str:
+    """The uploaded file's name without control characters or folders, for listings."""
+    name = "".join(c for c in (filename or "") if c.isprintable()).rsplit("/", 1)[-1].strip()
+    return name[:180] or "upload"
+
+
 def _out(rec: DemonstrationRecord, caller: Caller) -> DemonstrationOut:
     mine = caller.is_admin or rec.user_id == caller.user.id
     return DemonstrationOut(
@@ -52,7 +58,7 @@ def _out(rec: DemonstrationRecord, caller: Caller) -> DemonstrationOut:
 
 
 @router.post(
-    "/runs/{run_id}/demonstrations",
+    "/runs/{run_id:int}/demonstrations",
     status_code=status.HTTP_201_CREATED,
     summary="Upload demonstrations; the learner takes them at its next LDRE update",
     description=UPLOAD_FORMAT,
@@ -89,7 +95,7 @@ def upload(
         rec = DemonstrationRecord(
             run_id=run_id,
             user_id=caller.user.id,
-            name=f"{file.filename or 'upload'}"[:180] + f"#{i}",
+            name=_display_name(file.filename) + f"#{i}",
             length=len(d),
             true_return=d.true_return,
             success=d.success,
@@ -104,7 +110,7 @@ def upload(
     return out
 
 
-@router.get("/runs/{run_id}/demonstrations", summary="Demonstrations uploaded to a run")
+@router.get("/runs/{run_id:int}/demonstrations", summary="Demonstrations uploaded to a run")
 def list_demos(run_id: int, session: SessionDep, caller: CallerDep) -> list[DemonstrationOut]:
     get_run_for(session, caller, run_id)
     rows = session.scalars(
@@ -114,7 +120,7 @@ def list_demos(run_id: int, session: SessionDep, caller: CallerDep) -> list[Demo
 
 
 @router.delete(
-    "/demonstrations/{demo_id}",
+    "/demonstrations/{demo_id:int}",
     status_code=status.HTTP_204_NO_CONTENT,
     summary="Delete a demonstration the learner has not taken yet (teachers: only their own uploads)",
     responses=responses(409),

@@ -8,17 +8,17 @@ import time
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, HTTPException, Query, Request, status
+from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import StreamingResponse
 from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 
-from backend.service.deps import MAX_ID, MAX_INT, CallerDep, SessionDep, SignerDep, get_run_for
+from backend.service.deps import BoundedId, CallerDep, EnvStepsParam, SessionDep, SignerDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
 from storage.models import ClipStatus, EventRecord, MetricRecord, TrajectoryKind, TrajectoryRecord
 
-router = APIRouter(prefix="/runs/{run_id}", tags=["metrics"], responses=ERROR_RESPONSES)
+router = APIRouter(prefix="/runs/{run_id:int}", tags=["metrics"], responses=ERROR_RESPONSES)
 
 
 @router.get("/metrics", summary="Metric time series (eval/, train/, feedback/ names)")
@@ -27,7 +27,7 @@ def get_metrics(
     session: SessionDep,
     caller: CallerDep,
     name: Annotated[list[str] | None, Query(description="Series names or prefixes ending in '/'")] = None,
-    since_env_steps: Annotated[int, Query(ge=-1, le=MAX_INT)] = -1,
+    since_env_steps: Annotated[EnvStepsParam, Query()] = -1,
 ) -> MetricsOut:
     get_run_for(session, caller, run_id)
     q = select(MetricRecord).where(MetricRecord.run_id == run_id, MetricRecord.env_steps > since_env_steps)
@@ -40,10 +40,10 @@ def get_metrics(
     return MetricsOut(run_id=run_id, series=series)
 
 
-@router.get("/evaluation-clip", summary="The clip of the policy's latest rendered evaluation rollout")
+@router.get("/evaluation-clip", summary="The clip of the policy's latest rendered evaluation rollout (null: none yet)")
 def evaluation_clip(
     run_id: int, request: Request, session: SessionDep, caller: CallerDep, signer: SignerDep
-) -> EvaluationClip:
+) -> EvaluationClip | None:
     get_run_for(session, caller, run_id)
     rec = session.scalars(
         select(TrajectoryRecord)
@@ -56,7 +56,7 @@ def evaluation_clip(
         .limit(1)
     ).first()
     if rec is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"run {run_id} has no rendered evaluation yet")
+        return None  # a run that has not been evaluated yet is not missing
     expires, sig = signer.sign(rec.id)
     url = str(request.url_for("get_clip", trajectory_id=rec.id).include_query_params(expires=expires, sig=sig))
     return EvaluationClip(trajectory_id=rec.id, url=url, env_steps=rec.env_steps, success=rec.success)
@@ -73,15 +73,19 @@ def stream_events(
     request: Request,
     session: SessionDep,
     caller: CallerDep,
-    last_event_id: Annotated[int | None, Header(ge=0, le=MAX_ID)] = None,
+    last_event_id: Annotated[
+        str | None, Header(max_length=40, description="Set by browsers reconnecting (ignored unless an event id)")
+    ] = None,
     after: Annotated[
-        int | None, Query(ge=0, le=MAX_ID, description="Only events after this id (else: new ones only)")
+        BoundedId | None,
+        Query(description="Only events after this id (else: new ones only)"),
     ] = None,
     timeout: Annotated[float, Query(ge=0, le=86_400, description="End the stream after this long (0: never)")] = 0,
 ) -> StreamingResponse:
     get_run_for(session, caller, run_id)
     factory = request.app.state.sessionmaker
-    start = after if after is not None else last_event_id
+    resumed = int(last_event_id) if last_event_id and last_event_id.isdigit() and len(last_event_id) < 10 else None
+    start = after if after is not None else resumed
     if start is None:
         start = session.scalar(select(EventRecord.id).order_by(EventRecord.id.desc()).limit(1)) or 0
 

@@ -5,17 +5,17 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
-from pydantic import Field
 from sqlalchemy import and_, case, func, select, true
 from sqlalchemy.orm import Session
 
 from backend.learner.trajectory import load_trajectories
 from backend.service.auth import ClipSigner
 from backend.service.deps import (
-    MAX_ID,
     ArtifactsDep,
+    BoundedId,
     Caller,
     CallerDep,
+    IdText,
     SessionDep,
     SettingsDep,
     SignerDep,
@@ -41,9 +41,9 @@ from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, Qu
 from storage.queue import QueueConflict, answer, lease_next, undo_last
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
-RunFilter = Annotated[int | None, Query(description="Only this run")]
+RunFilter = Annotated[IdText | None, Query(description="Only this run")]
 ExcludeFilter = Annotated[
-    list[Annotated[int, Field(ge=0, le=MAX_ID)]] | None,
+    list[BoundedId] | None,
     Query(max_length=100, description="Pairs the client already has (prefetch)"),
 ]
 
@@ -163,13 +163,13 @@ def label_out(rec: LabelRecord) -> LabelOut:
     )
 
 
-@router.get("/{query_id}", summary="One query (its clips)")
+@router.get("/{query_id:int}", summary="One query (its clips)")
 def get_query(query_id: int, request: Request, session: SessionDep, caller: CallerDep, signer: SignerDep) -> QueryOut:
     return query_out(request, session, signer, _query_for(session, caller, query_id), caller)
 
 
 @router.post(
-    "/{query_id}/answer",
+    "/{query_id:int}/answer",
     summary="Answer a held query; repeating the same answer is harmless",
     responses=responses(409),
 )
@@ -184,7 +184,7 @@ def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: Cal
 
 
 @router.post(
-    "/{query_id}/answer-and-next",
+    "/{query_id:int}/answer-and-next",
     summary="Answer a held query and lease the next pair, in one round trip",
     responses=responses(409),
 )
@@ -218,7 +218,7 @@ def undo(request: Request, body: UndoIn, session: SessionDep, caller: CallerDep,
     return query_out(request, session, signer, q, caller)
 
 
-@router.get("/{query_id}/rewards", summary="Per-step true rewards of both clips (oracle tokens only)")
+@router.get("/{query_id:int}/rewards", summary="Per-step true rewards of both clips (oracle tokens only)")
 def query_rewards(query_id: int, session: SessionDep, caller: CallerDep, artifacts: ArtifactsDep) -> QueryRewards:
     if not caller.is_oracle:
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only oracle tokens may read true rewards")

@@ -16,7 +16,9 @@ from backend.service.auth import create_user
 from backend.service.deps import AdminDep, Caller, CallerDep, SessionDep, get_run_for, valid_id, visible_run_ids
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
 from backend.service.schemas import (
+    NOT_IN_CONFIG,
     TEACHER_LABEL,
+    TOP_LEVEL_FIELDS,
     FeedbackCounts,
     InvitedOut,
     InviteIn,
@@ -40,25 +42,6 @@ from storage.run_states import RunAction, TransitionRefused, allowed_actions, re
 
 router = APIRouter(prefix="/runs", tags=["runs"], responses=ERROR_RESPONSES)
 
-SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device")
-"""Config fields the server decides (paths and resources of the worker machines)."""
-
-
-TOP_LEVEL_FIELDS = {
-    "task": "task",
-    "method": "method",
-    "demos": "demos",
-    "demo_kind": "demo_kind",
-    "steps": "steps",
-    "seed": "seed",
-    "prefs_per_round": "feedback.prefs_per_round",
-    "query_interval": "feedback.query_interval",
-    "query_selection": "feedback.selection",
-    "alpha": "ldre.alpha",
-    "pref_loss": "ldre.pref_loss",
-}
-"""RunCreate's top-level fields (the common ones) -> the RunConfig field each one sets."""
-
 
 def _dig(data: dict[str, Any], path: str) -> tuple[dict[str, Any], str]:
     *sections, leaf = path.split(".")
@@ -68,29 +51,30 @@ def _dig(data: dict[str, Any], path: str) -> tuple[dict[str, Any], str]:
 
 
 def build_config(body: RunCreate) -> RunConfig:
-    """``config`` with the top-level fields that were given laid over it (one field, one value:
-    giving a field both ways is refused rather than one silently winning)."""
+    """``config`` with the top-level fields that were given laid over it. A field has one place:
+    the top-level ones and the server's own are refused inside ``config``."""
     data: dict[str, Any] = json.loads(json.dumps(body.config or {}))  # a deep copy
-    for name in SERVER_OWNED_FIELDS:
-        if name in data:
-            raise ConfigError(f"{name}: set by the server, not per run")
+    for name in sorted(NOT_IN_CONFIG):
+        section, leaf = _dig(json.loads(json.dumps(data)), name)
+        if leaf in section:
+            twin = {v: k for k, v in TOP_LEVEL_FIELDS.items()}.get(name)
+            why = f"give it as the top-level field {twin}" if twin else "set by the server, not per run"
+            raise ConfigError(f"{name}: {why}")
     for attr in body.model_fields_set & set(TOP_LEVEL_FIELDS):
         value = getattr(body, attr)
         if value is None:
             continue
         section, leaf = _dig(data, TOP_LEVEL_FIELDS[attr])
-        if leaf in section:
-            raise ConfigError(f"{TOP_LEVEL_FIELDS[attr]}: given twice (as {attr} and in config); give it once")
         section[leaf] = value.value if isinstance(value, enum.Enum) else value
     return check_config(from_dict(RunConfig, data))
 
 
 def config_error_loc(exc: ConfigError, body: RunCreate) -> HTTPException:
-    """A 422 at the field the caller wrote: ``body.alpha`` if given at the top, else under
-    ``body.config``."""
+    """A 422 at the field the caller wrote (or whose default applied): ``body.alpha`` for the
+    top-level ones, else under ``body.config``."""
     field = str(exc).partition(": ")[0]
     top = {v: k for k, v in TOP_LEVEL_FIELDS.items()}.get(field)
-    if top is not None and (top in body.model_fields_set or field == "task"):
+    if top is not None and not str(exc).endswith(f"top-level field {top}"):
         return config_error(ConfigError(str(exc).replace(field, top, 1)))
     return config_error(exc, ("body", "config"))
 
@@ -188,7 +172,7 @@ def list_runs(session: SessionDep, caller: CallerDep) -> list[RunOut]:
     return [run_out(session, r, caller) for r in session.scalars(q)]
 
 
-@router.get("/{run_id}", summary="One run: status, progress, feedback counts, config")
+@router.get("/{run_id:int}", summary="One run: status, progress, feedback counts, config")
 def get_run(run_id: int, session: SessionDep, caller: CallerDep) -> RunOut:
     return run_out(session, get_run_for(session, caller, run_id), caller, detail=True)
 
@@ -205,25 +189,25 @@ def _act(run_id: int, action: RunAction, session: Session, admin: Caller) -> Run
 _ACTION_RESPONSES = responses(409)
 
 
-@router.post("/{run_id}/pause", summary="Checkpoint after the current step and release the run (pausing, then "
+@router.post("/{run_id:int}/pause", summary="Checkpoint after the current step and release the run (pausing, then "
              "paused)", responses=_ACTION_RESPONSES)  # fmt: skip
 def pause_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
     return _act(run_id, RunAction.PAUSE, session, admin)
 
 
-@router.post("/{run_id}/resume", summary="Queue a paused run again (it continues from its checkpoint)",
+@router.post("/{run_id:int}/resume", summary="Queue a paused run again (it continues from its checkpoint)",
              responses=_ACTION_RESPONSES)  # fmt: skip
 def resume_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
     return _act(run_id, RunAction.RESUME, session, admin)
 
 
-@router.post("/{run_id}/stop", summary="End the run for good (it keeps its checkpoint and data)",
+@router.post("/{run_id:int}/stop", summary="End the run for good (it keeps its checkpoint and data)",
              responses=_ACTION_RESPONSES)  # fmt: skip
 def stop_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
     return _act(run_id, RunAction.STOP, session, admin)
 
 
-@router.post("/{run_id}/invites", status_code=status.HTTP_201_CREATED, summary="Invite a teacher to this run")
+@router.post("/{run_id:int}/invites", status_code=status.HTTP_201_CREATED, summary="Invite a teacher to this run")
 def invite(run_id: int, body: InviteIn, session: SessionDep, admin: AdminDep) -> InviteOut:
     run = get_run_for(session, admin, run_id)
     user, token = create_user(session, body.name, Role(body.role))
@@ -231,7 +215,7 @@ def invite(run_id: int, body: InviteIn, session: SessionDep, admin: AdminDep) ->
     return InviteOut(user_id=user.id, name=user.name, role=user.role, run_id=run.id, token=token)
 
 
-@router.get("/{run_id}/invites", summary="Who is invited to teach this run")
+@router.get("/{run_id:int}/invites", summary="Who is invited to teach this run")
 def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[InvitedOut]:
     run = get_run_for(session, admin, run_id)
     rows = session.execute(
@@ -242,7 +226,7 @@ def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[Invi
 
 
 @router.delete(
-    "/{run_id}/invites/{user_id}",
+    "/{run_id:int}/invites/{user_id:int}",
     status_code=status.HTTP_204_NO_CONTENT,
     summary="Withdraw an invitation: the teacher no longer sees this run (their answers stay)",
 )

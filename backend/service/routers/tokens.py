@@ -22,7 +22,7 @@ def get_tokens(session: SessionDep, admin: AdminDep, include_revoked: bool = Tru
 
 
 @router.post(
-    "/{token_id}/revoke",
+    "/{token_id:int}/revoke",
     summary="Revoke a token: refused at once here, within TOKEN_CACHE_SECONDS on other API processes",
     responses=responses(409),
 )
