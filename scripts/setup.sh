@@ -41,4 +41,5 @@ if [ ! -d frontend/node_modules ] || [ frontend/package-lock.json -nt frontend/n
   (cd frontend && npm ci --no-audit --no-fund --loglevel=error)
 fi
 "$VPY" scripts/openapi.py frontend/openapi.json
-(cd frontend && npm run --silent gen:api >/dev/null && npm run --silent build >/dev/null)
+# Quiet when it works; the type checker's or the bundler's messages when it does not.
+(cd frontend && npm run --silent gen:api >/dev/null && { npm run --silent build >.build.log 2>&1 || { cat .build.log; exit 1; }; })

@@ -164,7 +164,7 @@ class LDREConfig:
 class FeedbackConfig:
     prefs_per_round: int = bounded(20, ge=0, le=1000)
     """Preference queries asked per round (section 5)."""
-    query_interval: int = bounded(5000, ge=1, le=100_000_000)
+    query_interval: int = bounded(5000, ge=1, le=1_000_000_000)
     """Environment steps between query rounds (section 5); the first round follows pre-training."""
     selection: QuerySelection = QuerySelection.ENTROPY
     """Entropy-based (largest entropy of P(xi1 > xi2)) or uniform query selection."""
@@ -187,7 +187,7 @@ class PretrainConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    interval: int = bounded(10_000, ge=1, le=100_000_000)
+    interval: int = bounded(10_000, ge=1, le=1_000_000_000)
     """Evaluate every this many learning steps (pre-training excluded)."""
     episodes: int = bounded(10, ge=0, le=1000)
     """Evaluation rollouts, deterministic (mean) actions."""
@@ -211,7 +211,7 @@ class RunConfig:
     """Load demonstrations from this .npz instead of generating them."""
     teacher: str = "oracle"
     """Simulated teacher: oracle, stochastic, myopic, mistake, skip, equal."""
-    checkpoint_interval: int = bounded(10_000, ge=1, le=100_000_000)
+    checkpoint_interval: int = bounded(10_000, ge=1, le=1_000_000_000)
     """Save a resumable checkpoint every this many environment steps (at an episode end)."""
     device: str = "cpu"
     """Torch device."""

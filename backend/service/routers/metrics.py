@@ -10,6 +10,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import StreamingResponse
+from pydantic import Field
 from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 
@@ -26,7 +27,10 @@ def get_metrics(
     run_id: int,
     session: SessionDep,
     caller: CallerDep,
-    name: Annotated[list[str] | None, Query(description="Series names or prefixes ending in '/'")] = None,
+    name: Annotated[
+        list[Annotated[str, Field(max_length=80, pattern=r"^[A-Za-z0-9_]+/[A-Za-z0-9_./-]*$")]] | None,
+        Query(max_length=50, description="Series names (eval/success) or prefixes ending in '/' (train/)"),
+    ] = None,
     since_env_steps: Annotated[EnvStepsParam, Query()] = -1,
 ) -> MetricsOut:
     get_run_for(session, caller, run_id)

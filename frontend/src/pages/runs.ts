@@ -72,7 +72,7 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
           return;
         }
         const body: RunCreate = {
-          task: task.value,
+          task: task.value as RunCreate["task"],
           method: inputs.method.value as RunCreate["method"],
           demos: Number(inputs.demos.value),
           demo_kind: inputs.demo_kind.value as RunCreate["demo_kind"],
