@@ -52,8 +52,12 @@ def _kib(pid: int, key: str) -> int:
 
 
 def _bomb(n_floats: int) -> bytes:
+    """A trajectory file with every array, whose ``obs`` (zeros) inflates to ``8 n`` bytes."""
+    t = n_floats // 4
     buf = io.BytesIO()
-    np.savez_compressed(buf, obs=np.zeros((n_floats,), dtype=np.float64))
+    np.savez_compressed(buf, lengths=np.array([t]), obs=np.zeros((t, 4)), actions=np.zeros((1, 2)),
+                        next_obs=np.zeros((1, 4)), rewards=np.zeros(1), successes=np.zeros(1),
+                        terminated=np.zeros(1), qpos=np.zeros((2, 2)), qvel=np.zeros((2, 2)))  # fmt: skip
     return buf.getvalue()
 
 
@@ -63,6 +67,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--code", type=Path, default=ROOT, help="checkout whose `ailp serve` to run (e.g. an old commit)")
     ap.add_argument("--out", default="shutdown_and_uploads.json", help="file name under bench/results/")
+    ap.add_argument("--term-wait", type=float, default=300, help="seconds to wait for exit after SIGTERM, then kill")
     args = ap.parse_args()
     out: dict[str, Any] = {"cpu": platform.processor() or platform.machine(), "code": str(args.code)}
     flags = Path("/proc/cpuinfo").read_text().split("flags")[1].split("\n")[0]
@@ -105,11 +110,12 @@ def main() -> None:
             t0 = time.monotonic()
             serve.send_signal(signal.SIGTERM)
             try:
-                serve.wait(300)
+                serve.wait(args.term_wait)
             except subprocess.TimeoutExpired:
                 serve.kill()
                 serve.wait()
             out["sigterm_to_exit_s"] = round(time.monotonic() - t0, 2)
+            out["killed_after_term_wait"] = serve.returncode == -signal.SIGKILL
         engine = create_engine(env["DATABASE_URL"])
         with engine.connect() as c:
             status, steps = c.execute(select(Run.status, Run.env_steps).where(Run.id == run["id"])).one()
