@@ -63,7 +63,8 @@ def test_dockerfile_installs_the_cpu_torch_pin_and_the_render_libraries() -> Non
 
 
 def _stages() -> list[tuple[str, list[str]]]:
-    """(name, instructions) per stage of the Dockerfile, continuation lines joined."""
+    """(name, instructions) per stage of the Dockerfile, continuation lines joined; a stage
+    built FROM an earlier one starts with that one's instructions."""
     text = (ROOT / "Dockerfile").read_text().replace("\\\n", " ")
     stages: list[tuple[str, list[str]]] = []
     for line in text.splitlines():
@@ -72,7 +73,8 @@ def _stages() -> list[tuple[str, list[str]]]:
             continue
         if line.upper().startswith("FROM "):
             parts = line.split()
-            stages.append((parts[3] if len(parts) > 3 and parts[2].upper() == "AS" else "final", []))
+            inherited = list(dict(stages).get(parts[1], []))
+            stages.append((parts[3] if len(parts) > 3 and parts[2].upper() == "AS" else "final", inherited))
         else:
             stages[-1][1].append(line)
     return stages

@@ -6,13 +6,12 @@ import hashlib
 import hmac
 import secrets
 import time
-from dataclasses import dataclass
-from datetime import datetime
 from pathlib import Path
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from backend.service.schemas import TokenOut
 from storage.models import Role, RunAccess, Token, User, utcnow
 
 TOKEN_PREFIX = "ailp_"
@@ -90,25 +89,22 @@ class ClipSigner:
                                                               signature.encode())  # fmt: skip
 
 
-@dataclass(frozen=True)
-class TokenInfo:
-    id: int
-    user_id: int
-    user_name: str
-    role: Role
-    prefix: str
-    created_at: datetime
-    revoked_at: datetime | None
-    run_ids: list[int]
-
-
-def list_tokens(session: Session, include_revoked: bool = True) -> list[TokenInfo]:
+def list_tokens(session: Session, include_revoked: bool = True) -> list[TokenOut]:
     rows = session.execute(select(Token, User).join(User, User.id == Token.user_id).order_by(Token.id)).all()
     access: dict[int, list[int]] = {}
     for user_id, run_id in session.execute(select(RunAccess.user_id, RunAccess.run_id).order_by(RunAccess.run_id)):
         access.setdefault(int(user_id), []).append(int(run_id))
     return [
-        TokenInfo(t.id, u.id, u.name, u.role, t.prefix, t.created_at, t.revoked_at, access.get(u.id, []))
+        TokenOut(
+            id=t.id,
+            user_id=u.id,
+            user_name=u.name,
+            role=u.role,
+            prefix=t.prefix,
+            created_at=t.created_at,
+            revoked_at=t.revoked_at,
+            run_ids=access.get(u.id, []),
+        )
         for t, u in rows
         if include_revoked or t.revoked_at is None
     ]

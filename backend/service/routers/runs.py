@@ -44,10 +44,21 @@ router = APIRouter(prefix="/runs", tags=["runs"], responses=ERROR_RESPONSES)
 
 
 def _dig(data: dict[str, Any], path: str) -> tuple[dict[str, Any], str]:
+    """The table holding dotted ``path`` (created if missing), and the path's last name."""
     *sections, leaf = path.split(".")
     for sec in sections:
         data = data.setdefault(sec, {}) if isinstance(data.get(sec, {}), dict) else {}
     return data, leaf
+
+
+def _holds(data: dict[str, Any], path: str) -> bool:
+    *sections, leaf = path.split(".")
+    for sec in sections:
+        nxt = data.get(sec)
+        if not isinstance(nxt, dict):
+            return False
+        data = nxt
+    return leaf in data
 
 
 def build_config(body: RunCreate) -> RunConfig:
@@ -55,8 +66,7 @@ def build_config(body: RunCreate) -> RunConfig:
     the top-level ones and the server's own are refused inside ``config``."""
     data: dict[str, Any] = json.loads(json.dumps(body.config or {}))  # a deep copy
     for name in sorted(NOT_IN_CONFIG):
-        section, leaf = _dig(json.loads(json.dumps(data)), name)
-        if leaf in section:
+        if _holds(data, name):
             twin = {v: k for k, v in TOP_LEVEL_FIELDS.items()}.get(name)
             why = f"give it as the top-level field {twin}" if twin else "set by the server, not per run"
             raise ConfigError(f"{name}: {why}")
@@ -69,7 +79,7 @@ def build_config(body: RunCreate) -> RunConfig:
     return check_config(from_dict(RunConfig, data))
 
 
-def config_error_loc(exc: ConfigError, body: RunCreate) -> HTTPException:
+def config_error_loc(exc: ConfigError) -> HTTPException:
     """A 422 at the field the caller wrote (or whose default applied): ``body.alpha`` for the
     top-level ones, else under ``body.config``."""
     field = str(exc).partition(": ")[0]
@@ -149,7 +159,7 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep) -> RunOut:
     try:
         cfg = build_config(body)
     except ConfigError as exc:
-        raise config_error_loc(exc, body) from None
+        raise config_error_loc(exc) from None
     run = Run(
         name=body.name or f"{cfg.task}-{cfg.method.value}",
         task=cfg.task,

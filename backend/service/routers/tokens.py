@@ -12,13 +12,9 @@ from backend.service.schemas import TokenOut
 router = APIRouter(prefix="/tokens", tags=["tokens"], responses=ERROR_RESPONSES)
 
 
-def token_out(t: object) -> TokenOut:
-    return TokenOut.model_validate(t, from_attributes=True)
-
-
 @router.get("", summary="Every token (admin): whose, which runs, revoked or not")
 def get_tokens(session: SessionDep, admin: AdminDep, include_revoked: bool = True) -> list[TokenOut]:
-    return [token_out(t) for t in list_tokens(session, include_revoked)]
+    return list_tokens(session, include_revoked)
 
 
 @router.post(
@@ -36,4 +32,4 @@ def revoke(token_id: int, request: Request, session: SessionDep, admin: AdminDep
     session.flush()
     request.app.state.caller_cache.evict(token_hash=token_hash)
     (info,) = [t for t in list_tokens(session) if t.id == token_id]
-    return token_out(info)
+    return info
