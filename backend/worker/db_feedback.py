@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import ColumnElement, delete, exists, select, true, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.learner.feedback import Answer, Label, Query
@@ -29,10 +29,12 @@ from storage.models import (
     LabelRecord,
     MetricRecord,
     QueryRecord,
+    Run,
     TrajectoryKind,
     TrajectoryRecord,
     utcnow,
 )
+from storage.run_states import ACTIVE_STATUSES
 
 ROUND_PRIORITY = 10_000
 """Priority = round * ROUND_PRIORITY - rank: later rounds first, the selector's order within."""
@@ -47,8 +49,12 @@ class DatabaseFeedback:
         task: str,
         undo_window: float = 0.0,
         max_array_bytes: int = 64 * 1024 * 1024,
+        epoch: int | None = None,
     ) -> None:
         self.factory = factory
+        self.epoch = epoch
+        """The claim this learner holds the run by: labels and demonstrations are taken only
+        while the run is still held at it (a worker thawed after a takeover takes nothing)."""
         self.task = task
         self.task_shape: TaskShape | None = None
         self.max_array_bytes = max_array_bytes
@@ -132,6 +138,7 @@ class DatabaseFeedback:
                     LabelRecord.used_gen.is_(None),
                     LabelRecord.retracted_at.is_(None),
                     LabelRecord.created_at <= utcnow() - timedelta(seconds=self.undo_window),
+                    self._still_held(),
                 )
                 .values(used_gen=self.gen)
                 .returning(LabelRecord.id, LabelRecord.query_id, LabelRecord.label)
@@ -165,6 +172,7 @@ class DatabaseFeedback:
                     DemonstrationRecord.run_id == self.run_id,
                     DemonstrationRecord.used_gen.is_(None),
                     DemonstrationRecord.rejected_at.is_(None),
+                    self._still_held(),
                 )
                 .values(used_gen=self.gen)
                 .returning(DemonstrationRecord.id, DemonstrationRecord.array_path)
@@ -178,6 +186,11 @@ class DatabaseFeedback:
             except Exception as exc:
                 self._reject(demo_id, str(exc) if isinstance(exc, ValueError) else type(exc).__name__)
         return demos
+
+    def _still_held(self) -> ColumnElement[bool]:
+        if self.epoch is None:  # not a service worker's (tests, tools)
+            return true()
+        return exists().where(Run.id == self.run_id, Run.epoch == self.epoch, Run.status.in_(ACTIVE_STATUSES))
 
     def _shape(self) -> TaskShape:
         if self.task_shape is None:

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 
 from backend.learner.feedback import Label, Query
 from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
-from storage.models import ClipStatus, DemonstrationRecord, MetricRecord, QueryRecord, Role, TrajectoryRecord
+from storage.models import ClipStatus, DemonstrationRecord, MetricRecord, QueryRecord, Role, Run, TrajectoryRecord
 from storage.queue import answer, lease_next
 from tests import factories as f
 
@@ -106,3 +106,27 @@ def test_metrics_rows_and_truncation(db: Any) -> None:
     with factory() as s:
         rows = s.execute(select(MetricRecord.name, MetricRecord.env_steps, MetricRecord.value)).all()
     assert rows == [("eval/success", 100, 0.5)]
+
+
+def test_a_learner_that_lost_its_claim_takes_no_feedback(db: Any, tmp_path: Any) -> None:
+    from storage.runs import claim_run
+
+    _, factory = db
+    artifacts = ArtifactStore(tmp_path / "art")
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        teacher, _ = f.user(s, Role.ORACLE)
+        run_id = f.run(s, admin).id
+        uid = teacher.id
+    with transaction(factory) as s:
+        first = claim_run(s, "frozen", 60)
+    assert first is not None
+    zombie = DatabaseFeedback(factory, artifacts, run_id, "point-reach", epoch=first.epoch)
+    zombie.submit_queries(_queries(0, 2))
+    _mark_ready(factory)
+    with transaction(factory) as s:  # the frozen worker was taken over ...
+        s.execute(update(Run).where(Run.id == run_id).values(epoch=first.epoch + 1, worker_id="new"))
+    _teach(factory, uid, run_id, 2)
+    assert zombie.collect_answers() == []  # ... so when it thaws it takes nothing
+    owner = DatabaseFeedback(factory, artifacts, run_id, "point-reach", epoch=first.epoch + 1)
+    assert len(owner.collect_answers()) == 2  # the labels wait for the worker that holds the run
