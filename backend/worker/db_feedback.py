@@ -35,6 +35,7 @@ from storage.models import (
     utcnow,
 )
 from storage.run_states import ACTIVE_STATUSES
+from storage.runs import LostClaim
 
 ROUND_PRIORITY = 10_000
 """Priority = round * ROUND_PRIORITY - rank: later rounds first, the selector's order within."""
@@ -76,6 +77,10 @@ class DatabaseFeedback:
         if not queries:
             return
         with transaction(self.factory) as s:
+            if not s.scalar(select(self._still_held())):
+                # Pairs of a learner state that another worker has replaced would reach teachers
+                # under ids the new state uses for its own.
+                raise LostClaim(f"run {self.run_id} is no longer held at epoch {self.epoch}")
             for rank, q in enumerate(queries):
                 first, second = self._trajectory_row(s, q.first), self._trajectory_row(s, q.second)
                 s.add(

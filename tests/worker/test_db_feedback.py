@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
 from sqlalchemy import select, update
 
 from backend.learner.feedback import Label, Query
@@ -13,6 +14,7 @@ from storage.artifacts import ArtifactStore
 from storage.db import transaction
 from storage.models import ClipStatus, DemonstrationRecord, MetricRecord, QueryRecord, Role, Run, TrajectoryRecord
 from storage.queue import answer, lease_next
+from storage.runs import LostClaim
 from tests import factories as f
 
 
@@ -128,5 +130,7 @@ def test_a_learner_that_lost_its_claim_takes_no_feedback(db: Any, tmp_path: Any)
         s.execute(update(Run).where(Run.id == run_id).values(epoch=first.epoch + 1, worker_id="new"))
     _teach(factory, uid, run_id, 2)
     assert zombie.collect_answers() == []  # ... so when it thaws it takes nothing
+    with pytest.raises(LostClaim):
+        zombie.submit_queries(_queries(2, 1))  # and asks nothing
     owner = DatabaseFeedback(factory, artifacts, run_id, "point-reach", epoch=first.epoch + 1)
     assert len(owner.collect_answers()) == 2  # the labels wait for the worker that holds the run
