@@ -82,8 +82,11 @@ class Heartbeat:
 
     def _loop(self) -> None:
         while not self._done.wait(self.interval):
-            if self.beat():
-                return
+            try:
+                if self.beat():
+                    return
+            except Exception:  # a silent thread would lose the run of a live worker: keep beating
+                log.exception("run %s: heartbeat", self.claim.run_id)
 
     # ----- one beat ---------------------------------------------------------------------
     def beat(self) -> bool:
