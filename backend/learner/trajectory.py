@@ -80,25 +80,32 @@ def save_trajectories(path: Path, trajectories: list[Trajectory], meta: dict[str
 
 
 def load_trajectories(path: Path) -> tuple[list[Trajectory], dict[str, str | float]]:
-    import json
-
     with np.load(path, allow_pickle=False) as data:
         missing = [k for k in ("lengths", *_ARRAYS) if k not in data]
         if missing:
             raise ValueError(f"{path}: not a trajectory file (missing arrays: {', '.join(missing)})")
-        lengths = data["lengths"]
-        meta = json.loads(str(data["meta"])) if "meta" in data else {}
-        arrays = {k: data[k] for k in _ARRAYS}
-        context = data.get("context")
+        arrays = {k: data[k] for k in ("lengths", *_ARRAYS, "meta", "context") if k in data}
+    return trajectories_from_arrays(arrays, str(path))
+
+
+def trajectories_from_arrays(
+    arrays: dict[str, np.ndarray], source: str = "file"
+) -> tuple[list[Trajectory], dict[str, str | float]]:
+    """Split the concatenated arrays of the file format into trajectories (and the meta)."""
+    import json
+
+    lengths = arrays["lengths"]
+    meta = json.loads(str(arrays["meta"])) if "meta" in arrays else {}
+    context = arrays.get("context")
     if context is not None and len(context) != len(lengths):
-        raise ValueError(f"{path}: context has {len(context)} rows for {len(lengths)} episodes")
+        raise ValueError(f"{source}: context has {len(context)} rows for {len(lengths)} episodes")
     total = int(lengths.sum()) if len(lengths) else 0
     for k in ("obs", "actions", "next_obs", "rewards", "successes", "terminated"):
         if len(arrays[k]) != total:
-            raise ValueError(f"{path}: {k} has {len(arrays[k])} rows, lengths sum to {total}")
+            raise ValueError(f"{source}: {k} has {len(arrays[k])} rows, lengths sum to {total}")
     for k in ("qpos", "qvel"):
         if len(arrays[k]) != total + len(lengths):
-            raise ValueError(f"{path}: {k} has {len(arrays[k])} rows, expected {total + len(lengths)}")
+            raise ValueError(f"{source}: {k} has {len(arrays[k])} rows, expected {total + len(lengths)}")
     out: list[Trajectory] = []
     start = 0
     for i, n in enumerate(lengths.tolist()):

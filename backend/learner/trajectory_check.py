@@ -20,6 +20,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from backend.learner.trajectory import Trajectory, trajectories_from_arrays
+
 STEP_ARRAYS = ("obs", "actions", "next_obs", "rewards", "successes", "terminated")
 """One row per step (sum of lengths rows)."""
 STATE_ARRAYS = ("qpos", "qvel")
@@ -148,10 +150,12 @@ def check_arrays(arrays: dict[str, np.ndarray], shape: TaskShape) -> None:
             raise TrajectoryFileError("meta: must be a JSON object")
 
 
-def check_file(path: Path, shape: TaskShape, max_bytes: int) -> None:
-    """Both steps; raises :class:`TrajectoryFileError`."""
+def check_file(path: Path, shape: TaskShape, max_bytes: int) -> list[Trajectory]:
+    """Both steps, then the file's trajectories (read once); raises :class:`TrajectoryFileError`."""
     inspect_npz(path, max_bytes)
-    check_arrays(load_npz(path), shape)
+    arrays = load_npz(path)
+    check_arrays(arrays, shape)
+    return trajectories_from_arrays(arrays)[0]
 
 
 _SHAPES: dict[str, TaskShape] = {}

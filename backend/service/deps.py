@@ -168,11 +168,12 @@ def visible_run_ids(session: Session, caller: Caller) -> list[int] | None:
     return _run_ids(session, caller)
 
 
-MAX_ID = 2**31 - 1
-"""Largest row id (PostgreSQL's INTEGER); a larger one names nothing (404), and is never sent
-to the database (SQLite cannot even bind integers beyond 64 bits)."""
 MAX_INT = 2**31 - 1
-"""Largest value of any other integer parameter that is compared with a column."""
+"""Largest value of an integer column (PostgreSQL's INTEGER); parameters compared with one are
+bounded by it, and a larger one is never sent to the database (SQLite cannot even bind integers
+beyond 64 bits)."""
+MAX_ID = MAX_INT
+"""Largest row id; a larger one names nothing (404)."""
 
 
 def _integer_text(value: object) -> object:

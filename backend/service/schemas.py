@@ -92,8 +92,15 @@ TOP_LEVEL_FIELDS = {
 SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device", "teacher")
 """Config fields the service decides: paths and resources of the worker machines, and the
 teacher (the service's teachers are the people and oracles invited to the run)."""
+TOP_LEVEL_OF = {path: name for name, path in TOP_LEVEL_FIELDS.items()}
+"""RunConfig field -> the RunCreate field that sets it."""
 NOT_IN_CONFIG = frozenset(TOP_LEVEL_FIELDS.values()) | frozenset(SERVER_OWNED_FIELDS)
 """RunConfig fields that RunCreate.config may not hold."""
+
+
+def _task_enum(schema: dict[str, Any]) -> None:
+    # A callable, so that the environments are probed when the schema is asked for, not at import.
+    schema["enum"] = list(available_tasks())
 
 
 def _config_schema(schema: dict[str, Any]) -> None:
@@ -123,7 +130,7 @@ class RunCreate(Body):
     task: str = Field(
         max_length=100,
         description="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id with continuous spaces",
-        json_schema_extra={"enum": list(available_tasks())},
+        json_schema_extra=_task_enum,
     )
     method: Method = Method.AILP
     demos: Int = ranged(RunConfig, "demos", 1, "Scripted demonstrations to start with")

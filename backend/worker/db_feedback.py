@@ -186,8 +186,7 @@ class DatabaseFeedback:
         for demo_id, path in sorted(rows):
             try:
                 file = self.artifacts.path(path)
-                check_file(file, self._shape(), self.max_array_bytes)
-                demos.extend(load_trajectories(file)[0])
+                demos.extend(check_file(file, self._shape(), self.max_array_bytes))
             except Exception as exc:
                 self._reject(demo_id, str(exc) if isinstance(exc, ValueError) else type(exc).__name__)
         return demos

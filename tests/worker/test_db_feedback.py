@@ -18,6 +18,13 @@ from storage.runs import LostClaim
 from tests import factories as f
 
 
+def _run_and_teacher(factory: Any) -> tuple[int, int]:
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        teacher, _ = f.user(s, Role.ORACLE)
+        return f.run(s, admin).id, teacher.id
+
+
 def _teach(factory: Any, uid: int, run_id: int, n: int, label: str = "first") -> list[int]:
     done = []
     for _ in range(n):
@@ -48,11 +55,7 @@ def _mark_ready(factory: Any) -> None:
 def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
     _, factory = db
     artifacts = ArtifactStore(tmp_path / "art")
-    with transaction(factory) as s:
-        admin, _ = f.user(s, Role.ADMIN)
-        teacher, _ = f.user(s, Role.ORACLE)
-        run_id = f.run(s, admin).id
-        uid = teacher.id
+    run_id, uid = _run_and_teacher(factory)
     src = DatabaseFeedback(factory, artifacts, run_id, "point-reach")
     src.recover()
     src.submit_queries(_queries(0, 3))
@@ -115,11 +118,7 @@ def test_a_learner_that_lost_its_claim_takes_no_feedback(db: Any, tmp_path: Any)
 
     _, factory = db
     artifacts = ArtifactStore(tmp_path / "art")
-    with transaction(factory) as s:
-        admin, _ = f.user(s, Role.ADMIN)
-        teacher, _ = f.user(s, Role.ORACLE)
-        run_id = f.run(s, admin).id
-        uid = teacher.id
+    run_id, uid = _run_and_teacher(factory)
     with transaction(factory) as s:
         first = claim_run(s, "frozen", 60)
     assert first is not None

@@ -9,7 +9,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, HTTPException, UploadFile, status
 from sqlalchemy import delete, select
 
-from backend.learner.trajectory import load_trajectories, save_trajectories
+from backend.learner.trajectory import save_trajectories
 from backend.learner.trajectory_check import check_file, shape_of_task
 from backend.service.deps import (
     ArtifactsDep,
@@ -84,8 +84,7 @@ def upload(
         path = Path(tmp) / "upload.npz"
         path.write_bytes(data)
         try:
-            check_file(path, shape_of_task(run.task), settings.max_upload_array_bytes)
-            demos, _ = load_trajectories(path)
+            demos = check_file(path, shape_of_task(run.task), settings.max_upload_array_bytes)
         except ValueError as exc:  # TrajectoryFileError: "<array or file>: <problem>"
             array, _, problem = str(exc).replace(str(path), "file").partition(": ")
             loc = ("body", "file") if array == "file" else ("body", "file", array)

@@ -19,6 +19,7 @@ from backend.service.schemas import (
     NOT_IN_CONFIG,
     TEACHER_LABEL,
     TOP_LEVEL_FIELDS,
+    TOP_LEVEL_OF,
     FeedbackCounts,
     InvitedOut,
     InviteIn,
@@ -67,7 +68,7 @@ def build_config(body: RunCreate) -> RunConfig:
     data: dict[str, Any] = json.loads(json.dumps(body.config or {}))  # a deep copy
     for name in sorted(NOT_IN_CONFIG):
         if _holds(data, name):
-            twin = {v: k for k, v in TOP_LEVEL_FIELDS.items()}.get(name)
+            twin = TOP_LEVEL_OF.get(name)
             why = f"give it as the top-level field {twin}" if twin else "set by the server, not per run"
             raise ConfigError(f"{name}: {why}")
     for attr in body.model_fields_set & set(TOP_LEVEL_FIELDS):
@@ -83,7 +84,7 @@ def config_error_loc(exc: ConfigError) -> HTTPException:
     """A 422 at the field the caller wrote (or whose default applied): ``body.alpha`` for the
     top-level ones, else under ``body.config``."""
     field = str(exc).partition(": ")[0]
-    top = {v: k for k, v in TOP_LEVEL_FIELDS.items()}.get(field)
+    top = TOP_LEVEL_OF.get(field)
     if top is not None and not str(exc).endswith(f"top-level field {top}"):
         return config_error(ConfigError(str(exc).replace(field, top, 1)))
     return config_error(exc, ("body", "config"))
