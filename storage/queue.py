@@ -16,7 +16,7 @@ from sqlalchemy import ColumnElement, and_, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
-from storage.models import TERMINAL_STATUSES, LabelRecord, QueryRecord, QueryStatus, Run, utcnow
+from storage.models import TERMINAL_STATUSES, DemonstrationRecord, LabelRecord, QueryRecord, QueryStatus, Run, utcnow
 
 MAX_LEASES_PER_TEACHER = 3
 """A teacher may hold the pair on screen and the prefetched ones."""
@@ -24,6 +24,37 @@ MAX_LEASES_PER_TEACHER = 3
 
 class QueueConflict(Exception):
     """The request contradicts the query's state (HTTP 409)."""
+
+
+class RunEnded(QueueConflict):
+    """Feedback for a run that has ended (HTTP 409)."""
+
+
+def lock_open_run(session: Session, run_id: int) -> Run:
+    """The run, locked until the transaction ends, for writing feedback to it.
+
+    Feedback writes and a learner's completion serialise on this row lock, so a label or a
+    demonstration either reaches the learner's final state or is refused (the run has ended):
+    never accepted and then left unused. Raises :class:`RunEnded` for an ended run.
+    """
+    run = session.scalars(select(Run).where(Run.id == run_id).with_for_update()).one()
+    session.refresh(run)
+    if run.status in TERMINAL_STATUSES:
+        raise RunEnded(f"run {run_id} is {run.status.value}; it takes no more feedback")
+    return run
+
+
+def unused_feedback(session: Session, run_id: int) -> int:
+    """Labels and demonstrations given to the run that no learner state holds yet."""
+    labels = select(func.count()).where(
+        LabelRecord.run_id == run_id, LabelRecord.used_gen.is_(None), LabelRecord.retracted_at.is_(None)
+    )
+    demos = select(func.count()).where(
+        DemonstrationRecord.run_id == run_id,
+        DemonstrationRecord.used_gen.is_(None),
+        DemonstrationRecord.rejected_at.is_(None),
+    )
+    return int(session.scalar(labels) or 0) + int(session.scalar(demos) or 0)
 
 
 def _available(now: datetime) -> ColumnElement[bool]:
@@ -103,6 +134,7 @@ class AnswerResult:
 
 
 def answer(session: Session, query: QueryRecord, user_id: int, label: str, time_taken_ms: int | None) -> AnswerResult:
+    lock_open_run(session, query.run_id)
     existing = session.scalars(
         select(LabelRecord).where(LabelRecord.query_id == query.id, LabelRecord.retracted_at.is_(None))
     ).first()

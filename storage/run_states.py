@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 
 from storage.events import add_event
 from storage.models import TERMINAL_STATUSES, Run, RunStatus, utcnow
-from storage.queue import expire_open_queries
+from storage.queue import expire_open_queries, unused_feedback
 
 
 class RunAction(enum.StrEnum):
@@ -77,6 +77,11 @@ class TransitionRefused(Exception):
     """The run's status does not allow this; the message says why (HTTP 409)."""
 
 
+class FeedbackArrived(Exception):
+    """A learner that spent its budget cannot complete yet: feedback its final state does not
+    hold arrived after its last look. It takes that feedback, checkpoints, and asks again."""
+
+
 def allowed_actions(status: RunStatus) -> list[RunAction]:
     """The actions that change something in ``status`` (what the UI offers as buttons)."""
     return [a for a, moves in ACTION_MOVES.items() if status in moves and moves[status] is not status]
@@ -125,15 +130,25 @@ def release(
     outcome: WorkerOutcome,
     error: str | None = None,
     progress: dict[str, Any] | None = None,
+    holds_feedback: bool = False,
 ) -> RunStatus | None:
     """The worker holding ``run_id`` at ``epoch`` lets it go; returns the new status, or None if
-    the worker no longer held it (another took it over)."""
+    the worker no longer held it (another took it over).
+
+    ``holds_feedback``: the learner uses labels and demonstrations, so it may complete only
+    once its final state holds all of them; otherwise :class:`FeedbackArrived` is raised and
+    the caller's transaction must roll back.
+    """
     for _ in range(5):
         run = session.get(Run, run_id, populate_existing=True)
         if run is None or run.epoch != epoch or run.status not in ACTIVE_STATUSES:
             return None
         new = OUTCOME_MOVES[outcome][run.status]
+        # The compare-and-set takes the row lock first, so the count below sees every feedback
+        # write that got in before it, and none can get in after it (see lock_open_run).
         if _move(session, run, new, {**(progress or {}), "error": error}, epoch=epoch):
+            if holds_feedback and outcome is WorkerOutcome.FINISHED and unused_feedback(session, run_id):
+                raise FeedbackArrived(f"run {run_id} got feedback after its learner's last look")
             return new
     return None
 

@@ -109,15 +109,14 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
         with db.connect() as c:
             recovered = c.scalars(select(EventRecord.payload).where(EventRecord.kind == "recovered")).all()
             labels = c.execute(select(LabelRecord.id, LabelRecord.used_gen, LabelRecord.created_at)).all()
-            final_ck = c.scalar(select(func.max(CheckpointRecord.created_at)).where(CheckpointRecord.run_id == rid))
         assert recovered[-1]["restored_gen"] >= 0
         assert len(labels) >= labels_at_kill
-        # No acknowledged label is lost: all were used by the learner, and the final checkpoint
-        # holds exactly those (the ones given before the kill included).
+        # No acknowledged label is lost: every one, those given before the kill and those that
+        # raced the completion included, is in the final checkpoint (a later one is refused).
         unused = [lab for lab in labels if lab.used_gen is None]
-        assert all(lab.created_at >= final_ck for lab in unused), unused
+        assert not unused
         state = torch.load(tmp_path / "artifacts" / "runs" / str(rid) / "checkpoint.pt", weights_only=False)
-        assert len(state["trainer"]["prefs"]["all"]) == len(labels) - len(unused)
+        assert len(state["trainer"]["prefs"]["all"]) == len(labels)
         # Evaluation metrics and the LDRE's preference loss are in the database.
         metrics = http.get(f"/api/runs/{rid}/metrics").json()["series"]
         assert len(metrics["eval/success"]) >= 3

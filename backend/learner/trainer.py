@@ -202,6 +202,13 @@ class Trainer:
             self._checkpoint()
         return done
 
+    def take_late_feedback(self) -> None:
+        """After the budget is spent: take feedback that arrived since the last look into the
+        final state, and checkpoint it (the run completes only once that state holds it all)."""
+        if self.uses_preferences and not self.pretraining:
+            self._pull_feedback()
+        self._checkpoint()
+
     def _checkpoint(self) -> None:
         self.checkpoint_requested = False
         # Advanced first, so that the saved state does not ask to checkpoint again on resume.

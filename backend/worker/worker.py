@@ -28,10 +28,14 @@ from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
 from storage.events import add_event
 from storage.models import CheckpointRecord
-from storage.run_states import WorkerOutcome, release
+from storage.run_states import FeedbackArrived, WorkerOutcome, release
 from storage.runs import Claim, LostClaim, claim_run
 
 log = logging.getLogger("ailp.worker")
+
+MAX_LATE_FEEDBACK_ROUNDS = 5
+"""Labels come only for leased pairs, which a completing run stops handing out, so one or two
+rounds suffice; the bound keeps a flood of demonstration uploads from holding a run open."""
 
 
 def default_worker_name() -> str:
@@ -139,8 +143,29 @@ class Worker:
             log.exception("run %s failed", claim.run_id)
             self._release(claim, WorkerOutcome.FAILED, f"{type(exc).__name__}: {exc}")
             return
-        outcome = WorkerOutcome.INTERRUPTED if trainer.stopped else WorkerOutcome.FINISHED
-        self._release(claim, outcome, progress=progress_values(trainer.progress()))
+        if trainer.stopped:
+            self._release(claim, WorkerOutcome.INTERRUPTED, progress=progress_values(trainer.progress()))
+        else:
+            self._complete(claim, trainer, feedback)
+
+    def _complete(self, claim: Claim, trainer: Trainer, feedback: DatabaseFeedback) -> None:
+        """Complete the run once its final checkpoint holds every label and demonstration given to
+        it: feedback that arrived after the learner's last look is taken and checkpointed first."""
+        feedback.undo_window = 0.0  # the run is over: a label still within its undo window counts
+        for _ in range(MAX_LATE_FEEDBACK_ROUNDS):
+            try:
+                self._release(claim, WorkerOutcome.FINISHED, progress=progress_values(trainer.progress()),
+                              holds_feedback=trainer.uses_preferences)  # fmt: skip
+                return
+            except FeedbackArrived as exc:
+                log.info("%s; taking it", exc)
+                try:
+                    trainer.take_late_feedback()
+                except LostClaim as lost:
+                    log.warning("run %s: %s; letting it go", claim.run_id, lost)
+                    return
+        # Feedback keeps arriving faster than it can be checkpointed: complete with what is held.
+        self._release(claim, WorkerOutcome.FINISHED, progress=progress_values(trainer.progress()))
 
     def _build(self, claim: Claim, beats: Heartbeat) -> tuple[Trainer, DatabaseFeedback]:
         cfg = check_config(run_config_for_worker(claim.config, self.settings))
@@ -178,8 +203,13 @@ class Worker:
         return on_checkpoint
 
     def _release(
-        self, claim: Claim, outcome: WorkerOutcome, error: str | None = None, progress: dict[str, Any] | None = None
+        self,
+        claim: Claim,
+        outcome: WorkerOutcome,
+        error: str | None = None,
+        progress: dict[str, Any] | None = None,
+        holds_feedback: bool = False,
     ) -> None:
         with transaction(self.factory) as s:
-            status = release(s, claim.run_id, claim.epoch, outcome, error, progress)
+            status = release(s, claim.run_id, claim.epoch, outcome, error, progress, holds_feedback)
         log.info("run %s: %s", claim.run_id, status.value if status else "claim already lost")

@@ -1,19 +1,33 @@
 """Every move of a run's status, on both databases: the table itself, the API's requests, the
-worker's outcomes, silent workers, and a request racing a release."""
+worker's outcomes, silent workers, a request racing a release, and feedback racing a completion."""
 
 from __future__ import annotations
 
+import threading
 from datetime import timedelta
 from typing import Any
 
 import pytest
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 
 from storage.db import transaction
-from storage.models import TERMINAL_STATUSES, EventRecord, QueryRecord, QueryStatus, Role, Run, RunStatus, utcnow
+from storage.models import (
+    TERMINAL_STATUSES,
+    DemonstrationRecord,
+    EventRecord,
+    LabelRecord,
+    QueryRecord,
+    QueryStatus,
+    Role,
+    Run,
+    RunStatus,
+    utcnow,
+)
+from storage.queue import RunEnded, answer, lock_open_run
 from storage.run_states import (
     ACTION_MOVES,
     OUTCOME_MOVES,
+    FeedbackArrived,
     RunAction,
     TransitionRefused,
     WorkerOutcome,
@@ -158,3 +172,81 @@ def test_a_request_that_races_a_release_is_decided_on_the_new_status(db: Any) ->
         with pytest.raises(TransitionRefused, match="is completed; cannot pause"):
             request(api, run, RunAction.PAUSE)
     assert _status(factory, rid) is S.COMPLETED
+
+
+def _leased_query(factory: Any, tmp_path: Any) -> tuple[int, int, int]:
+    from storage.artifacts import ArtifactStore
+
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        run = f.run(s, admin)
+        q = f.query(s, ArtifactStore(tmp_path), run, 0)
+        q.status, q.leased_to, q.lease_expires_at = QueryStatus.LEASED, admin.id, utcnow() + timedelta(minutes=5)
+        return run.id, q.id, admin.id
+
+
+def test_a_learner_completes_only_once_its_final_state_holds_every_label(db: Any, tmp_path: Any) -> None:
+    _, factory = db
+    rid, qid, uid = _leased_query(factory, tmp_path)
+    with transaction(factory) as s:
+        claim = claim_run(s, "w", 60)
+    assert claim is not None
+    with transaction(factory) as s:
+        query = s.get(QueryRecord, qid)
+        assert query is not None
+        label = answer(s, query, uid, "left", None).label.id
+    with pytest.raises(FeedbackArrived), transaction(factory) as s:
+        release(s, rid, claim.epoch, WorkerOutcome.FINISHED, holds_feedback=True)
+    assert _status(factory, rid) is S.RUNNING  # rolled back: still held, the pair still open
+    with transaction(factory) as s:  # the learner takes it into a checkpoint of generation 0
+        s.execute(update(LabelRecord).where(LabelRecord.id == label).values(used_gen=0))
+    with transaction(factory) as s:
+        assert release(s, rid, claim.epoch, WorkerOutcome.FINISHED, holds_feedback=True) is S.COMPLETED
+
+
+def test_feedback_for_an_ended_run_is_refused_not_left_unused(db: Any, tmp_path: Any) -> None:
+    _, factory = db
+    rid, qid, uid = _leased_query(factory, tmp_path)
+    with transaction(factory) as s:
+        s.execute(update(Run).where(Run.id == rid).values(status=S.COMPLETED))
+    with pytest.raises(RunEnded, match="is completed; it takes no more feedback"), transaction(factory) as s:
+        query = s.get(QueryRecord, qid)
+        assert query is not None
+        answer(s, query, uid, "left", None)
+    with factory() as s:
+        assert s.scalar(select(func.count()).select_from(LabelRecord)) == 0
+
+
+def test_a_demonstration_being_written_holds_back_the_completion_until_it_is_committed(
+    database_url: str, db: Any, tmp_path: Any
+) -> None:
+    """The race that the row lock closes: feedback committed between the learner's last look and
+    its completion. The completion waits for the upload's transaction and then sees it."""
+    if not database_url.startswith("postgresql"):
+        pytest.skip("SQLite serialises every write transaction (BEGIN IMMEDIATE) already")
+    _, factory = db
+    rid, _, uid = _leased_query(factory, tmp_path)
+    with transaction(factory) as s:
+        claim = claim_run(s, "w", 60)
+    assert claim is not None
+    outcome: list[object] = []
+
+    def complete() -> None:
+        try:
+            with transaction(factory) as s:
+                outcome.append(release(s, rid, claim.epoch, WorkerOutcome.FINISHED, holds_feedback=True))
+        except FeedbackArrived as exc:
+            outcome.append(exc)
+
+    with transaction(factory) as api:  # what the upload endpoint does
+        lock_open_run(api, rid)  # held until commit
+        api.add(DemonstrationRecord(run_id=rid, user_id=uid, name="d", length=1, true_return=0.0, success=False,
+                                    array_path="d.npz"))  # fmt: skip
+        api.flush()
+        worker = threading.Thread(target=complete)
+        worker.start()
+        worker.join(1.0)
+        assert worker.is_alive() and not outcome  # the completion waits on the lock
+    worker.join(10)
+    assert len(outcome) == 1 and isinstance(outcome[0], FeedbackArrived)
+    assert _status(factory, rid) is S.RUNNING

@@ -133,3 +133,54 @@ def test_a_demonstration_the_learner_cannot_use_is_quarantined_and_the_run_compl
         assert demos["good"].rejected_at is None and demos["good"].used_gen is not None
         rejected = s.scalars(select(EventRecord).where(EventRecord.kind == "demonstration_rejected")).all()
         assert len(rejected) == 2
+
+
+def test_a_run_completes_only_with_every_label_in_its_final_checkpoint(
+    db: Any, database_url: str, tmp_path: Path
+) -> None:
+    """Labels the learner has not taken when its budget is spent (here all of them: they stay in
+    a long undo window) are taken into a last checkpoint before the run completes."""
+    import contextlib
+
+    import torch
+    from sqlalchemy import func, update
+
+    from storage.models import LabelRecord, QueryRecord, QueryStatus, utcnow
+    from storage.queue import QueueConflict, answer
+
+    _, factory = db
+    settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
+                        heartbeat_seconds=0.2, worker_threads=1, undo_window_seconds=3600)  # fmt: skip
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        r = f.run(s, admin)
+        r.config = to_dict(tiny_config(tmp_path, steps=360))
+        rid, uid = r.id, admin.id
+    done = threading.Event()
+
+    def teacher() -> None:  # answers every pair as soon as it is asked
+        while not done.is_set():
+            with transaction(factory) as s:
+                for q in s.scalars(select(QueryRecord).where(QueryRecord.status == QueryStatus.PENDING)).all():
+                    s.execute(update(QueryRecord).where(QueryRecord.id == q.id)
+                              .values(status=QueryStatus.LEASED, leased_to=uid, lease_expires_at=utcnow()))  # fmt: skip
+                    s.refresh(q)
+                    with contextlib.suppress(QueueConflict):  # the run ended meanwhile
+                        answer(s, q, uid, "first", None)
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=teacher)
+    thread.start()
+    try:
+        Worker(settings, "w").run_forever(render=False, once=True)
+    finally:
+        done.set()
+        thread.join(10)
+    with factory() as s:
+        run = s.get(Run, rid)
+        assert run is not None and run.status is RunStatus.COMPLETED, run.error
+        labels = s.scalar(select(func.count()).select_from(LabelRecord))
+        unused = s.scalar(select(func.count()).where(LabelRecord.used_gen.is_(None)))
+    assert labels and labels >= 8 and unused == 0
+    state = torch.load(tmp_path / "art" / "runs" / str(rid) / "checkpoint.pt", weights_only=False)
+    assert len(state["trainer"]["prefs"]["all"]) == labels

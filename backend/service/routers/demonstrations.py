@@ -24,6 +24,7 @@ from backend.service.deps import (
 from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
 from backend.service.schemas import DemonstrationOut
 from storage.models import TERMINAL_STATUSES, DemonstrationRecord
+from storage.queue import RunEnded, lock_open_run
 
 router = APIRouter(tags=["demonstrations"], responses=ERROR_RESPONSES)
 
@@ -89,6 +90,10 @@ def upload(
             array, _, problem = str(exc).replace(str(path), "file").partition(": ")
             loc = ("body", "file") if array == "file" else ("body", "file", array)
             raise unprocessable(loc, problem or array) from None
+    try:
+        lock_open_run(session, run_id)  # it may have ended while the file was checked
+    except RunEnded as exc:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     out = []
     for i, d in enumerate(demos):
         rec = DemonstrationRecord(
