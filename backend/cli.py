@@ -3,24 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import enum
 import json
 import os
 import sys
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, get_args, get_origin
 
 from backend.learner.config import (
+    Bounds,
     ConfigError,
     DemoKind,
-    Method,
-    Precision,
-    PrefLoss,
-    QuerySelection,
     RunConfig,
     from_dict,
     load_config_file,
     merge_config,
 )
+from backend.learner.config_schema import ConfigField, leaf_fields
 
 DEFAULT_STEPS = 20_000
 """Default learning budget of ``ailp train``: a short run that shows the loop working."""
@@ -58,29 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     t = sub.add_parser("train", help="train a run headless with a simulated teacher")
-    t.add_argument("--task", help="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id")
-    t.add_argument("--method", choices=[m.value for m in Method])
-    t.add_argument("--demos", type=_nonneg_int, help="number of initial demonstrations")
-    t.add_argument("--demo-kind", choices=[k.value for k in DemoKind])
-    t.add_argument("--demo-file", help="load demonstrations from this .npz")
-    t.add_argument("--prefs-per-round", type=_nonneg_int)
-    t.add_argument("--query-interval", type=_positive_int, help="environment steps between query rounds")
-    t.add_argument("--query-selection", choices=[q.value for q in QuerySelection])
-    t.add_argument("--alpha", type=_nonneg_float, help="weight of the preference loss")
-    t.add_argument("--pref-loss", choices=[x.value for x in PrefLoss])
-    t.add_argument("--no-log-pi", action="store_true", help="ablation: R(xi) without the log pi term")
-    t.add_argument("--steps", type=_positive_int, help=f"learning steps after pre-training (default {DEFAULT_STEPS})")
-    t.add_argument("--seed", type=_nonneg_int)
-    t.add_argument("--teacher", help="oracle, stochastic, myopic, mistake, skip or equal")
+    add_config_flags(t)
     t.add_argument("--out", help="run folder (default: a new runs/<task>-<method>-s<seed>[-N])")
     t.add_argument("--config", help="TOML or JSON file with any RunConfig fields")
-    t.add_argument("--device", help="torch device, e.g. cpu or cuda")
-    t.add_argument(
-        "--precision",
-        choices=[x.value for x in Precision],
-        help="float type of the SAC hidden layers' products (auto: bfloat16 where the hardware has it)",
-    )
-    t.add_argument("--threads", type=_positive_int, help="torch intra-op threads")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -102,31 +81,75 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _config_type(tp: Any, bounds: Bounds | None) -> Any:
+    """An argparse type for one value of a config field: its kind, within its documented range."""
+    kind = int if tp is int else float
+
+    def parse(text: str) -> int | float:
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if bounds is not None and not bounds.contains(v):
+            raise argparse.ArgumentTypeError(f"{text!r} must be in {bounds.describe()}")
+        return v
+
+    return parse
+
+
+def _flag_kwargs(f: ConfigField) -> dict[str, Any]:
+    tp = f.type
+    args = [a for a in get_args(tp) if a is not type(None)]
+    if args and get_origin(tp) is not tuple:  # Optional[X]
+        tp = args[0]
+    shown = DEFAULT_STEPS if f.path == "steps" else f.default  # ailp train's own short default
+    default = f" (default {shown})" if shown not in (None, "") else ""
+    kw: dict[str, Any] = {"dest": f.path.replace(".", "__"), "default": None, "help": f.help + default,
+                          "metavar": f.path.rpartition(".")[2].upper()}  # fmt: skip
+    if f.path == "method":
+        from backend.learner.algorithms import ALGORITHMS
+
+        kw["help"] += "; " + "; ".join(f"{m.value}: {cls.info.label}" for m, cls in ALGORITHMS.items())
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        kw["choices"] = [m.value for m in tp]
+        del kw["metavar"]
+    elif tp is bool:
+        kw["action"] = argparse.BooleanOptionalAction
+        del kw["metavar"]
+    elif get_origin(tp) is tuple:
+        item_bounds = f.field.metadata.get("item_bounds")
+        kw["nargs"] = len(item_bounds) if item_bounds else "+"
+        kw["type"] = _config_type(get_args(tp)[0], None if item_bounds else f.field.metadata.get("bounds"))
+        kw["metavar"] = "N"
+    elif tp in (int, float):
+        kw["type"] = _config_type(tp, f.field.metadata.get("bounds"))
+    return kw
+
+
+def add_config_flags(parser: argparse.ArgumentParser) -> None:
+    """A flag for every RunConfig field, from the field itself (type, choices, range, docstring):
+    the common ones by short name (``--alpha``), the rest by path (``--pebble.ensemble-size``)."""
+    groups: dict[str | None, Any] = {}
+    for f in leaf_fields(RunConfig):
+        key = None if f.short else f.section
+        if key not in groups:
+            title = "run settings" if key is None else f"{key} settings"
+            groups[key] = parser.add_argument_group(title)
+        groups[key].add_argument(f.flag, **_flag_kwargs(f))
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     """CLI flags as a nested RunConfig dict; only flags that were given."""
-    top = {
-        "task": args.task,
-        "method": args.method,
-        "demos": args.demos,
-        "demo_kind": args.demo_kind,
-        "demo_file": args.demo_file,
-        "steps": args.steps,
-        "seed": args.seed,
-        "teacher": args.teacher,
-        "device": args.device,
-        "threads": args.threads,
-    }
-    out: dict[str, Any] = {k: v for k, v in top.items() if v is not None}
-    fb = {"prefs_per_round": args.prefs_per_round, "query_interval": args.query_interval}
-    fb["selection"] = args.query_selection
-    ldre: dict[str, Any] = {"alpha": args.alpha, "pref_loss": args.pref_loss}
-    if args.no_log_pi:
-        ldre["use_log_pi"] = False
-    sac = {"precision": args.precision}
-    for name, section in (("feedback", fb), ("ldre", ldre), ("sac", sac)):
-        given = {k: v for k, v in section.items() if v is not None}
-        if given:
-            out[name] = given
+    out: dict[str, Any] = {}
+    for f in leaf_fields(RunConfig):
+        value = getattr(args, f.path.replace(".", "__"), None)
+        if value is None:
+            continue
+        table = out
+        *sections, leaf = f.path.split(".")
+        for sec in sections:
+            table = table.setdefault(sec, {})
+        table[leaf] = value
     return out
 
 
@@ -247,23 +270,10 @@ def cmd_demos(args: argparse.Namespace) -> int:
     return 0
 
 
-_FLAG_OF_FIELD = {
-    "task": "--task",
-    "method": "--method",
-    "demos": "--demos",
-    "demo_kind": "--demo-kind",
-    "demo-file": "--demo-file",
-    "demo_file": "--demo-file",
-    "steps": "--steps",
-    "seed": "--seed",
-    "teacher": "--teacher",
-    "device": "--device",
-    "feedback.prefs_per_round": "--prefs-per-round",
-    "feedback.query_interval": "--query-interval",
-    "feedback.selection": "--query-selection",
-    "ldre.alpha": "--alpha",
-    "ldre.pref_loss": "--pref-loss",
-}
+def _flag_of_field(name: str) -> str | None:
+    if name == "demo-file":
+        return "--demo-file"
+    return next((f.flag for f in leaf_fields(RunConfig) if f.path == name), None)
 
 
 def _as_option(message: str) -> str:
@@ -271,8 +281,13 @@ def _as_option(message: str) -> str:
     if message.startswith("--") or ": " not in message:
         return message
     field_name, problem = message.split(": ", 1)
-    flag = _FLAG_OF_FIELD.get(field_name)
-    return f"{flag}: {problem}" if flag else f"config field {field_name}: {problem}"
+    flag = _flag_of_field(field_name)
+    if flag is None:
+        return f"config field {field_name}: {problem}"
+    # Both names where they differ: the value may have come from --config's file.
+    if flag == "--" + field_name.replace("_", "-") and "." not in field_name:
+        return f"{flag}: {problem}"
+    return f"{flag} ({field_name}): {problem}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,10 +16,10 @@ import numpy as np
 
 from backend.demos import DemoError, expert_mean_return, generate_demos
 from backend.envs import TASKS_WITH_EXPERT, make_env, validate_task
+from backend.learner.algorithms import method_info
 from backend.learner.checkpoint import load_checkpoint, save_checkpoint
 from backend.learner.config import (
     ConfigError,
-    Method,
     QuerySelection,
     RunConfig,
     from_dict,
@@ -28,10 +28,16 @@ from backend.learner.config import (
 )
 from backend.learner.feedback import FeedbackSource
 from backend.learner.metrics import MetricsLog, MetricsSink
-from backend.learner.query import EntropySelector, QuerySelector, UniformSelector
+from backend.learner.query import DisagreementSelector, EntropySelector, QuerySelector, UniformSelector
 from backend.learner.trainer import PretrainCache, Trainer
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
 from backend.teachers import TEACHER_PRESETS, make_teacher
+
+SELECTORS: dict[QuerySelection, type[QuerySelector]] = {
+    QuerySelection.ENTROPY: EntropySelector,
+    QuerySelection.UNIFORM: UniformSelector,
+    QuerySelection.DISAGREEMENT: DisagreementSelector,
+}
 
 CONFIG_NAME = "config.json"
 METRICS_NAME = "metrics.jsonl"
@@ -44,8 +50,15 @@ def check_config(cfg: RunConfig) -> RunConfig:
         task = validate_task(cfg.task)
     except ValueError as exc:
         raise ConfigError(f"task: {exc}") from None
-    if cfg.demos > 0 and cfg.method is not Method.SAC and cfg.demo_file is None and task not in TASKS_WITH_EXPERT:
+    info = method_info(cfg.method)
+    if cfg.demos > 0 and info.uses_demonstrations and cfg.demo_file is None and task not in TASKS_WITH_EXPERT:
         raise ConfigError(f"demos: {task} has no scripted expert; start with demos 0 and upload demonstrations")
+    if not info.random_warmup and info.uses_demonstrations and cfg.demos == 0:
+        raise ConfigError(f"demos: {cfg.method.value} clones the demonstrations before its first step; give at least 1")
+    if cfg.feedback.selection is QuerySelection.DISAGREEMENT and not (
+        "pebble" in info.sections and cfg.pebble.ensemble_size >= 2
+    ):
+        raise ConfigError("feedback.selection: disagreement needs a reward ensemble of 2 or more (the pebble methods)")
     if cfg.teacher not in TEACHER_PRESETS:
         raise ConfigError(f"teacher: unknown {cfg.teacher!r}; known: {', '.join(TEACHER_PRESETS)}")
     check_device(cfg.device)
@@ -73,7 +86,7 @@ def _demo_cache_path(cfg: RunConfig) -> Path:
 
 def load_demos(cfg: RunConfig) -> tuple[list[Trajectory], float | None]:
     """The run's initial demonstrations and, if the file says, the expert mean return."""
-    if cfg.demos == 0 or cfg.method is Method.SAC:
+    if cfg.demos == 0 or not method_info(cfg.method).uses_demonstrations:
         return [], None
     if cfg.demo_file is not None:
         try:
@@ -139,7 +152,7 @@ def build_trainer(
     if feedback is None:
         feedback = make_teacher(cfg.teacher, int(seeds[2]))
     if selector is None:
-        selector = EntropySelector() if cfg.feedback.selection is QuerySelection.ENTROPY else UniformSelector()
+        selector = SELECTORS[cfg.feedback.selection]()
     config_dict = to_dict(cfg)
 
     def checkpoint(trainer: Trainer) -> None:
@@ -151,8 +164,8 @@ def build_trainer(
     if run_dir is not None:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / CONFIG_NAME).write_text(json.dumps(config_dict, indent=2) + "\n")
-    # Only AILP pre-trains; the true-reward SAC reference starts from random steps alone.
-    use_cache = cfg.pretrain.cache and cfg.method is Method.AILP
+    # One cache for every method that pre-trains on state entropy (the paper shares it).
+    use_cache = cfg.pretrain.cache and method_info(cfg.method).entropy_pretraining
     cache = PretrainCache(pretrain_cache_path(cfg)) if use_cache else None
     log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None, metrics_sink)
     return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)

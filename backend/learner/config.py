@@ -76,13 +76,23 @@ class PrefLoss(enum.StrEnum):
 
 class QuerySelection(enum.StrEnum):
     ENTROPY = "entropy"
+    """The largest entropy of P(xi1 > xi2) under the current reward estimate (its ensemble mean)."""
     UNIFORM = "uniform"
+    """Uniformly random pairs."""
+    DISAGREEMENT = "disagreement"
+    """The largest spread of P(xi1 > xi2) across a reward ensemble (PEBBLE's methods only)."""
 
 
 class Method(enum.StrEnum):
+    """The learning methods; each is a plug-in of ``backend/learner/algorithms`` (its registry
+    says what each one uses)."""
+
     AILP = "ailp"
+    AIRL = "airl"
+    PEBBLE = "pebble"
+    BC_PEBBLE = "bc-pebble"
+    DREX_PEBBLE = "drex-pebble"
     SAC = "sac"
-    """Reference only: SAC on the true environment reward (never a teaching method)."""
 
 
 class Precision(enum.StrEnum):
@@ -111,7 +121,8 @@ class SACConfig:
     gamma: float = bounded(0.99, gt=0, lt=1)
     """Discount factor (Table 2)."""
     init_temperature: float = bounded(0.1, gt=0, le=100)
-    """Initial entropy temperature alpha_SAC (Table 2)."""
+    """Initial entropy temperature of SAC (Table 2; logged as ``train/sac_temperature``, not to be
+    confused with AILP's preference weight ``ldre.alpha``)."""
     tau: float = bounded(0.005, gt=0, le=1)
     """Critic target EMA rate (Table 2)."""
     target_update_interval: int = bounded(2, ge=1, le=1_000_000)
@@ -158,6 +169,48 @@ class LDREConfig:
     """Only the most recent this many (non-skipped) preferences are used (section 5)."""
     action_clip: float = bounded(1.0 - 1e-4, gt=0, lt=1)
     """Stored actions are clipped to +-this before atanh in log pi (experts act at exactly +-1)."""
+    updates_per_interval: int = bounded(1, ge=1, le=1000)
+    """LDRE gradient steps at each update (the LEOPARD preprint found AILP sensitive to it)."""
+
+
+@dataclass(frozen=True)
+class PebbleConfig:
+    ensemble_size: int = bounded(3, ge=1, le=32)
+    """Reward networks in the ensemble (Lee et al. 2021; B-Pref)."""
+    hidden_sizes: tuple[int, ...] = bounded((256, 256, 256), ge=1, le=4096, max_len=8)
+    """Hidden layers of each reward network (LeakyReLU, tanh output; B-Pref)."""
+    lr: float = bounded(3e-4, gt=0, le=1)
+    """Adam learning rate of the reward networks (B-Pref)."""
+    batch_size: int = bounded(128, ge=1, le=4096)
+    """Preference pairs per reward gradient step (B-Pref)."""
+    max_epochs: int = bounded(50, ge=1, le=10_000)
+    """Epochs over all labels at most, per reward update (B-Pref's reward_update)."""
+    accuracy_stop: float = bounded(0.97, gt=0, le=1)
+    """A reward update stops once its training accuracy exceeds this (B-Pref)."""
+    poll_interval: int = bounded(20, ge=1, le=1_000_000)
+    """Look for new labels every this many environment steps; the reward is trained only when
+    some arrived (the paper's schedule), and the replay is relabelled by it."""
+    max_preferences: int = bounded(10_000, ge=1, le=1_000_000)
+    """The most recent this many (non-skipped) labels train the reward (B-Pref keeps them all)."""
+
+
+@dataclass(frozen=True)
+class BCConfig:
+    steps: int = bounded(1000, ge=0, le=1_000_000)
+    """Gradient steps of behaviour cloning on the demonstrations, before any environment step."""
+    lr: float = bounded(1e-3, gt=0, le=1)
+    """Adam learning rate of behaviour cloning."""
+    batch_size: int = bounded(256, ge=1, le=65_536)
+    """Demonstration (s, a) pairs per behaviour-cloning step."""
+
+
+@dataclass(frozen=True)
+class DrexConfig:
+    noise_levels: tuple[float, ...] = bounded((0.0, 0.25, 0.5, 0.75, 1.0), ge=0, le=1, max_len=20)
+    """Epsilon of the epsilon-greedy noise injected into the BC policy, one set of rollouts per
+    level (Brown et al. 2019); lower noise is preferred."""
+    rollouts_per_level: int = bounded(2, ge=1, le=100)
+    """Rollouts of the noisy BC policy at each noise level."""
 
 
 @dataclass(frozen=True)
@@ -220,11 +273,45 @@ class RunConfig:
     data_dir: str = "data"
     """Cache folder for generated demonstrations and shared pre-trainings."""
     sac: SACConfig = field(default_factory=SACConfig)
+    """Soft Actor-Critic (every method)."""
     ldre: LDREConfig = field(default_factory=LDREConfig)
+    """The log-density-ratio estimator (AILP, AIRL)."""
+    pebble: PebbleConfig = field(default_factory=PebbleConfig)
+    """The reward ensemble of PEBBLE and its BC/D-REX-initialised variants."""
+    bc: BCConfig = field(default_factory=BCConfig)
+    """Behaviour cloning (BC+PEBBLE, D-REX+PEBBLE)."""
+    drex: DrexConfig = field(default_factory=DrexConfig)
+    """Automatic preferences from noise injection (D-REX+PEBBLE)."""
     feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
+    """The preference schedule and query selection (every method that asks)."""
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+    """Random steps and state-entropy pre-training."""
     eval: EvalConfig = field(default_factory=EvalConfig)
+    """Evaluation rollouts (every method)."""
 
+
+COMMON_FIELDS: dict[str, str] = {
+    "task": "task",
+    "method": "method",
+    "demos": "demos",
+    "demo_kind": "demo_kind",
+    "demo_file": "demo_file",
+    "steps": "steps",
+    "seed": "seed",
+    "teacher": "teacher",
+    "device": "device",
+    "threads": "threads",
+    "feedback.prefs_per_round": "prefs_per_round",
+    "feedback.query_interval": "query_interval",
+    "feedback.selection": "query_selection",
+    "ldre.alpha": "alpha",
+    "ldre.pref_loss": "pref_loss",
+    "ldre.use_log_pi": "log_pi",
+    "sac.precision": "precision",
+}
+"""RunConfig fields set by a short name, by dotted path: the CLI's ``--alpha`` and the API's
+top-level ``alpha`` (what most runs change). Every other field is set by its path: the CLI's
+``--ldre.margin``, the API's ``config.ldre.margin``."""
 
 _T = TypeVar("_T")
 

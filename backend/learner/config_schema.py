@@ -13,7 +13,7 @@ import itertools
 import textwrap
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
-from backend.learner.config import Bounds
+from backend.learner.config import COMMON_FIELDS, Bounds, to_dict
 
 
 @functools.cache
@@ -87,3 +87,46 @@ def config_json_schema(cls: type, exclude: frozenset[str] = frozenset(), prefix:
             schema["description"] = docs[f.name]
         props[f.name] = schema
     return {"type": "object", "properties": props, "additionalProperties": False}
+
+
+@dataclasses.dataclass(frozen=True)
+class ConfigField:
+    """One leaf setting of a config dataclass, as the CLI, the API and the UI present it."""
+
+    path: str
+    """Dotted path in the config: ``ldre.alpha``."""
+    section: str | None
+    """The section (``ldre``), or None for a top-level field."""
+    short: str | None
+    """Its short name where it has one (COMMON_FIELDS): ``alpha``."""
+    type: Any
+    field: dataclasses.Field[Any]
+    default: Any
+    """The default as JSON (enums as values, tuples as lists)."""
+    help: str
+
+    @property
+    def flag(self) -> str:
+        """The CLI option: ``--alpha`` for a short name, else ``--ldre.margin``."""
+        return "--" + (self.short or self.path).replace("_", "-")
+
+    def json_schema(self) -> dict[str, Any]:
+        return {**_type_schema(self.type, self.field, frozenset(), self.path), "description": self.help}
+
+
+def leaf_fields(cls: type) -> list[ConfigField]:
+    """Every leaf field of ``cls`` (a RunConfig), sections flattened, in declaration order."""
+    out: list[ConfigField] = []
+    defaults = to_dict(cls())
+
+    def walk(c: type, prefix: str, section: str | None, values: dict[str, Any]) -> None:
+        hints, docs = get_type_hints(c), field_docs(c)
+        for f in dataclasses.fields(c):
+            tp, path = hints[f.name], prefix + f.name
+            if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+                walk(tp, path + ".", f.name if section is None else f"{section}.{f.name}", values[f.name])
+                continue
+            out.append(ConfigField(path, section, COMMON_FIELDS.get(path), tp, f, values[f.name], docs.get(f.name, "")))
+
+    walk(cls, "", None, defaults)
+    return out

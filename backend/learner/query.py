@@ -8,7 +8,9 @@ from typing import Protocol
 import numpy as np
 
 ScoreFn = Callable[[Sequence[int]], np.ndarray]
-"""Per-step mean return estimates R(xi)/T of trajectory ids under the current reward model."""
+"""Return estimates of trajectory ids under the current reward model: shape (ids,) for one
+model (AILP: the per-step mean R(xi)/T), or (members, ids) for an ensemble (PEBBLE: each
+member's summed return)."""
 
 
 class QuerySelector(Protocol):
@@ -35,8 +37,24 @@ def preference_entropy(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
     return np.asarray(-(p * np.log(p) + (1 - p) * np.log(1 - p)))
 
 
+def pair_probabilities(candidates: Sequence[int], pairs: list[tuple[int, int]], scores: ScoreFn) -> np.ndarray:
+    """(members, pairs) P(xi1 > xi2) = sigmoid(R(xi1) - R(xi2)) under each member's estimate."""
+    ids = sorted(set(candidates))
+    r = np.atleast_2d(scores(ids))
+    col = {tid: k for k, tid in enumerate(ids)}
+    diff = r[:, [col[i] for i, _ in pairs]] - r[:, [col[j] for _, j in pairs]]
+    return np.asarray(0.5 * (1.0 + np.tanh(0.5 * diff)))  # the logistic sigmoid, without overflow
+
+
+def _top(values: np.ndarray, pairs: list[tuple[int, int]], n: int, rng: np.random.Generator) -> list[tuple[int, int]]:
+    # Random tie-break so that equal-valued pairs are not always taken in id order.
+    order = np.lexsort((rng.random(len(pairs)), -values))
+    return [pairs[k] for k in order[:n]]
+
+
 class EntropySelector:
-    """The pairs with the largest entropy of P(xi1 > xi2) under the current estimate."""
+    """The pairs with the largest entropy of P(xi1 > xi2) under the current estimate (the
+    ensemble's mean P for an ensemble)."""
 
     def select(
         self,
@@ -49,14 +67,30 @@ class EntropySelector:
         pairs = _all_pairs(candidates, asked)
         if not pairs or n <= 0:
             return []
-        ids = sorted(set(candidates))
-        r = dict(zip(ids, scores(ids).tolist(), strict=True))
-        a = np.array([r[i] for i, _ in pairs])
-        b = np.array([r[j] for _, j in pairs])
-        ent = preference_entropy(a, b)
-        # Random tie-break so that equal-entropy pairs are not always taken in id order.
-        order = np.lexsort((rng.random(len(pairs)), -ent))
-        return [pairs[k] for k in order[:n]]
+        p = np.clip(pair_probabilities(candidates, pairs, scores).mean(0), 1e-12, 1 - 1e-12)
+        ent = -(p * np.log(p) + (1 - p) * np.log(1 - p))
+        return _top(ent, pairs, n, rng)
+
+
+class DisagreementSelector:
+    """The pairs on which the members of a reward ensemble disagree most: the largest standard
+    deviation of P(xi1 > xi2) across members (PEBBLE's disagreement sampling)."""
+
+    def select(
+        self,
+        candidates: Sequence[int],
+        n: int,
+        scores: ScoreFn,
+        rng: np.random.Generator,
+        asked: set[tuple[int, int]],
+    ) -> list[tuple[int, int]]:
+        pairs = _all_pairs(candidates, asked)
+        if not pairs or n <= 0:
+            return []
+        p = pair_probabilities(candidates, pairs, scores)
+        if p.shape[0] < 2:
+            raise ValueError("disagreement selection needs a reward ensemble of at least 2 members")
+        return _top(p.std(0), pairs, n, rng)
 
 
 class UniformSelector:

@@ -74,13 +74,3 @@ class StateEntropyReward:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.count, self.mean, self.m2 = float(state["count"]), float(state["mean"]), float(state["m2"])
-
-
-class EnvironmentReward:
-    """The true reward. Only for the SAC reference in benchmarks: no teaching method uses it."""
-
-    def __init__(self, replay: ReplayBuffer) -> None:
-        self.replay = replay
-
-    def __call__(self, batch: Transitions) -> torch.Tensor:
-        return self.replay.env_rewards.index_select(0, batch.idx)

@@ -48,11 +48,11 @@ class SAC:
             obs_dim, act_dim, cfg.hidden_sizes, cfg.log_std_bounds, self.compute_dtype
         ).to(device)
         self._new_critics()
-        self.log_alpha = torch.tensor(math.log(cfg.init_temperature), device=device, requires_grad=True)
+        self.log_temperature = torch.tensor(math.log(cfg.init_temperature), device=device, requires_grad=True)
         self.target_entropy = -float(act_dim)
         # Actor and temperature share one Adam: Adam is per-parameter, so this is the same
         # maths as two optimisers, with one backward pass and one fused step instead of two.
-        self.actor_opt = self._adam([*self.actor.parameters(), self.log_alpha])
+        self.actor_opt = self._adam([*self.actor.parameters(), self.log_temperature])
         self.updates = 0
 
     def _new_critics(self) -> None:
@@ -72,8 +72,8 @@ class SAC:
         return torch.optim.Adam(params, lr=self.cfg.lr, betas=self.cfg.betas, fused=self.cfg.fused_adam)
 
     @property
-    def alpha(self) -> torch.Tensor:
-        return self.log_alpha.exp()
+    def temperature(self) -> torch.Tensor:
+        return self.log_temperature.exp()
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
@@ -90,10 +90,10 @@ class SAC:
 
     def update(self, batch: Batch) -> dict[str, float]:
         cfg = self.cfg
-        alpha = self.alpha.detach()
+        temperature = self.temperature.detach()
         with torch.no_grad():
             next_a, next_logp = self.actor.sample(batch.next_obs, self.generator)
-            target_q = self.critic_target(batch.next_obs, next_a).min(0).values - alpha * next_logp
+            target_q = self.critic_target(batch.next_obs, next_a).min(0).values - temperature * next_logp
             target = batch.rewards + cfg.gamma * batch.not_done * target_q
         q = self.critic(batch.obs, batch.actions)
         critic_loss = F.mse_loss(q, target.unsqueeze(0).expand_as(q), reduction="none").mean(1).sum()
@@ -108,15 +108,15 @@ class SAC:
             a, logp = self.actor.sample(batch.obs, self.generator)
             q_pi = self.critic(batch.obs, a).min(0).values
             self.critic.requires_grad_(True)
-            actor_loss = (alpha * logp - q_pi).mean()
-            # alpha is detached in the actor loss and logp in the temperature loss, so the sum's
+            actor_loss = (temperature * logp - q_pi).mean()
+            # temperature is detached in the actor loss and logp in the temperature loss, so the sum's
             # gradient is each loss's gradient on its own parameters.
-            alpha_loss = (self.log_alpha * (-logp.detach() - self.target_entropy)).mean()
+            temperature_loss = (self.log_temperature * (-logp.detach() - self.target_entropy)).mean()
             self.actor_opt.zero_grad(set_to_none=True)
-            (actor_loss + alpha_loss).backward()
+            (actor_loss + temperature_loss).backward()
             self.actor_opt.step()
             metrics["train/actor_loss"] = actor_loss.item()
-            metrics["train/alpha"] = float(alpha)
+            metrics["train/sac_temperature"] = float(temperature)
             metrics["train/entropy"] = -logp.detach().mean().item()
 
         if self.updates % cfg.target_update_interval == 0:
@@ -140,7 +140,7 @@ class SAC:
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
             "critic_target": self.critic_target.state_dict(),
-            "log_alpha": self.log_alpha.detach().clone(),
+            "log_alpha": self.log_temperature.detach().clone(),  # the key of existing checkpoints
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "updates": self.updates,
@@ -157,7 +157,7 @@ class SAC:
         self.critic.load_state_dict(state["critic"])
         self.critic_target.load_state_dict(state["critic_target"])
         with torch.no_grad():
-            self.log_alpha.copy_(state["log_alpha"])
+            self.log_temperature.copy_(state["log_alpha"])
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.updates = int(state["updates"])

@@ -1,12 +1,15 @@
-"""The AILP training loop (Algorithm 1), and the true-reward SAC reference on the same loop.
+"""The training loop: plain off-policy RL (SAC) on the reward of the run's method.
 
+The method (``algorithms/``: AILP's Algorithm 1, PEBBLE and the other baselines, the
+true-reward reference) plugs in its reward model and its hooks; this loop knows none by name.
 Phases of a run, all at episode boundaries so that a checkpoint never has to capture an
 episode in progress:
-1. ``random_steps`` uniform random actions;
-2. ``entropy_steps`` of SAC on PEBBLE's state-entropy reward (AILP only); its end state is
-   cached per (task, seed, settings) and reused by later runs;
-3. learning: SAC on -phi, the LDRE updated every ``update_interval`` steps, query rounds every
-   ``query_interval`` steps (the first right after pre-training), evaluation and checkpoints.
+0. the method's start (behaviour cloning, D-REX's rollouts), before the first step;
+1. ``random_steps`` without SAC updates, acting uniformly at random (or with a BC actor);
+2. ``entropy_steps`` of SAC on PEBBLE's state-entropy reward (methods that pre-train so); its
+   end state is cached per (task, seed, settings) and shared by every such method's runs;
+3. learning: SAC on the method's reward, the method's step and between-episode hooks (reward
+   updates, query rounds), evaluation and checkpoints.
 """
 
 from __future__ import annotations
@@ -22,17 +25,16 @@ import numpy as np
 import torch
 
 from backend.envs.base import TaskEnv
-from backend.learner.config import Method, RunConfig
+from backend.learner.algorithms import ALGORITHMS, Algorithm
+from backend.learner.config import RunConfig
 from backend.learner.demo_buffer import DemoBuffer
 from backend.learner.evaluation import evaluate
-from backend.learner.feedback import FeedbackSource, Query
-from backend.learner.ldre import LDRE
+from backend.learner.feedback import FeedbackSource
 from backend.learner.metrics import Averager, MetricsLog
 from backend.learner.precision import dtype_name
-from backend.learner.preferences import Preference, PreferenceBuffer
 from backend.learner.query import QuerySelector
-from backend.learner.replay import ReplayBuffer
-from backend.learner.rewards import EnvironmentReward, LDREReward, RewardModel, StateEntropyReward
+from backend.learner.replay import ReplayBuffer, Transitions
+from backend.learner.rewards import StateEntropyReward
 from backend.learner.rollout import TrajectoryRecorder
 from backend.learner.sac import SAC, Batch
 from backend.learner.trajectory import Trajectory
@@ -88,25 +90,19 @@ class Trainer:
         eval_env.seed(int(seeds[2].generate_state(1)[0]))
         torch_seed = int(seeds[3].generate_state(1)[0])
         self.sac = SAC(env.obs_dim, env.act_dim, cfg.sac, self.device, seed=torch_seed)
-        self.ldre = LDRE(env.obs_dim, env.act_dim, cfg.ldre, self.device)
         self.replay = ReplayBuffer(env.obs_dim, env.act_dim, cfg.sac.buffer_capacity, self.device)
         self.store = TrajectoryStore(self.device)
-        self.prefs = PreferenceBuffer(cfg.ldre.max_preferences)
         self.demos = DemoBuffer(self.device)
         self.demos.add(demos)
         self.entropy_reward = StateEntropyReward(self.replay, cfg.pretrain.knn_k)
-        self.ldre_reward = LDREReward(self.ldre)
-        self.env_reward = EnvironmentReward(self.replay)
         # Counters (all restored by checkpoints).
         self.env_steps = 0
+        self.started = False
+        """The method's start (``Algorithm.on_start``) has run."""
         self.pretrain_done_at: int | None = None
-        self.next_query_at = 0
         self.next_eval_at = 0
         self.next_checkpoint_at = cfg.checkpoint_interval
         self.next_log_at = LOG_INTERVAL
-        self.next_query_id = 0
-        self.pending: dict[int, tuple[int, int]] = {}
-        self.asked: set[tuple[int, int]] = set()
         self.averager = Averager()
         self.recent_success: deque[float] = deque(maxlen=10)
         self.last_eval_success: float | None = None
@@ -124,6 +120,8 @@ class Trainer:
         """Set from any thread: checkpoint at the next episode end (time-based checkpoints)."""
         self._t0 = time.perf_counter()
         self._steps_at_t0 = 0
+        self.algo: Algorithm = ALGORITHMS[cfg.method](self)
+        """The run's method (the only part that differs between methods)."""
 
     # ----- phases -----------------------------------------------------------------------
     @property
@@ -135,17 +133,18 @@ class Trainer:
         return 0 if self.pretrain_done_at is None else self.env_steps - self.pretrain_done_at
 
     @property
-    def uses_preferences(self) -> bool:
-        return self.cfg.method is Method.AILP
+    def takes_feedback(self) -> bool:
+        """The method reads labels or demonstrations that arrive during the run."""
+        return self.algo.takes_feedback
 
     def _pretrain_length(self) -> int:
         p = self.cfg.pretrain
-        return p.random_steps + (p.entropy_steps if self.cfg.method is Method.AILP else 0)
+        return p.random_steps + (p.entropy_steps if self.algo.info.entropy_pretraining else 0)
 
-    def _reward_model(self) -> RewardModel:
-        if self.cfg.method is Method.SAC:
-            return self.env_reward
-        return self.entropy_reward if self.pretraining else self.ldre_reward
+    def _rewards(self, t: Transitions) -> torch.Tensor:
+        if self.pretraining and self.algo.info.entropy_pretraining:
+            return self.entropy_reward(t)
+        return self.algo.reward(t)
 
     # ----- the loop ---------------------------------------------------------------------
     def train(self, on_progress: ProgressCallback | None = None) -> dict[str, Any]:
@@ -154,6 +153,9 @@ class Trainer:
         torch.set_num_threads(self.cfg.threads)
         if self.pretraining and self.env_steps == 0 and self.pretrain_cache is not None:
             self.pretrain_cache.load_into(self)
+        if not self.started:
+            self.algo.on_start()
+            self.started = True
         self._recorder = None
         self.stopped = False
         self._t0, self._steps_at_t0 = time.perf_counter(), self.env_steps
@@ -176,8 +178,8 @@ class Trainer:
         if on_progress is not None:
             on_progress(self.progress())  # it may raise: e.g. a worker that lost its claim
         self.stopped = True
-        if self.uses_preferences and not self.pretraining:
-            self._pull_feedback()
+        if not self.pretraining:
+            self.algo.on_finish()
         self._checkpoint()
 
     def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
@@ -188,16 +190,14 @@ class Trainer:
             if self.learning_steps >= self.next_eval_at:
                 self._evaluate()
                 self.next_eval_at += self.cfg.eval.interval
-            if self.uses_preferences and self.learning_steps >= self.next_query_at:
-                self._query_round()
-                self.next_query_at += self.cfg.feedback.query_interval
+            self.algo.on_boundary()
         done = not self.pretraining and self.learning_steps >= self.cfg.steps
         if on_progress is not None and on_progress(self.progress()) is False and not done:
             self.stopped = True
             done = True
-        if done and self.uses_preferences and not self.pretraining:
-            # Labels that arrived since the last LDRE update belong in the final state.
-            self._pull_feedback()
+        if done and not self.pretraining:
+            # Feedback that arrived since the method last looked belongs in the final state.
+            self.algo.on_finish()
         if self.env_steps >= self.next_checkpoint_at or done or self.checkpoint_requested:
             self._checkpoint()
         return done
@@ -205,8 +205,8 @@ class Trainer:
     def take_late_feedback(self) -> None:
         """After the budget is spent: take feedback that arrived since the last look into the
         final state, and checkpoint it (the run completes only once that state holds it all)."""
-        if self.uses_preferences and not self.pretraining:
-            self._pull_feedback()
+        if not self.pretraining:
+            self.algo.on_finish()
         self._checkpoint()
 
     def _checkpoint(self) -> None:
@@ -221,18 +221,18 @@ class Trainer:
         if self.pretrain_cache is not None:
             self.pretrain_cache.save_from(self)
         self.pretrain_done_at = self.env_steps
-        if self.cfg.method is Method.AILP and self.cfg.pretrain.entropy_steps > 0:
+        if self.algo.info.entropy_pretraining and self.cfg.pretrain.entropy_steps > 0:
             # The critics learned the intrinsic reward's values; start them afresh (PEBBLE).
             self.sac.reset_critic()
-        self.next_query_at = 0
         self.next_eval_at = 0
+        self.algo.on_learning_start()
         precision = dtype_name(self.sac.compute_dtype)
-        self.log.write({**self._base(), "phase": "learning_started", "sac_precision": precision})
+        self.log.write({**self.base_record(), "phase": "learning_started", "sac_precision": precision})
 
     def _env_step(self) -> None:
         assert self._recorder is not None
         obs = self._recorder.current_obs
-        if self.env_steps < self.cfg.pretrain.random_steps:
+        if self.env_steps < self.cfg.pretrain.random_steps and self.algo.info.random_warmup:
             action = self.rng.uniform(-1.0, 1.0, size=self.env.act_dim)
         else:
             action = self.sac.act(obs)
@@ -242,8 +242,8 @@ class Trainer:
         self.env_steps += 1
         if self.env_steps > self.cfg.pretrain.random_steps:
             self._sac_update()
-        if not self.pretraining and self.uses_preferences and self.env_steps % self.cfg.ldre.update_interval == 0:
-            self._ldre_update()
+        if not self.pretraining:
+            self.algo.on_step()
         if self.env_steps >= self.next_log_at:
             self._log_train()
             self.next_log_at += LOG_INTERVAL
@@ -255,58 +255,13 @@ class Trainer:
 
     def _sac_update(self) -> None:
         t = self.replay.sample(self.cfg.sac.batch_size, self.rng)
-        rewards = self._reward_model()(t)
+        rewards = self._rewards(t)
         batch = Batch(t.obs, t.actions, rewards, t.next_obs, t.not_done)
         self.averager.add(self.sac.update(batch))
         self.averager.add({"train/reward_mean": float(rewards.mean())})
 
-    # ----- feedback ---------------------------------------------------------------------
-    def _pull_feedback(self) -> None:
-        for ans in self.feedback.collect_answers():
-            pair = self.pending.pop(ans.query_id, None)
-            if pair is None and ans.pair is not None:
-                pair = (self.store.add(ans.pair[0]), self.store.add(ans.pair[1]))
-                self.averager.add({"feedback/adopted_answers": 1.0})
-            if pair is None:
-                self.averager.add({"feedback/unknown_answers": 1.0})
-                continue
-            self.prefs.add(Preference(pair[0], pair[1], ans.label, ans.query_id))
-        self.demos.add(self.feedback.collect_demonstrations())
-
-    def _ldre_update(self) -> None:
-        self._pull_feedback()
-        c = self.cfg.ldre
-        policy_batch = demo_batch = None
-        if len(self.demos) > 0:
-            t = self.replay.sample(c.batch_size, self.rng)
-            policy_batch = (t.obs, t.actions)
-            demo_batch = self.demos.sample(c.batch_size, self.rng)
-        prefs = self.prefs.sample(c.pref_batch_size, self.rng)
-        self.averager.add(self.ldre.update(policy_batch, demo_batch, prefs, self.store, self.sac.actor))
-
-    def _query_round(self) -> None:
-        n = self.cfg.feedback.prefs_per_round
-        candidates = self.store.recent_ids(self.cfg.feedback.pool_size)
-        if n == 0 or len(candidates) < 2:
-            return
-
-        def scores(ids: Any) -> np.ndarray:
-            return self.ldre.trajectory_scores(list(ids), self.store, self.sac.actor)
-
-        pairs = self.selector.select(candidates, n, scores, self.rng, self.asked)
-        queries = []
-        for a, b in pairs:
-            qid = self.next_query_id
-            self.next_query_id += 1
-            self.pending[qid] = (a, b)
-            self.asked.add((a, b))
-            queries.append(Query(qid, self.store[a], self.store[b]))
-        self.feedback.submit_queries(queries)
-        self._pull_feedback()
-        self.log.write({**self._base(), "feedback/queries_asked": float(len(queries)), **self.prefs.counts()})
-
     # ----- metrics ----------------------------------------------------------------------
-    def _base(self) -> dict[str, Any]:
+    def base_record(self) -> dict[str, Any]:
         return {"step": self.learning_steps, "env_steps": self.env_steps, "phase": self._phase()}
 
     def _phase(self) -> str:
@@ -320,14 +275,13 @@ class Trainer:
 
     def _log_train(self) -> None:
         rec: dict[str, Any] = {
-            **self._base(),
+            **self.base_record(),
             **self.averager.pop(),
             "train/steps_per_second": self.steps_per_second(),
         }
         if self.recent_success:
             rec["train/episode_success"] = float(np.mean(self.recent_success))
-        rec.update(self.prefs.counts())
-        rec["feedback/pending"] = len(self.pending)
+        rec.update(self.algo.metrics())
         rec["feedback/demonstrations"] = len(self.demos)
         self.log.write(rec)
 
@@ -341,7 +295,7 @@ class Trainer:
         self.last_eval_success = metrics["eval/success"]
         if self.on_evaluation is not None:
             self.on_evaluation(trajs)
-        self.log.write({**self._base(), **metrics})
+        self.log.write({**self.base_record(), **metrics})
 
     def progress(self) -> Progress:
         return Progress(
@@ -349,8 +303,8 @@ class Trainer:
             learning_steps=self.learning_steps,
             steps_per_second=self.steps_per_second(),
             last_success=self.last_eval_success,
-            labels=len(self.prefs.all),
-            pending=len(self.pending),
+            labels=self.algo.labels(),
+            pending=self.algo.pending(),
             phase=self._phase(),
         )
 
@@ -388,34 +342,26 @@ class Trainer:
     def state_dict(self) -> dict[str, Any]:
         return {
             **self.pretrain_state(),
-            "ldre": self.ldre.state_dict(),
-            "prefs": self.prefs.state_dict(),
+            **self.algo.state_dict(),
+            "started": self.started,
             "demos": self.demos.state_dict(),
             "feedback": self.feedback.state_dict(),
             "eval_env_rng": self.eval_env.get_rng_state(),
             "pretrain_done_at": self.pretrain_done_at,
-            "next_query_at": self.next_query_at,
             "next_eval_at": self.next_eval_at,
-            "next_query_id": self.next_query_id,
-            "pending": dict(self.pending),
-            "asked": sorted(self.asked),
             "averager": (dict(self.averager.sums), dict(self.averager.counts)),
             "last_eval_success": self.last_eval_success,
         }
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
         self.load_pretrain_state(s)
-        self.ldre.load_state_dict(s["ldre"])
-        self.prefs.load_state_dict(s["prefs"])
+        self.algo.load_state_dict(s)
+        self.started = bool(s.get("started", True))  # checkpoints from before: started
         self.demos.load_state_dict(s["demos"])
         self.feedback.load_state_dict(s["feedback"])
         self.eval_env.set_rng_state(s["eval_env_rng"])
         self.pretrain_done_at = s["pretrain_done_at"]
-        self.next_query_at = int(s["next_query_at"])
         self.next_eval_at = int(s["next_eval_at"])
-        self.next_query_id = int(s["next_query_id"])
-        self.pending = {int(k): (int(v[0]), int(v[1])) for k, v in s["pending"].items()}
-        self.asked = {(int(a), int(b)) for a, b in s["asked"]}
         self.averager.sums, self.averager.counts = dict(s["averager"][0]), dict(s["averager"][1])
         self.last_eval_success = s["last_eval_success"]
 

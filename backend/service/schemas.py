@@ -4,22 +4,14 @@ from __future__ import annotations
 
 import enum
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, create_model
 
 from backend.envs import TASKS_WITH_EXPERT, available_tasks
-from backend.learner.config import (
-    DemoKind,
-    FeedbackConfig,
-    LDREConfig,
-    Method,
-    PrefLoss,
-    QuerySelection,
-    RunConfig,
-    pydantic_bounds,
-)
-from backend.learner.config_schema import config_json_schema
+from backend.learner.algorithms import ALGORITHMS
+from backend.learner.config import COMMON_FIELDS, Method, QuerySelection, RunConfig, pydantic_bounds
+from backend.learner.config_schema import ConfigField, config_json_schema, leaf_fields
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
 
@@ -64,34 +56,11 @@ LEARNER_LABEL = {
 TEACHER_LABEL = {v: k for k, v in LEARNER_LABEL.items()}
 
 
-def ranged(cls: type, name: str, default: Any, description: str | None = None) -> Any:
-    """A pydantic ``Field`` with the range of the learner config field ``cls.name``."""
-    return Field(default, description=description, **pydantic_bounds(cls, name))
-
-
-def bound(cls: type, name: str) -> Any:
-    """The range of ``cls.name`` as ``Annotated`` metadata (for optional fields, whose schema
-    would otherwise lose it)."""
-    return Field(**pydantic_bounds(cls, name))
-
-
-TOP_LEVEL_FIELDS = {
-    "task": "task",
-    "method": "method",
-    "demos": "demos",
-    "demo_kind": "demo_kind",
-    "steps": "steps",
-    "seed": "seed",
-    "prefs_per_round": "feedback.prefs_per_round",
-    "query_interval": "feedback.query_interval",
-    "query_selection": "feedback.selection",
-    "alpha": "ldre.alpha",
-    "pref_loss": "ldre.pref_loss",
-}
-"""RunCreate's top-level fields (the common ones) -> the RunConfig field each one sets."""
 SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device", "teacher")
 """Config fields the service decides: paths and resources of the worker machines, and the
 teacher (the service's teachers are the people and oracles invited to the run)."""
+TOP_LEVEL_FIELDS = {short: path for path, short in COMMON_FIELDS.items() if path not in SERVER_OWNED_FIELDS}
+"""RunCreate's top-level fields (the common ones) -> the RunConfig field each one sets."""
 TOP_LEVEL_OF = {path: name for name, path in TOP_LEVEL_FIELDS.items()}
 """RunConfig field -> the RunCreate field that sets it."""
 NOT_IN_CONFIG = frozenset(TOP_LEVEL_FIELDS.values()) | frozenset(SERVER_OWNED_FIELDS)
@@ -111,46 +80,83 @@ def _config_schema(schema: dict[str, Any]) -> None:
     )
 
 
-def _expert_rule(schema: dict[str, Any]) -> None:
-    # Only tasks with a scripted expert can start from generated demonstrations.
+def _methods(pred: Any) -> list[str]:
+    return [m.value for m, cls in ALGORITHMS.items() if pred(cls.info)]
+
+
+def _run_rules(schema: dict[str, Any]) -> None:
+    """What ``check_config`` refuses beyond single fields, so that the schema accepts exactly
+    what the service does."""
+    no_expert = {"task": {"not": {"enum": list(TASKS_WITH_EXPERT)}}}
+    with_demos = _methods(lambda i: i.uses_demonstrations)
+    cloning = _methods(lambda i: i.uses_demonstrations and not i.random_warmup)
+    ensembles = _methods(lambda i: "pebble" in i.sections)
     schema["allOf"] = [
-        {
-            "if": {"properties": {"task": {"not": {"enum": list(TASKS_WITH_EXPERT)}},
-                                  "method": {"not": {"const": Method.SAC.value}}}, "required": ["task"]},
+        {   # Only tasks with a scripted expert can start from generated demonstrations.
+            "if": {"properties": {**no_expert, "method": {"enum": with_demos}}, "required": ["task"]},
             "then": {"properties": {"demos": {"const": 0}}, "required": ["demos"]},
-        }
+        },
+        {   # A behaviour-cloning method needs demonstrations before its first step.
+            "if": {"properties": {"method": {"enum": cloning}}, "required": ["method"]},
+            "then": {"properties": {"demos": {"minimum": 1}, "task": {"enum": list(TASKS_WITH_EXPERT)}}},
+        },
+        {   # Disagreement needs an ensemble of two or more reward networks.
+            "if": {"properties": {"query_selection": {"const": QuerySelection.DISAGREEMENT.value}},
+                   "required": ["query_selection"]},
+            "then": {
+                "properties": {
+                    "method": {"enum": ensembles},
+                    "config": {"anyOf": [{"type": "null"}, {"properties": {"pebble": {
+                        "properties": {"ensemble_size": {"minimum": 2}}}}}]},
+                },
+                "required": ["method"],
+            },
+        },
     ]  # fmt: skip
 
 
-class RunCreate(Body):
-    # Ranges come from RunConfig's fields (one definition); the learner checks them again.
+def _top_level_field(f: ConfigField) -> tuple[Any, Any]:
+    """The pydantic type and Field of a RunConfig field at RunCreate's top level, with its range
+    and documentation from the dataclass."""
+    tp = f.type
+    cls = RunConfig if f.section is None else type(getattr(RunConfig(), f.section))
+    leaf = f.path.rpartition(".")[2]
+    bounds = pydantic_bounds(cls, leaf)
+    if f.path == "task":
+        return str, Field(max_length=100, description=f.help, json_schema_extra=_task_enum)
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return tp, Field(tp(f.default), description=f.help)
+    if tp is bool:
+        return Annotated[bool, Strict()], Field(f.default, description=f.help)
+    if tp is int:
+        return Annotated[int, Field(**bounds), JSON_INTEGER], Field(f.default, description=f.help)
+    if tp is float:
+        return Annotated[Float, Field(**bounds)], Field(f.default, description=f.help)
+    raise TypeError(f"{f.path}: no top-level API field for {tp!r}")
+
+
+_COMMON = {f.path: f for f in leaf_fields(RunConfig)}
+if TYPE_CHECKING:
+    _RunCreateBase = Body
+else:
+    _RunCreateBase = create_model(
+        "_RunCreateBase",
+        __base__=Body,
+        **{name: _top_level_field(_COMMON[path]) for name, path in TOP_LEVEL_FIELDS.items()},
+    )
+
+
+class RunCreate(_RunCreateBase):
+    """A new run: the common settings at the top level (from RunConfig's fields: one
+    definition of each default and range; the learner checks them again), any other in
+    ``config``."""
+
     name: str | None = Field(
         None, max_length=200, pattern=PLAIN_TEXT, description="Display name (default: task-method)"
     )
-    task: str = Field(
-        max_length=100,
-        description="Meta-World task (e.g. button-press), point-reach, or a Gymnasium id with continuous spaces",
-        json_schema_extra=_task_enum,
-    )
-    method: Method = Method.AILP
-    demos: Int = ranged(RunConfig, "demos", 1, "Scripted demonstrations to start with")
-    demo_kind: DemoKind = DemoKind.EXPERT
-    prefs_per_round: Annotated[int, bound(FeedbackConfig, "prefs_per_round"), JSON_INTEGER] | None = Field(
-        None, description="Preference queries per round"
-    )
-    query_interval: Annotated[int, bound(FeedbackConfig, "query_interval"), JSON_INTEGER] | None = Field(
-        None, description="Environment steps between query rounds"
-    )
-    query_selection: QuerySelection | None = None
-    alpha: Annotated[Float, bound(LDREConfig, "alpha")] | None = Field(
-        None, description="Weight of the preference loss"
-    )
-    pref_loss: PrefLoss | None = None
-    steps: Int = ranged(RunConfig, "steps", 300_000, "Learning budget in environment steps")
-    seed: Int = ranged(RunConfig, "seed", 0)
     config: dict[str, Any] | None = Field(None, json_schema_extra=_config_schema)
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra=_expert_rule)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra=_run_rules)
 
 
 class FeedbackCounts(BaseModel):
@@ -316,6 +322,41 @@ class TaskOut(BaseModel):
     name: str
     family: str
     expert_return: float | None
+
+
+class SettingOut(BaseModel):
+    key: str
+    """Where RunCreate takes it: a top-level name (``alpha``), or a dotted path under ``config``."""
+    top_level: bool
+    path: str
+    """Its RunConfig path (``ldre.alpha``)."""
+    section: str | None
+    json_schema: dict[str, Any]
+    """JSON Schema of its value: type, enum, range, and its documentation as description."""
+    default: Any
+
+
+class MethodOut(BaseModel):
+    name: Method
+    label: str
+    summary: str
+    uses_demonstrations: bool
+    uses_preferences: bool
+    entropy_pretraining: bool
+    settings: list[SettingOut]
+    """The method's own sections (``ldre``, ``pebble``, ...)."""
+
+
+class MethodsOut(BaseModel):
+    common: list[SettingOut]
+    """RunCreate's top-level settings (every method)."""
+    methods: list[MethodOut]
+
+
+def setting_out(f: ConfigField) -> SettingOut:
+    top = TOP_LEVEL_OF.get(f.path)
+    return SettingOut(key=top or f.path, top_level=top is not None, path=f.path, section=f.section,
+                      json_schema=f.json_schema(), default=f.default)  # fmt: skip
 
 
 class TokenOut(BaseModel):

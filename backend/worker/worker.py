@@ -155,7 +155,7 @@ class Worker:
         for _ in range(MAX_LATE_FEEDBACK_ROUNDS):
             try:
                 self._release(claim, WorkerOutcome.FINISHED, progress=progress_values(trainer.progress()),
-                              holds_feedback=trainer.uses_preferences)  # fmt: skip
+                              holds_feedback=trainer.takes_feedback)  # fmt: skip
                 return
             except FeedbackArrived as exc:
                 log.info("%s; taking it", exc)

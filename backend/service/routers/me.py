@@ -1,4 +1,4 @@
-"""The caller's identity, and the tasks a run can be created on."""
+"""The caller's identity, and what a run can be created with: tasks and methods."""
 
 from __future__ import annotations
 
@@ -6,9 +6,12 @@ from fastapi import APIRouter
 
 from backend.demos import expert_mean_return
 from backend.envs.metaworld_env import METAWORLD_TASKS
+from backend.learner.algorithms import ALGORITHMS
+from backend.learner.config import RunConfig
+from backend.learner.config_schema import leaf_fields
 from backend.service.deps import CallerDep, SessionDep, visible_run_ids
 from backend.service.errors import ERROR_RESPONSES
-from backend.service.schemas import MeOut, TaskOut
+from backend.service.schemas import TOP_LEVEL_OF, MeOut, MethodOut, MethodsOut, TaskOut, setting_out
 
 router = APIRouter(tags=["me"], responses=ERROR_RESPONSES)
 
@@ -24,3 +27,17 @@ def tasks(caller: CallerDep) -> list[TaskOut]:
     out = [TaskOut(name=t, family="metaworld", expert_return=expert_mean_return(t)) for t in METAWORLD_TASKS]
     out.append(TaskOut(name="point-reach", family="toy", expert_return=expert_mean_return("point-reach")))
     return out
+
+
+@router.get("/methods", summary="The learning methods, each with its own settings (defaults, ranges, help)")
+def methods(caller: CallerDep) -> MethodsOut:
+    fields = leaf_fields(RunConfig)
+    common = [setting_out(f) for f in fields if f.path in TOP_LEVEL_OF]
+    out = []
+    for cls in ALGORITHMS.values():
+        i = cls.info
+        own = [setting_out(f) for f in fields if f.section in i.sections and f.path not in TOP_LEVEL_OF]
+        out.append(MethodOut(name=i.method, label=i.label, summary=i.summary, uses_demonstrations=i.uses_demonstrations,
+                             uses_preferences=i.uses_preferences, entropy_pretraining=i.entropy_pretraining,
+                             settings=own))  # fmt: skip
+    return MethodsOut(common=common, methods=out)

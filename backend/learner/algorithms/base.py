@@ -1,0 +1,92 @@
+"""The face every learning method shows the training loop, and its registry entry.
+
+The loop (``trainer.py``) is plain off-policy RL: it steps the environment, fills the replay,
+updates SAC on whatever reward the method gives, evaluates and checkpoints. It knows no method
+by name; everything a method adds (its reward model, what it does before the first step, at
+each step, between episodes and at the end, and its state) comes through :class:`Algorithm`.
+A method that is not off-policy RL by itself (behaviour cloning) plugs in at ``on_start``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import torch
+
+from backend.learner.config import Method
+from backend.learner.replay import Transitions
+
+if TYPE_CHECKING:
+    from backend.learner.trainer import Trainer
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """What a user (CLI help, API, the UI's create form) and the loop need to know of a method."""
+
+    method: Method
+    label: str
+    """Display name."""
+    summary: str
+    """One sentence for the UI and ``--help``."""
+    sections: tuple[str, ...]
+    """The RunConfig sections this method reads besides sac, eval and the common fields."""
+    uses_demonstrations: bool
+    uses_preferences: bool
+    entropy_pretraining: bool
+    """Pre-trains on PEBBLE's state entropy after the random steps (and shares that cache)."""
+    random_warmup: bool = True
+    """The first ``pretrain.random_steps`` act uniformly at random; otherwise the (BC-initialised)
+    actor acts from the first step. Either way SAC does not update during them."""
+
+
+class Algorithm:
+    """A learning method; the defaults are those of SAC on a fixed reward."""
+
+    info: ClassVar[MethodInfo]
+
+    def __init__(self, trainer: Trainer) -> None:
+        self.t = trainer
+
+    @property
+    def takes_feedback(self) -> bool:
+        """Reads labels or demonstrations that arrive during the run."""
+        return self.info.uses_preferences or self.info.uses_demonstrations
+
+    def reward(self, batch: Transitions) -> torch.Tensor:
+        """(B,) rewards of sampled transitions after pre-training."""
+        raise NotImplementedError
+
+    def on_start(self) -> None:
+        """Once, before the first environment step of a new run (behaviour cloning, D-REX)."""
+
+    def on_learning_start(self) -> None:
+        """Once, when pre-training ends."""
+
+    def on_step(self) -> None:
+        """After each environment step of the learning phase."""
+
+    def on_boundary(self) -> None:
+        """Between episodes of the learning phase (query rounds)."""
+
+    def on_finish(self) -> None:
+        """Before the final or an interrupting checkpoint: take the feedback that has arrived."""
+
+    def labels(self) -> int:
+        """Labels received from teachers (for progress reports)."""
+        return 0
+
+    def pending(self) -> int:
+        """Queries asked and not answered yet."""
+        return 0
+
+    def metrics(self) -> dict[str, float]:
+        """Added to every ``train/`` log record (counts of ``feedback/``)."""
+        return {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        pass

@@ -1,0 +1,113 @@
+"""PEBBLE's reward model (Lee et al. 2021, B-Pref's code): an ensemble of MLPs r(s, a), each
+3 x 256 with LeakyReLU and a tanh output, trained with the Bradley-Terry cross-entropy on the
+summed rewards of the two trajectories of each label (equal: target 1/2; skip: never used)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from backend.learner.config import PebbleConfig
+from backend.learner.feedback import Label
+from backend.learner.preferences import Preference
+from backend.learner.trajectory_store import TrajectoryStore
+
+
+def _member(in_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    d = in_dim
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.LeakyReLU()]
+        d = h
+    layers += [nn.Linear(d, 1), nn.Tanh()]
+    return nn.Sequential(*layers)
+
+
+def _target(label: Label) -> float:
+    return 1.0 if label is Label.FIRST else 0.0 if label is Label.SECOND else 0.5
+
+
+class RewardEnsemble:
+    def __init__(self, obs_dim: int, act_dim: int, cfg: PebbleConfig, device: torch.device, seed: int) -> None:
+        self.cfg = cfg
+        self.device = device
+        gen_state = torch.get_rng_state()
+        torch.manual_seed(seed)  # its own initialisation, independent of SAC's
+        self.members = nn.ModuleList(_member(obs_dim + act_dim, cfg.hidden_sizes) for _ in range(cfg.ensemble_size))
+        torch.set_rng_state(gen_state)
+        self.members.to(device)
+        self.opt = torch.optim.Adam(self.members.parameters(), lr=cfg.lr)
+        self.updates = 0
+        """Reward updates done (0: never trained)."""
+
+    def member_rewards(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(E, B) per-step rewards of each member."""
+        x = torch.cat([obs, actions], dim=-1)
+        return torch.stack([m(x).squeeze(-1) for m in self.members])
+
+    @torch.no_grad()
+    def reward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(B,) the ensemble's mean reward: what SAC trains on."""
+        return self.member_rewards(obs, actions).mean(0)
+
+    def _returns(self, ids: Sequence[int], store: TrajectoryStore) -> torch.Tensor:
+        obs, actions, segments, lengths = store.gather(list(ids))
+        per_step = self.member_rewards(obs, actions)
+        return torch.zeros(per_step.shape[0], lengths.shape[0], device=obs.device).index_add(1, segments, per_step)
+
+    @torch.no_grad()
+    def returns(self, ids: Sequence[int], store: TrajectoryStore) -> np.ndarray:
+        """(E, n) each member's summed return of the stored trajectories."""
+        return self._returns(ids, store).cpu().numpy().astype(np.float64)
+
+    def loss(self, prefs: Sequence[Preference], store: TrajectoryStore) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean cross-entropy over members and pairs, and each member's accuracy on strict labels."""
+        r = self._returns([i for p in prefs for i in (p.first, p.second)], store)
+        diff = r[:, 0::2] - r[:, 1::2]  # (E, pairs): logit of P(first > second)
+        target = torch.tensor([_target(p.label) for p in prefs], device=diff.device).expand_as(diff)
+        loss = F.binary_cross_entropy_with_logits(diff, target)
+        strict = target != 0.5
+        correct = ((diff > 0) == (target > 0.5)) & strict
+        acc = correct.sum(1).float() / strict.sum(1).clamp(min=1).float()
+        return loss, acc
+
+    def train(self, prefs: Sequence[Preference], store: TrajectoryStore, rng: np.random.Generator) -> dict[str, float]:
+        """Up to ``max_epochs`` epochs over ``prefs`` in minibatches, stopping once the mean
+        training accuracy exceeds ``accuracy_stop`` (B-Pref)."""
+        usable = [p for p in prefs if p.label is not Label.SKIP]
+        if not usable:
+            return {}
+        bs = self.cfg.batch_size
+        epochs, loss_v, acc_v = 0, 0.0, 0.0
+        while epochs < self.cfg.max_epochs:
+            epochs += 1
+            order = rng.permutation(len(usable))
+            losses, accs, weights = [], [], []
+            for start in range(0, len(usable), bs):
+                batch = [usable[k] for k in order[start : start + bs]]
+                loss, acc = self.loss(batch, store)
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                self.opt.step()
+                losses.append(loss.item())
+                accs.append(float(acc.mean()))
+                weights.append(len(batch))
+            loss_v = float(np.average(losses, weights=weights))
+            acc_v = float(np.average(accs, weights=weights))
+            if acc_v > self.cfg.accuracy_stop:
+                break
+        self.updates += 1
+        return {"train/reward_loss": loss_v, "train/reward_accuracy": acc_v, "train/reward_epochs": float(epochs)}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"members": self.members.state_dict(), "opt": self.opt.state_dict(), "updates": self.updates}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.members.load_state_dict(state["members"])
+        self.opt.load_state_dict(state["opt"])
+        self.updates = int(state["updates"])

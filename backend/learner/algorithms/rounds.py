@@ -1,0 +1,94 @@
+"""Query rounds and the labels they bring: shared by every method that asks for preferences.
+
+Pairs are asked every ``feedback.query_interval`` learning steps (the first right after
+pre-training) among the most recent ``feedback.pool_size`` trajectories, chosen by the run's
+selector from the method's return estimates.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from backend.learner.feedback import Query
+from backend.learner.preferences import Preference, PreferenceBuffer
+from backend.learner.query import ScoreFn, UniformSelector
+
+if TYPE_CHECKING:
+    from backend.learner.trainer import Trainer
+
+
+class PreferenceRounds:
+    def __init__(self, trainer: Trainer, max_preferences: int) -> None:
+        self.t = trainer
+        self.prefs = PreferenceBuffer(max_preferences)
+        self.next_query_at = 0
+        self.next_query_id = 0
+        self.pending: dict[int, tuple[int, int]] = {}
+        self.asked: set[tuple[int, int]] = set()
+
+    def due(self) -> bool:
+        return self.t.learning_steps >= self.next_query_at
+
+    def ask(self, scores: ScoreFn, uniform: bool = False) -> None:
+        """One query round; ``uniform`` overrides the selector (an untrained reward model)."""
+        t = self.t
+        self.next_query_at += t.cfg.feedback.query_interval
+        n = t.cfg.feedback.prefs_per_round
+        candidates = t.store.recent_ids(t.cfg.feedback.pool_size)
+        if n == 0 or len(candidates) < 2:
+            return
+        selector = UniformSelector() if uniform else t.selector
+        pairs = selector.select(candidates, n, scores, t.rng, self.asked)
+        queries = []
+        for a, b in pairs:
+            qid = self.next_query_id
+            self.next_query_id += 1
+            self.pending[qid] = (a, b)
+            self.asked.add((a, b))
+            queries.append(Query(qid, t.store[a], t.store[b]))
+        t.feedback.submit_queries(queries)
+        self.pull()
+        t.log.write({**t.base_record(), "feedback/queries_asked": float(len(queries)), **self.prefs.counts()})
+
+    def pull(self) -> int:
+        """Take the labels and demonstrations that arrived; returns the number of new labels."""
+        t = self.t
+        new = 0
+        for ans in t.feedback.collect_answers():
+            pair = self.pending.pop(ans.query_id, None)
+            if pair is None and ans.pair is not None:
+                pair = (t.store.add(ans.pair[0]), t.store.add(ans.pair[1]))
+                t.averager.add({"feedback/adopted_answers": 1.0})
+            if pair is None:
+                t.averager.add({"feedback/unknown_answers": 1.0})
+                continue
+            self.prefs.add(Preference(pair[0], pair[1], ans.label, ans.query_id))
+            new += 1
+        t.demos.add(t.feedback.collect_demonstrations())
+        return new
+
+    def metrics(self) -> dict[str, float]:
+        return {**{k: float(v) for k, v in self.prefs.counts().items()}, "feedback/pending": float(len(self.pending))}
+
+    def state_dict(self) -> dict[str, Any]:
+        # The keys of checkpoints written before methods were plug-ins: they still resume.
+        return {
+            "prefs": self.prefs.state_dict(),
+            "next_query_at": self.next_query_at,
+            "next_query_id": self.next_query_id,
+            "pending": dict(self.pending),
+            "asked": sorted(self.asked),
+        }
+
+    def load_state_dict(self, s: dict[str, Any]) -> None:
+        self.prefs.load_state_dict(s["prefs"])
+        self.next_query_at = int(s["next_query_at"])
+        self.next_query_id = int(s["next_query_id"])
+        self.pending = {int(k): (int(v[0]), int(v[1])) for k, v in s["pending"].items()}
+        self.asked = {(int(a), int(b)) for a, b in s["asked"]}
+
+
+def no_scores(ids: Any) -> np.ndarray:
+    return np.zeros(len(ids))
