@@ -68,7 +68,7 @@ def run_cell(args: argparse.Namespace) -> dict[str, Any]:
         "seed": cfg.seed,
         "steps": cfg.steps,
         "wall_seconds": wall,
-        "labels": trainer.prefs.counts()["feedback/labels"],
+        "labels": trainer.algo.rounds.prefs.counts()["feedback/labels"],
         "curve": curve,
         "config": to_dict(cfg),
     }

@@ -343,6 +343,8 @@ class MethodOut(BaseModel):
     uses_demonstrations: bool
     uses_preferences: bool
     entropy_pretraining: bool
+    sections: list[str]
+    """The RunConfig sections it reads (its own settings, and which common ones apply)."""
     settings: list[SettingOut]
     """The method's own sections (``ldre``, ``pebble``, ...)."""
 

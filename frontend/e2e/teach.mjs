@@ -38,12 +38,20 @@ try {
   await page.waitForSelector("#create-run");
   step("signed in");
 
+  // What the form offers: each method, and the settings shown when it is chosen.
+  result.form = {};
+  for (const m of await page.$$eval("#method option", (os) => os.map((o) => o.value))) {
+    await page.selectOption("#method", m);
+    result.form[m] = await page.$$eval("[data-setting]", (rows) =>
+      rows.filter((r) => !r.hidden && !r.closest("fieldset[hidden]")).map((r) => r.dataset.setting));
+  }
+  await page.selectOption("#method", "ailp");
   await page.selectOption("#task", "point-reach");
   await page.fill("#demos", "1");
   await page.fill("#prefs_per_round", "6");
   await page.fill("#query_interval", "300");
   await page.fill("#steps", "100000");
-  await page.click("details summary");
+  await page.click("#advanced summary");
   await page.fill("#config", CONFIG);
   await page.click("#create");
   await page.waitForFunction(() => document.querySelector("#runs-body tr[data-run]")

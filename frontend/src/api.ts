@@ -10,6 +10,9 @@ export type TeacherLabel = components["schemas"]["TeacherLabel"];
 export type Me = components["schemas"]["MeOut"];
 export type Task = components["schemas"]["TaskOut"];
 export type RunCreate = components["schemas"]["RunCreate"];
+export type Methods = components["schemas"]["MethodsOut"];
+export type Method = components["schemas"]["MethodOut"];
+export type Setting = components["schemas"]["SettingOut"];
 export type Demonstration = components["schemas"]["DemonstrationOut"];
 
 const TOKEN_KEY = "ailp.token";

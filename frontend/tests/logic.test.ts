@@ -3,6 +3,8 @@ import { renderChart, pathFor, extent, fmt } from "../src/logic/chart";
 import { SyncClock, type Media } from "../src/logic/clock";
 import { actionForKey, isAnswer } from "../src/logic/keys";
 import { LabelStats, waitingMessage } from "../src/logic/stats";
+import { applies, buildBody, ownSections, parseValue } from "../src/logic/settings";
+import type { Method, Setting } from "../src/api";
 
 class FakeMedia implements Media {
   currentTime = 0;
@@ -103,5 +105,42 @@ describe("charts", () => {
     expect(svg).toContain("Success &lt;rate&gt;");
     expect(renderChart([], { width: 100, height: 50, title: "x" })).toContain("no data yet");
     expect(fmt(12500)).toBe("12.5k");
+  });
+});
+
+describe("run settings", () => {
+  const s = (key: string, path: string, section: string | null, top: boolean, dflt: unknown, type: string) =>
+    ({ key, path, section, top_level: top, default: dflt, json_schema: { type } }) as Setting;
+  const alpha = s("alpha", "ldre.alpha", "ldre", true, 1, "number");
+  const steps = s("steps", "steps", null, true, 300000, "integer");
+  const ens = s("pebble.ensemble_size", "pebble.ensemble_size", "pebble", false, 3, "integer");
+  const levels = s("drex.noise_levels", "drex.noise_levels", "drex", false, [0, 0.5, 1], "array");
+  const m = (name: string, sections: string[]) => ({ name, sections }) as Method;
+  const ailp = m("ailp", ["ldre", "feedback"]);
+  const pebble = m("pebble", ["pebble", "feedback"]);
+  const drex = m("drex-pebble", ["pebble", "drex", "feedback"]);
+  const own = ownSections([ailp, pebble, drex]);
+
+  it("applies a method's own sections to it alone, the shared ones to all", () => {
+    expect(applies(alpha, ailp, own)).toBe(true);
+    expect(applies(alpha, pebble, own)).toBe(false);
+    expect(applies(ens, pebble, own) && !applies(ens, ailp, own)).toBe(true);
+    expect(applies(steps, pebble, own) && applies(steps, ailp, own)).toBe(true);
+  });
+
+  it("parses values by their schema and names the setting when one is wrong", () => {
+    expect(parseValue(steps, "2000")).toBe(2000);
+    expect(parseValue(steps, "2.5")).toEqual({ error: "steps: not an integer" });
+    expect(parseValue(alpha, "")).toEqual({ error: "alpha: not a number" });
+    expect(parseValue(levels, "0, 0.25 1")).toEqual([0, 0.25, 1]);
+  });
+
+  it("puts top-level settings at the top and changed own ones under config", () => {
+    const values = new Map<Setting, number | number[]>([[steps, 5000], [alpha, 2], [ens, 3], [levels, [0, 1]]]);
+    const body = buildBody("button-press", pebble, values, own, { sac: { batch_size: 64 } });
+    expect(body).toEqual({ task: "button-press", method: "pebble", steps: 5000,
+      config: { sac: { batch_size: 64 } } }); // alpha is AILP's; ensemble_size unchanged; drex not pebble's
+    const b2 = buildBody("button-press", drex, values, own, undefined);
+    expect(b2.config).toEqual({ drex: { noise_levels: [0, 1] } });
   });
 });

@@ -30,6 +30,26 @@ CONFIG = {
 }
 
 
+def expected_form() -> dict[str, list[str]]:
+    """Per method, the settings the create form must show: the common ones that apply to it and
+    its own sections' (from the registry and RunConfig, as GET /api/methods serves them)."""
+    from backend.learner.algorithms import ALGORITHMS
+    from backend.learner.config import RunConfig
+    from backend.learner.config_schema import leaf_fields
+    from backend.service.schemas import TOP_LEVEL_OF
+
+    fields = leaf_fields(RunConfig)
+    own = {sec for cls in ALGORITHMS.values() for sec in cls.info.sections}
+    out = {}
+    for m, cls in ALGORITHMS.items():
+        secs = cls.info.sections
+        common = [TOP_LEVEL_OF[f.path] for f in fields if f.path in TOP_LEVEL_OF and f.path not in ("task", "method")
+                  and (f.section is None or f.section not in own or f.section in secs)]  # fmt: skip
+        mine = [f.path for f in fields if f.section in secs and f.path not in TOP_LEVEL_OF]
+        out[m.value] = sorted(common + mine)
+    return out
+
+
 def test_ui_logic_unit_tests() -> None:
     r = subprocess.run(["npx", "vitest", "run"], cwd=FRONTEND, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -63,6 +83,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         )
         assert run.returncode == 0, run.stdout + run.stderr + (tmp_path / "serve.log").read_text()[-3000:]
         result = json.loads((OUT / "result.json").read_text())
+        offered = {m: sorted(keys) for m, keys in result["form"].items()}
+        assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
         assert result["evaluation_clip"], "the dashboard shows the latest evaluation clip"
         assert (OUT / "label.png").stat().st_size > 10_000 and (OUT / "dashboard.png").stat().st_size > 10_000

@@ -57,7 +57,7 @@ def test_ailp_learns_point_reach(tmp_path: Path, demos: int) -> None:
     random = _random_baseline()
     print(f"\n{demos} demo(s): {final['eval/success']=:.2f} {final['eval/return']=:.1f}; random: {random}")
     assert random["eval/success"] < 0.12
-    assert trainer.prefs.counts()["feedback/labels"] >= 900
+    assert trainer.algo.rounds.prefs.counts()["feedback/labels"] >= 900
     assert final["eval/success"] >= 0.25, final
     assert final["eval/return"] > random["eval/return"] + 15.0, (final, random)
 
@@ -67,5 +67,5 @@ def test_airl_without_preferences_runs_the_demo_loss_only(tmp_path: Path) -> Non
     cfg = replace(cfg, steps=400, feedback=replace(cfg.feedback, prefs_per_round=0))
     trainer = build_trainer(cfg, None)
     final = trainer.train()
-    assert trainer.prefs.counts()["feedback/labels"] == 0
-    assert "train/ldre_pref_loss" not in final and trainer.ldre.updates > 0
+    assert trainer.algo.rounds.prefs.counts()["feedback/labels"] == 0
+    assert "train/ldre_pref_loss" not in final and trainer.algo.ldre.updates > 0

@@ -17,14 +17,18 @@ from tests.conftest import tiny_config
 
 
 def _params(tr: Trainer) -> list[torch.Tensor]:
-    return [p.detach().clone() for m in (tr.sac.actor, tr.sac.critic, tr.ldre.net) for p in m.parameters()]
+    return [p.detach().clone() for m in (tr.sac.actor, tr.sac.critic, tr.algo.ldre.net) for p in m.parameters()]
 
 
 def _assert_same(a: Trainer, b: Trainer) -> None:
     for x, y in zip(_params(a), _params(b), strict=True):
         torch.testing.assert_close(x, y, rtol=0, atol=0)
     assert a.env_steps == b.env_steps
-    assert [(p.first, p.second, p.label) for p in a.prefs.all] == [(p.first, p.second, p.label) for p in b.prefs.all]
+
+    def labels(t: Trainer) -> list[tuple[int, int, str]]:
+        return [(p.first, p.second, p.label) for p in t.algo.rounds.prefs.all]  # type: ignore[attr-defined]
+
+    assert labels(a) == labels(b)
 
 
 def test_same_seed_same_run_different_seed_different_run(tmp_path: Path) -> None:
@@ -92,26 +96,31 @@ def test_phases_and_schedule(tmp_path: Path) -> None:
     rounds = [r for r in records if "feedback/queries_asked" in r]
     assert [r["step"] for r in rounds] == [0, 120, 240, 360]
     assert all(r["feedback/queries_asked"] == 4 for r in rounds)
-    assert tr.prefs.counts()["feedback/labels"] == 16
+    assert tr.algo.rounds.prefs.counts()["feedback/labels"] == 16
     evals = [r["step"] for r in records if "eval/success" in r]
     assert evals == [0, 200, 400]
-    assert tr.ldre.updates == (tr.env_steps - 160) // cfg.ldre.update_interval
+    assert tr.algo.ldre.updates == (tr.env_steps - 160) // cfg.ldre.update_interval
 
 
 def test_sac_reference_reads_env_rewards_and_ailp_does_not(tmp_path: Path) -> None:
     cfg = tiny_config(tmp_path, method=Method.SAC)
     tr = build_trainer(cfg, None)
-    assert tr._reward_model() is tr.env_reward
+    tr.replay.env_rewards[:50] = torch.arange(50.0)
+    tr.replay.size = 50
+    batch = tr.replay.sample(8, np.random.default_rng(0))
+    assert torch.equal(tr._rewards(batch), batch.idx.float())  # the env's reward, even in pre-training
     ailp = build_trainer(tiny_config(tmp_path), None)
+    ailp.replay.env_rewards[:50] = torch.arange(50.0)
+    ailp.replay.size = 50
     ailp.pretrain_done_at = 0
-    assert ailp._reward_model() is ailp.ldre_reward
+    assert torch.equal(ailp._rewards(batch), -ailp.algo.ldre.phi(batch.obs, batch.actions).detach())
 
 
 def test_no_preferences_is_airl(tmp_path: Path) -> None:
     tr = build_trainer(tiny_config(tmp_path, feedback=replace(RunConfig().feedback, prefs_per_round=0)), None)
     tr.train()
-    assert tr.prefs.counts()["feedback/labels"] == 0
-    assert tr.ldre.updates > 0
+    assert tr.algo.rounds.prefs.counts()["feedback/labels"] == 0
+    assert tr.algo.ldre.updates > 0
 
 
 def test_state_entropy_reward_prefers_novel_states(tmp_path: Path) -> None:
@@ -159,7 +168,7 @@ def test_answers_to_queries_of_a_lost_state_are_adopted(tmp_path: Path) -> None:
     cfg = tiny_config(tmp_path, steps=40)
     trainer = build_trainer(cfg, None, feedback=Source(TEACHER_PRESETS["oracle"], 0))
     trainer.train()
-    adopted = [p for p in trainer.prefs.all if p.query_id == -1]
+    adopted = [p for p in trainer.algo.rounds.prefs.all if p.query_id == -1]
     assert adopted and all(p.label is Label.SECOND for p in adopted)
     first = trainer.store[adopted[0].first]
     assert np.allclose(first.actions, 0.0) and len(first) == 40

@@ -37,7 +37,16 @@ def methods(caller: CallerDep) -> MethodsOut:
     for cls in ALGORITHMS.values():
         i = cls.info
         own = [setting_out(f) for f in fields if f.section in i.sections and f.path not in TOP_LEVEL_OF]
-        out.append(MethodOut(name=i.method, label=i.label, summary=i.summary, uses_demonstrations=i.uses_demonstrations,
-                             uses_preferences=i.uses_preferences, entropy_pretraining=i.entropy_pretraining,
-                             settings=own))  # fmt: skip
+        out.append(
+            MethodOut(
+                name=i.method,
+                label=i.label,
+                summary=i.summary,
+                uses_demonstrations=i.uses_demonstrations,
+                uses_preferences=i.uses_preferences,
+                entropy_pretraining=i.entropy_pretraining,
+                sections=list(i.sections),
+                settings=own,
+            )
+        )
     return MethodsOut(common=common, methods=out)

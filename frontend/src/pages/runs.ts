@@ -1,5 +1,6 @@
-import { api, errorText, type Run, type RunCreate } from "../api";
+import { api, errorText, type Run, type Setting } from "../api";
 import { h, mount } from "../dom";
+import { applies, buildBody, ownSections, parseValue } from "../logic/settings";
 
 function progressBar(run: Run): HTMLElement {
   const pct = Math.round(run.progress * 100);
@@ -33,29 +34,72 @@ function runRow(run: Run, isAdmin: boolean, refresh: () => void): HTMLElement {
   );
 }
 
-function field(label: string, input: HTMLElement): HTMLElement {
-  return h("label", { class: "field" }, h("span", {}, label), input);
+function field(label: string, input: HTMLElement, help?: string): HTMLElement {
+  return h("label", { class: "field", title: help }, h("span", {}, label), input);
+}
+
+/** An input for one setting, from its JSON Schema (kind, choices, range, default). */
+function settingInput(s: Setting): HTMLInputElement | HTMLSelectElement {
+  const schema = s.json_schema as { type?: string; enum?: string[]; minimum?: number; maximum?: number };
+  const id = s.key.replace(/\./g, "-");
+  if (schema.enum) {
+    return h("select", { name: s.key, id }, ...schema.enum.map((v) =>
+      h("option", { value: v, selected: v === s.default }, v)));
+  }
+  if (schema.type === "boolean") return h("input", { type: "checkbox", name: s.key, id, checked: s.default === true });
+  if (schema.type === "integer" || schema.type === "number") {
+    return h("input", { type: "number", name: s.key, id, value: String(s.default),
+      step: schema.type === "integer" ? "1" : "any", min: schema.minimum, max: schema.maximum });
+  }
+  return h("input", { type: "text", name: s.key, id, value: Array.isArray(s.default) ? s.default.join(", ") : String(s.default ?? "") });
+}
+
+function label(s: Setting): string {
+  const name = s.key.split(".").pop() ?? s.key;
+  return name.replace(/_/g, " ").replace(/^./, (c) => c.toUpperCase());
 }
 
 async function createForm(onCreated: () => void): Promise<HTMLElement> {
-  const { data: tasks } = await api.GET("/api/tasks");
+  const [{ data: tasks }, { data: catalogue }] = await Promise.all([api.GET("/api/tasks"), api.GET("/api/methods")]);
+  const methods = catalogue?.methods ?? [];
+  const own = ownSections(methods);
   const task = h("select", { name: "task", id: "task" }, ...(tasks ?? []).map((t) => h("option", { value: t.name }, t.name)));
   const preview = h("img", { class: "task-preview", alt: "task preview", width: 160, height: 120 });
   const showPreview = () => (preview.src = `/tasks/${task.value}.png`);
   task.addEventListener("change", showPreview);
   showPreview();
-  const num = (name: string, value: number, step = "1", min = "0") =>
-    h("input", { type: "number", name, id: name, value, step, min });
-  const inputs = {
-    method: h("select", { name: "method", id: "method" }, h("option", { value: "ailp" }, "AILP"), h("option", { value: "sac" }, "SAC (true reward, reference)")),
-    demos: num("demos", 1),
-    demo_kind: h("select", { name: "demo_kind", id: "demo_kind" }, h("option", { value: "expert" }, "expert"), h("option", { value: "imperfect" }, "imperfect")),
-    prefs_per_round: num("prefs_per_round", 20),
-    query_interval: num("query_interval", 5000, "any", "1"),
-    alpha: num("alpha", 1, "any"),
-    steps: num("steps", 300000, "any", "1"),
-    seed: num("seed", 0),
+  const method = h("select", { name: "method", id: "method" },
+    ...methods.map((m) => h("option", { value: m.name, title: m.summary }, m.label)));
+  const summary = h("p", { class: "hint", id: "method-summary" });
+  const inputs = new Map<Setting, HTMLInputElement | HTMLSelectElement>();
+  const rows = new Map<Setting, HTMLElement>();
+  const add = (s: Setting) => {
+    const input = settingInput(s);
+    inputs.set(s, input);
+    const row = field(label(s), input, s.json_schema.description as string | undefined);
+    row.dataset.setting = s.key;
+    rows.set(s, row);
+    return row;
   };
+  const common = (catalogue?.common ?? []).filter((s) => s.key !== "task" && s.key !== "method").map(add);
+  const sectionBoxes = new Map<string, HTMLElement>();
+  for (const m of methods) {
+    for (const s of m.settings) {
+      if ([...inputs.keys()].some((k) => k.path === s.path)) continue; // shared by several methods
+      const sec = s.section ?? "";
+      if (!sectionBoxes.has(sec)) sectionBoxes.set(sec, h("fieldset", { "data-section": sec }, h("legend", {}, sec)));
+      sectionBoxes.get(sec)!.append(add(s));
+    }
+  }
+  const current = () => methods.find((m) => m.name === method.value) ?? methods[0];
+  const showMethod = () => {
+    const m = current();
+    summary.textContent = m?.summary ?? "";
+    for (const [s, row] of rows) row.hidden = m ? !applies(s, m, own) : false;
+    for (const [sec, box] of sectionBoxes) box.hidden = !m?.sections.includes(sec.split(".")[0]);
+  };
+  method.addEventListener("change", showMethod);
+  showMethod();
   const advanced = h("textarea", { name: "config", id: "config", rows: 3, placeholder: '{"sac": {"batch_size": 256}}' });
   const error = h("p", { class: "error", id: "create-error" });
   return h("form", {
@@ -71,18 +115,18 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
           error.textContent = "Advanced config: not valid JSON";
           return;
         }
-        const body: RunCreate = {
-          task: task.value as RunCreate["task"],
-          method: inputs.method.value as RunCreate["method"],
-          demos: Number(inputs.demos.value),
-          demo_kind: inputs.demo_kind.value as RunCreate["demo_kind"],
-          prefs_per_round: Number(inputs.prefs_per_round.value),
-          query_interval: Number(inputs.query_interval.value),
-          alpha: Number(inputs.alpha.value),
-          steps: Number(inputs.steps.value),
-          seed: Number(inputs.seed.value),
-          config,
-        };
+        const m = current();
+        const values = new Map<Setting, ReturnType<typeof parseValue>>();
+        for (const [s, input] of inputs) {
+          if (!applies(s, m, own)) continue;
+          const v = parseValue(s, input instanceof HTMLInputElement && input.type === "checkbox" ? input.checked : input.value);
+          if (typeof v === "object" && !Array.isArray(v)) {
+            error.textContent = v.error;
+            return;
+          }
+          values.set(s, v);
+        }
+        const body = buildBody(task.value, m, values as Map<Setting, Exclude<ReturnType<typeof parseValue>, { error: string }>>, own, config);
         const { data, error: err } = await api.POST("/api/runs", { body });
         if (!data) error.textContent = errorText(err);
         else onCreated();
@@ -91,18 +135,10 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
     h("h2", {}, "New run"),
     h("div", { class: "create-grid" },
       h("div", {}, field("Task", task), preview),
-      h("div", { class: "fields" },
-        field("Method", inputs.method),
-        field("Demonstrations", inputs.demos),
-        field("Demonstrator", inputs.demo_kind),
-        field("Preferences per round", inputs.prefs_per_round),
-        field("Steps between rounds", inputs.query_interval),
-        field("Alpha (preference weight)", inputs.alpha),
-        field("Budget (learning steps)", inputs.steps),
-        field("Seed", inputs.seed),
-      ),
+      h("div", { class: "fields" }, field("Method", method), summary, ...common),
     ),
-    h("details", {}, h("summary", {}, "Advanced config (JSON, any learner field)"), advanced),
+    h("details", { id: "method-settings" }, h("summary", {}, "Method settings"), ...sectionBoxes.values()),
+    h("details", { id: "advanced" }, h("summary", {}, "Advanced config (JSON, any learner field)"), advanced),
     h("button", { type: "submit", id: "create" }, "Create run"),
     error,
   );
