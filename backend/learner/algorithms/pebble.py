@@ -57,8 +57,10 @@ class PEBBLE(Algorithm):
         self.rounds.next_query_at = 0
 
     def on_step(self) -> None:
-        if self.t.env_steps % self.t.cfg.pebble.poll_interval == 0 and self.rounds.pull():
-            self.train_reward()
+        if self.t.env_steps % self.t.cfg.pebble.poll_interval == 0:
+            self.rounds.pull()
+            if self.rounds.take_fresh():
+                self.train_reward()
 
     def train_reward(self) -> None:
         t = self.t
@@ -75,7 +77,8 @@ class PEBBLE(Algorithm):
         return self.ensemble.returns(list(ids), self.t.store)
 
     def on_finish(self) -> None:
-        if self.rounds.pull():
+        self.rounds.pull()
+        if self.rounds.take_fresh():
             self.train_reward()
 
     def labels(self) -> int:

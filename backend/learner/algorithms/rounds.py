@@ -27,6 +27,9 @@ class PreferenceRounds:
         self.next_query_id = 0
         self.pending: dict[int, tuple[int, int]] = {}
         self.asked: set[tuple[int, int]] = set()
+        self.fresh = 0
+        """Labels taken since the method last asked (``take_fresh``): a round's own pull may
+        bring some, so the count, not a pull's return value, says whether any arrived."""
 
     def due(self) -> bool:
         return self.t.learning_steps >= self.next_query_at
@@ -67,7 +70,13 @@ class PreferenceRounds:
             self.prefs.add(Preference(pair[0], pair[1], ans.label, ans.query_id))
             new += 1
         t.demos.add(t.feedback.collect_demonstrations())
+        self.fresh += new
         return new
+
+    def take_fresh(self) -> int:
+        """Labels taken since the last call."""
+        n, self.fresh = self.fresh, 0
+        return n
 
     def metrics(self) -> dict[str, float]:
         return {**{k: float(v) for k, v in self.prefs.counts().items()}, "feedback/pending": float(len(self.pending))}
@@ -80,6 +89,7 @@ class PreferenceRounds:
             "next_query_id": self.next_query_id,
             "pending": dict(self.pending),
             "asked": sorted(self.asked),
+            "fresh_labels": self.fresh,
         }
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
@@ -88,6 +98,7 @@ class PreferenceRounds:
         self.next_query_id = int(s["next_query_id"])
         self.pending = {int(k): (int(v[0]), int(v[1])) for k, v in s["pending"].items()}
         self.asked = {(int(a), int(b)) for a, b in s["asked"]}
+        self.fresh = int(s.get("fresh_labels", 0))
 
 
 def no_scores(ids: Any) -> np.ndarray:

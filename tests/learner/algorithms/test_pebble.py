@@ -1,0 +1,88 @@
+"""PEBBLE's own pieces: the ensemble's Bradley-Terry loss, disagreement selection, and
+sampling-time rewards being the relabelled replay."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from backend.learner.algorithms.reward_ensemble import RewardEnsemble
+from backend.learner.config import PebbleConfig
+from backend.learner.feedback import Label
+from backend.learner.preferences import Preference
+from backend.learner.query import DisagreementSelector, EntropySelector
+from backend.learner.replay import ReplayBuffer
+from backend.learner.trajectory_store import TrajectoryStore
+from tests import factories as f
+
+CPU = torch.device("cpu")
+
+
+def _store(n: int) -> TrajectoryStore:
+    store = TrajectoryStore(CPU)
+    for seed in range(n):
+        store.add(f.point_reach_trajectory(seed))
+    return store
+
+
+def _ensemble(**kw: object) -> RewardEnsemble:
+    cfg = PebbleConfig(hidden_sizes=(32, 32), **kw)  # type: ignore[arg-type]
+    return RewardEnsemble(4, 2, cfg, CPU, seed=0)
+
+
+def test_the_loss_is_cross_entropy_of_summed_rewards_with_equal_as_one_half() -> None:
+    store = _store(2)
+    ens = _ensemble()
+    r = torch.as_tensor(ens.returns([0, 1], store))  # (E, 2)
+    diff = r[:, 0] - r[:, 1]
+    for label, target in ((Label.FIRST, 1.0), (Label.SECOND, 0.0), (Label.EQUAL, 0.5)):
+        loss, _ = ens.loss([Preference(0, 1, label, 0)], store)
+        expect = torch.nn.functional.binary_cross_entropy_with_logits(diff, torch.full_like(diff, target))
+        torch.testing.assert_close(loss, expect.float(), rtol=1e-5, atol=1e-5)
+
+
+def test_training_fits_the_labels_and_stops_at_the_accuracy_threshold() -> None:
+    """Labels from the true returns: the ensemble learns to order the trajectories."""
+    store = _store(12)
+    true = [store[i].true_return for i in range(12)]
+    prefs = [Preference(a, b, Label.FIRST if true[a] > true[b] else Label.SECOND, k)
+             for k, (a, b) in enumerate((a, b) for a in range(12) for b in range(a + 1, 12))]  # fmt: skip
+    ens = _ensemble(max_epochs=200, lr=1e-3)
+    _, acc_before = ens.loss(prefs, store)
+    m = ens.train(prefs, store, np.random.default_rng(0))
+    assert m["train/reward_accuracy"] > 0.97 and m["train/reward_epochs"] < 200  # stopped early
+    _, acc_after = ens.loss(prefs, store)
+    assert float(acc_after.min()) > 0.9 > float(acc_before.mean())
+    assert ens.updates == 1
+
+
+def test_disagreement_picks_the_pairs_the_members_disagree_on() -> None:
+    # Two members agree on every pair except (0, 1), where they order it opposite ways.
+    scores = np.array([[5.0, -5.0, 0.0, 0.1], [-5.0, 5.0, 0.0, 0.1]])
+    pick = DisagreementSelector().select(
+        [0, 1, 2, 3], 1, lambda ids: scores[:, list(ids)], np.random.default_rng(0), set()
+    )
+    assert pick == [(0, 1)]
+    # Entropy on the ensemble's mean P: (0, 1) has mean P 1/2 too, but so do the near-ties.
+    ent = EntropySelector().select([0, 1, 2, 3], 6, lambda ids: scores[:, list(ids)], np.random.default_rng(0), set())
+    assert (0, 1) in ent[:3]
+
+
+def test_sampling_time_rewards_are_the_relabelled_buffer() -> None:
+    """After every reward update, the rewards SAC samples equal those of a replay relabelled
+    in chunks by the new ensemble (PEBBLE's relabelling, without its cost)."""
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(4, 2, 600, CPU)
+    for _ in range(500):
+        buf.add(rng.normal(size=4), rng.uniform(-1, 1, 2), rng.normal(size=4), False, 0.0)
+    store = _store(6)
+    ens = _ensemble()
+    relabelled = torch.zeros(buf.capacity)
+    for update in range(3):
+        prefs = [Preference(a, a + 1, Label.FIRST if (a + update) % 2 else Label.SECOND, a) for a in range(5)]
+        ens.train(prefs, store, rng)
+        for start in range(0, buf.size, 128):  # B-Pref relabels in chunks
+            end = min(buf.size, start + 128)
+            relabelled[start:end] = ens.reward(buf.obs[start:end], buf.actions[start:end])
+        t = buf.sample(64, rng)
+        torch.testing.assert_close(ens.reward(t.obs, t.actions), relabelled.index_select(0, t.idx))
