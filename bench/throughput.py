@@ -1,8 +1,10 @@
-"""Env steps per second of the AILP loop, of our SAC on the true reward, and of SB3's SAC.
+"""Env steps per second of every method's loop (AILP, AIRL, PEBBLE, BC+PEBBLE, D-REX+PEBBLE,
+SAC on the true reward) and of SB3's SAC.
 
     python bench/throughput.py --steps 3000 --repeats 2
+    python bench/throughput.py --methods ailp pebble --no-sb3
 
-``ailp`` and ``sac`` run at the default precision (``auto``: bfloat16 hidden-layer products
+The methods run at the default precision (``auto``: bfloat16 hidden-layer products
 where the hardware has them); ``ailp_fp32`` is the AILP loop in float32 throughout (skip with
 ``--no-fp32``). Each cell is timed ``--repeats`` times in turn (the machine's speed drifts
 between phases) and the median is reported. All run on button-press at the paper's settings
@@ -88,6 +90,15 @@ def _timed_sb3(task: str, warmup: int, steps: int, device: str) -> float:
     return (s1 - s0) / (t1 - t0)
 
 
+def _cpu_flags() -> list[str]:
+    """The CPU features that decide SAC's speed here (bfloat16 and AVX-512 support)."""
+    try:
+        flags = next(ln for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return []
+    return sorted(f for f in flags if f in {"avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile"})
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=3000, help="timed environment steps per method")
@@ -99,18 +110,19 @@ def main() -> None:
     p.add_argument("--out", default="bench/results/throughput.json")
     p.add_argument("--data-dir", default="data")
     p.add_argument("--no-fp32", action="store_true", help="skip the float32 variant of the AILP loop")
+    p.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3's SAC")
+    p.add_argument("--methods", nargs="+", default=[m.value for m in Method], choices=[m.value for m in Method])
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
     default_dtype = compute_dtype(Precision.AUTO, device)
     cells: dict[str, Any] = {
-        "ailp": lambda: _timed_trainer(Method.AILP, args, Precision.AUTO),
-        "ailp_fp32": lambda: _timed_trainer(Method.AILP, args, Precision.FLOAT32),
-        "sac": lambda: _timed_trainer(Method.SAC, args, Precision.AUTO),
-        "sb3_sac": lambda: _timed_sb3(args.task, args.warmup, args.steps, args.device),
+        m.value: (lambda m=m: _timed_trainer(m, args, Precision.AUTO)) for m in map(Method, args.methods)
     }
-    if args.no_fp32 or default_dtype == torch.float32:
-        del cells["ailp_fp32"]
+    if not (args.no_fp32 or default_dtype == torch.float32) and "ailp" in cells:
+        cells["ailp_fp32"] = lambda: _timed_trainer(Method.AILP, args, Precision.FLOAT32)
+    if not args.no_sb3:
+        cells["sb3_sac"] = lambda: _timed_sb3(args.task, args.warmup, args.steps, args.device)
     samples: dict[str, list[float]] = {name: [] for name in cells}
     for rep in range(args.repeats):
         for name, cell in cells.items():
@@ -118,10 +130,11 @@ def main() -> None:
             print(f"[{rep + 1}/{args.repeats}] {name:10s} {samples[name][-1]:7.1f} env steps/s", flush=True)
     results: dict[str, Any] = {name: float(np.median(v)) for name, v in samples.items()}
     results["samples"] = samples
-    results["ailp_over_sac"] = results["ailp"] / results["sac"]
-    results["ailp_over_sb3_sac"] = results["ailp"] / results["sb3_sac"]
-    if "ailp_fp32" in results:
-        results["ailp_fp32_over_sb3_sac"] = results["ailp_fp32"] / results["sb3_sac"]
+    for name in list(cells):
+        if name != "sac" and "sac" in results:
+            results[f"{name}_over_sac"] = results[name] / results["sac"]
+        if name != "sb3_sac" and "sb3_sac" in results:
+            results[f"{name}_over_sb3_sac"] = results[name] / results["sb3_sac"]
     results["settings"] = {
         "task": args.task,
         "steps": args.steps,
@@ -131,12 +144,13 @@ def main() -> None:
         "repeats": args.repeats,
         "default_precision": dtype_name(default_dtype),
         "cpu": platform.processor() or platform.machine(),
+        "cpu_flags": _cpu_flags(),
         "torch": torch.__version__,
     }
-    print(f"default products in {results['settings']['default_precision']}")
-    print(f"ailp/sac {results['ailp_over_sac']:.3f}   ailp/sb3_sac {results['ailp_over_sb3_sac']:.3f}")
-    if "ailp_fp32" in results:
-        print(f"ailp_fp32/sb3_sac {results['ailp_fp32_over_sb3_sac']:.3f}")
+    print(f"default products in {results['settings']['default_precision']}; {results['settings']['cpu_flags']}")
+    for k, v in results.items():
+        if "_over_" in k:
+            print(f"{k:28s} {v:.3f}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
 
