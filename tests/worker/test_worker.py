@@ -160,13 +160,15 @@ def test_a_run_completes_only_with_every_label_in_its_final_checkpoint(
 
     def teacher() -> None:  # answers every pair as soon as it is asked
         while not done.is_set():
-            with transaction(factory) as s:
-                for q in s.scalars(select(QueryRecord).where(QueryRecord.status == QueryStatus.PENDING)).all():
-                    s.execute(update(QueryRecord).where(QueryRecord.id == q.id)
-                              .values(status=QueryStatus.LEASED, leased_to=uid, lease_expires_at=utcnow()))  # fmt: skip
-                    s.refresh(q)
-                    with contextlib.suppress(QueueConflict):  # the run ended meanwhile
-                        answer(s, q, uid, "first", None)
+            with transaction(factory) as s:  # the lease, as GET /queries/next: its own transaction
+                ids = s.scalars(select(QueryRecord.id).where(QueryRecord.status == QueryStatus.PENDING)).all()
+                s.execute(update(QueryRecord).where(QueryRecord.id.in_(ids))
+                          .values(status=QueryStatus.LEASED, leased_to=uid, lease_expires_at=utcnow()))  # fmt: skip
+            for qid in ids:  # then each answer, as POST /queries/{id}/answer
+                with contextlib.suppress(QueueConflict), transaction(factory) as s:  # the run ended meanwhile
+                    q = s.get(QueryRecord, qid)
+                    assert q is not None
+                    answer(s, q, uid, "first", None)
             time.sleep(0.05)
 
     thread = threading.Thread(target=teacher)
