@@ -53,10 +53,10 @@ def check_config(cfg: RunConfig) -> RunConfig:
     info = method_info(cfg.method)
     if cfg.demos > 0 and info.uses_demonstrations and cfg.demo_file is None and task not in TASKS_WITH_EXPERT:
         raise ConfigError(f"demos: {task} has no scripted expert; start with demos 0 and upload demonstrations")
-    if not info.random_warmup and info.uses_demonstrations and cfg.demos == 0:
+    if info.behaviour_cloning and cfg.demos == 0:
         raise ConfigError(f"demos: {cfg.method.value} clones the demonstrations before its first step; give at least 1")
     if cfg.feedback.selection is QuerySelection.DISAGREEMENT and not (
-        "pebble" in info.sections and cfg.pebble.ensemble_size >= 2
+        info.reward_ensemble and cfg.pebble.ensemble_size >= 2
     ):
         raise ConfigError("feedback.selection: disagreement needs a reward ensemble of 2 or more (the pebble methods)")
     if cfg.teacher not in TEACHER_PRESETS:

@@ -53,16 +53,10 @@ def bounded(default: Any, items: tuple[Bounds, ...] | None = None, **bounds: Any
     return field(default=default, metadata=meta)
 
 
-def bounds_of(cls: type, name: str) -> Bounds | None:
-    f = next(f for f in fields(cls) if f.name == name)
+def pydantic_bounds(f: dataclasses.Field[Any]) -> dict[str, Any]:
+    """The range of a ``bounded`` field as pydantic ``Field`` keywords (API schemas restate no bound)."""
     b = f.metadata.get("bounds")
-    return b if isinstance(b, Bounds) else None
-
-
-def pydantic_bounds(cls: type, name: str) -> dict[str, Any]:
-    """The range of ``cls.name`` as pydantic ``Field`` keywords (API schemas restate no bound)."""
-    b = bounds_of(cls, name)
-    if b is None:
+    if not isinstance(b, Bounds):
         return {}
     return {k: getattr(b, k) for k in ("ge", "gt", "le", "lt") if getattr(b, k) is not None}
 

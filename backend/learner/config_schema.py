@@ -114,7 +114,8 @@ class ConfigField:
         return {**_type_schema(self.type, self.field, frozenset(), self.path), "description": self.help}
 
 
-def leaf_fields(cls: type) -> list[ConfigField]:
+@functools.cache
+def leaf_fields(cls: type) -> tuple[ConfigField, ...]:
     """Every leaf field of ``cls`` (a RunConfig), sections flattened, in declaration order."""
     out: list[ConfigField] = []
     defaults = to_dict(cls())
@@ -129,4 +130,4 @@ def leaf_fields(cls: type) -> list[ConfigField]:
             out.append(ConfigField(path, section, COMMON_FIELDS.get(path), tp, f, values[f.name], docs.get(f.name, "")))
 
     walk(cls, "", None, defaults)
-    return out
+    return tuple(out)

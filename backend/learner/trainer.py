@@ -178,9 +178,7 @@ class Trainer:
         if on_progress is not None:
             on_progress(self.progress())  # it may raise: e.g. a worker that lost its claim
         self.stopped = True
-        if not self.pretraining:
-            self.algo.on_finish()
-        self._checkpoint()
+        self._final_checkpoint()
 
     def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
         """Work done between episodes. Returns True when the run is complete."""
@@ -195,19 +193,22 @@ class Trainer:
         if on_progress is not None and on_progress(self.progress()) is False and not done:
             self.stopped = True
             done = True
-        if done and not self.pretraining:
-            # Feedback that arrived since the method last looked belongs in the final state.
-            self.algo.on_finish()
-        if self.env_steps >= self.next_checkpoint_at or done or self.checkpoint_requested:
+        if done:
+            self._final_checkpoint()
+        elif self.env_steps >= self.next_checkpoint_at or self.checkpoint_requested:
             self._checkpoint()
         return done
+
+    def _final_checkpoint(self) -> None:
+        # Feedback that arrived since the method last looked belongs in the final state.
+        if not self.pretraining:
+            self.algo.on_finish()
+        self._checkpoint()
 
     def take_late_feedback(self) -> None:
         """After the budget is spent: take feedback that arrived since the last look into the
         final state, and checkpoint it (the run completes only once that state holds it all)."""
-        if not self.pretraining:
-            self.algo.on_finish()
-        self._checkpoint()
+        self._final_checkpoint()
 
     def _checkpoint(self) -> None:
         self.checkpoint_requested = False
@@ -232,7 +233,7 @@ class Trainer:
     def _env_step(self) -> None:
         assert self._recorder is not None
         obs = self._recorder.current_obs
-        if self.env_steps < self.cfg.pretrain.random_steps and self.algo.info.random_warmup:
+        if self.env_steps < self.cfg.pretrain.random_steps and not self.algo.info.behaviour_cloning:
             action = self.rng.uniform(-1.0, 1.0, size=self.env.act_dim)
         else:
             action = self.sac.act(obs)

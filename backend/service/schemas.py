@@ -89,8 +89,8 @@ def _run_rules(schema: dict[str, Any]) -> None:
     what the service does."""
     no_expert = {"task": {"not": {"enum": list(TASKS_WITH_EXPERT)}}}
     with_demos = _methods(lambda i: i.uses_demonstrations)
-    cloning = _methods(lambda i: i.uses_demonstrations and not i.random_warmup)
-    ensembles = _methods(lambda i: "pebble" in i.sections)
+    cloning = _methods(lambda i: i.behaviour_cloning)
+    ensembles = _methods(lambda i: i.reward_ensemble)
     schema["allOf"] = [
         {   # Only tasks with a scripted expert can start from generated demonstrations.
             "if": {"properties": {**no_expert, "method": {"enum": with_demos}}, "required": ["task"]},
@@ -119,9 +119,7 @@ def _top_level_field(f: ConfigField) -> tuple[Any, Any]:
     """The pydantic type and Field of a RunConfig field at RunCreate's top level, with its range
     and documentation from the dataclass."""
     tp = f.type
-    cls = RunConfig if f.section is None else type(getattr(RunConfig(), f.section))
-    leaf = f.path.rpartition(".")[2]
-    bounds = pydantic_bounds(cls, leaf)
+    bounds = pydantic_bounds(f.field)
     if f.path == "task":
         return str, Field(max_length=100, description=f.help, json_schema_extra=_task_enum)
     if isinstance(tp, type) and issubclass(tp, enum.Enum):

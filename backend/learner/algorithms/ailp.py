@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from backend.learner.algorithms.base import Algorithm, MethodInfo
-from backend.learner.algorithms.rounds import PreferenceRounds
+from backend.learner.algorithms.base import MethodInfo
+from backend.learner.algorithms.rounds import AsksPreferences
 from backend.learner.config import Method
 from backend.learner.ldre import LDRE
 from backend.learner.replay import Transitions
@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from backend.learner.trainer import Trainer
 
 
-class AILP(Algorithm):
+class AILP(AsksPreferences):
     info = MethodInfo(
         Method.AILP,
         "AILP",
@@ -36,17 +36,13 @@ class AILP(Algorithm):
     )
 
     def __init__(self, trainer: Trainer) -> None:
-        super().__init__(trainer)
+        super().__init__(trainer, trainer.cfg.ldre.max_preferences)
         env = trainer.env
         self.ldre = LDRE(env.obs_dim, env.act_dim, trainer.cfg.ldre, trainer.device)
-        self.rounds = PreferenceRounds(trainer, trainer.cfg.ldre.max_preferences)
         self._reward = LDREReward(self.ldre)
 
     def reward(self, batch: Transitions) -> torch.Tensor:
         return self._reward(batch)
-
-    def on_learning_start(self) -> None:
-        self.rounds.next_query_at = 0
 
     def on_step(self) -> None:
         t = self.t
@@ -72,24 +68,12 @@ class AILP(Algorithm):
     def scores(self, ids: Any) -> np.ndarray:
         return self.ldre.trajectory_scores(list(ids), self.t.store, self.t.sac.actor)
 
-    def on_finish(self) -> None:
-        self.rounds.pull()
-
-    def labels(self) -> int:
-        return len(self.rounds.prefs.all)
-
-    def pending(self) -> int:
-        return len(self.rounds.pending)
-
-    def metrics(self) -> dict[str, float]:
-        return self.rounds.metrics() if self.info.uses_preferences else {}
-
     def state_dict(self) -> dict[str, Any]:
-        return {"ldre": self.ldre.state_dict(), **self.rounds.state_dict()}
+        return {"ldre": self.ldre.state_dict(), **super().state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.ldre.load_state_dict(state["ldre"])
-        self.rounds.load_state_dict(state)
+        super().load_state_dict(state)
 
 
 class AIRL(AILP):

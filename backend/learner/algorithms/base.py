@@ -36,9 +36,12 @@ class MethodInfo:
     uses_preferences: bool
     entropy_pretraining: bool
     """Pre-trains on PEBBLE's state entropy after the random steps (and shares that cache)."""
-    random_warmup: bool = True
-    """The first ``pretrain.random_steps`` act uniformly at random; otherwise the (BC-initialised)
-    actor acts from the first step. Either way SAC does not update during them."""
+    behaviour_cloning: bool = False
+    """Clones the initial demonstrations into the actor before the first step (so it needs at
+    least one), and that actor acts from the first step; otherwise the first
+    ``pretrain.random_steps`` act uniformly at random. Either way SAC does not update during them."""
+    reward_ensemble: bool = False
+    """Learns an ensemble of reward networks (so disagreement query selection applies)."""
 
 
 class Algorithm:

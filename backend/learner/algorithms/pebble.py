@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from backend.learner.algorithms.base import Algorithm, MethodInfo
+from backend.learner.algorithms.base import MethodInfo
 from backend.learner.algorithms.bc import behaviour_clone
 from backend.learner.algorithms.drex import noisy_rollouts, rank_by_noise
 from backend.learner.algorithms.reward_ensemble import RewardEnsemble
-from backend.learner.algorithms.rounds import PreferenceRounds
+from backend.learner.algorithms.rounds import AsksPreferences
 from backend.learner.config import Method
 from backend.learner.feedback import Label
 from backend.learner.preferences import Preference
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from backend.learner.trainer import Trainer
 
 
-class PEBBLE(Algorithm):
+class PEBBLE(AsksPreferences):
     info = MethodInfo(
         Method.PEBBLE,
         "PEBBLE",
@@ -39,22 +39,19 @@ class PEBBLE(Algorithm):
         uses_demonstrations=False,
         uses_preferences=True,
         entropy_pretraining=True,
+        reward_ensemble=True,
     )
 
     def __init__(self, trainer: Trainer) -> None:
-        super().__init__(trainer)
+        super().__init__(trainer, trainer.cfg.pebble.max_preferences)
         env = trainer.env
         seed = int(np.random.SeedSequence([trainer.cfg.seed, 2]).generate_state(1)[0])
         self.ensemble = RewardEnsemble(env.obs_dim, env.act_dim, trainer.cfg.pebble, trainer.device, seed)
-        self.rounds = PreferenceRounds(trainer, trainer.cfg.pebble.max_preferences)
         self.automatic: list[Preference] = []
         """Preferences the method made itself (D-REX); never counted as a teacher's."""
 
     def reward(self, batch: Transitions) -> torch.Tensor:
         return self.ensemble.reward(batch.obs, batch.actions)
-
-    def on_learning_start(self) -> None:
-        self.rounds.next_query_at = 0
 
     def on_step(self) -> None:
         if self.t.env_steps % self.t.cfg.pebble.poll_interval == 0:
@@ -81,23 +78,17 @@ class PEBBLE(Algorithm):
         if self.rounds.take_fresh():
             self.train_reward()
 
-    def labels(self) -> int:
-        return len(self.rounds.prefs.all)
-
-    def pending(self) -> int:
-        return len(self.rounds.pending)
-
     def metrics(self) -> dict[str, float]:
-        return {**self.rounds.metrics(), "feedback/automatic_preferences": float(len(self.automatic))}
+        return {**super().metrics(), "feedback/automatic_preferences": float(len(self.automatic))}
 
     def state_dict(self) -> dict[str, Any]:
         auto = [(p.first, p.second, p.label.value) for p in self.automatic]
-        return {"reward_ensemble": self.ensemble.state_dict(), "automatic": auto, **self.rounds.state_dict()}
+        return {"reward_ensemble": self.ensemble.state_dict(), "automatic": auto, **super().state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.ensemble.load_state_dict(state["reward_ensemble"])
         self.automatic = [Preference(int(a), int(b), Label(lab), -1) for a, b, lab in state["automatic"]]
-        self.rounds.load_state_dict(state)
+        super().load_state_dict(state)
 
 
 class BCPebble(PEBBLE):
@@ -112,7 +103,8 @@ class BCPebble(PEBBLE):
         uses_demonstrations=True,
         uses_preferences=True,
         entropy_pretraining=False,
-        random_warmup=False,
+        behaviour_cloning=True,
+        reward_ensemble=True,
     )
 
     def on_start(self) -> None:
@@ -136,7 +128,8 @@ class DrexPebble(BCPebble):
         uses_demonstrations=True,
         uses_preferences=True,
         entropy_pretraining=False,
-        random_warmup=False,
+        behaviour_cloning=True,
+        reward_ensemble=True,
     )
 
     def on_start(self) -> None:

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
+from backend.learner.algorithms.base import Algorithm
 from backend.learner.feedback import Query
 from backend.learner.preferences import Preference, PreferenceBuffer
 from backend.learner.query import ScoreFn, UniformSelector
@@ -101,5 +100,30 @@ class PreferenceRounds:
         self.fresh = int(s.get("fresh_labels", 0))
 
 
-def no_scores(ids: Any) -> np.ndarray:
-    return np.zeros(len(ids))
+class AsksPreferences(Algorithm):
+    """A method that takes feedback through query rounds: their schedule, counts and state."""
+
+    def __init__(self, trainer: Trainer, max_preferences: int) -> None:
+        super().__init__(trainer)
+        self.rounds = PreferenceRounds(trainer, max_preferences)
+
+    def on_learning_start(self) -> None:
+        self.rounds.next_query_at = 0  # the first round right after pre-training
+
+    def on_finish(self) -> None:
+        self.rounds.pull()
+
+    def labels(self) -> int:
+        return len(self.rounds.prefs.all)
+
+    def pending(self) -> int:
+        return len(self.rounds.pending)
+
+    def metrics(self) -> dict[str, float]:
+        return self.rounds.metrics() if self.info.uses_preferences else {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.rounds.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rounds.load_state_dict(state)
