@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine import cpu_flags
 
 from backend.compose import build_trainer
 from backend.learner.config import (
@@ -68,15 +69,16 @@ def run_cell(args: argparse.Namespace) -> dict[str, Any]:
         "seed": cfg.seed,
         "steps": cfg.steps,
         "wall_seconds": wall,
-        "labels": trainer.algo.rounds.prefs.counts()["feedback/labels"],
+        "labels": trainer.progress().labels,
+        "cpu_flags": cpu_flags(),
         "curve": curve,
         "config": to_dict(cfg),
     }
 
 
-def summary() -> None:
+def summary(results: Path) -> None:
     cells: dict[tuple[Any, ...], list[dict[str, Any]]] = defaultdict(list)
-    for line in RESULTS.read_text().splitlines():
+    for line in results.read_text().splitlines():
         r = json.loads(line)
         cells[(r["task"], r["method"], r["demos"], r["demo_kind"])].append(r)
     for key, runs in sorted(cells.items()):
@@ -99,17 +101,18 @@ def main() -> None:
     p.add_argument("--config", help="TOML/JSON RunConfig overrides")
     p.add_argument("--run-root", default="runs/bench")
     p.add_argument("--summary", action="store_true")
+    p.add_argument("--results", type=Path, default=RESULTS, help="the JSON-lines file to append to (or summarise)")
     args = p.parse_args()
     if args.summary:
-        summary()
+        summary(args.results)
         return
     result = run_cell(args)
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    with RESULTS.open("a") as f:
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    with args.results.open("a") as f:
         f.write(json.dumps(result) + "\n")
     for pt in result["curve"]:
         print(f"step {pt['step']:7d}  success {pt['eval/success']:.2f}  normalized {pt['eval/normalized_return']}")
-    print(f"appended to {RESULTS} ({result['wall_seconds']:.0f} s)")
+    print(f"appended to {args.results} ({result['wall_seconds']:.0f} s)")
 
 
 if __name__ == "__main__":

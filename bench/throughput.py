@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from machine import cpu_flags
 from sb3_adapter import GymAdapter, paper_sac
 
 from backend.compose import build_trainer
@@ -90,15 +91,6 @@ def _timed_sb3(task: str, warmup: int, steps: int, device: str) -> float:
     return (s1 - s0) / (t1 - t0)
 
 
-def _cpu_flags() -> list[str]:
-    """The CPU features that decide SAC's speed here (bfloat16 and AVX-512 support)."""
-    try:
-        flags = next(ln for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("flags")).split()
-    except (OSError, StopIteration):
-        return []
-    return sorted(f for f in flags if f in {"avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile"})
-
-
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=3000, help="timed environment steps per method")
@@ -144,7 +136,7 @@ def main() -> None:
         "repeats": args.repeats,
         "default_precision": dtype_name(default_dtype),
         "cpu": platform.processor() or platform.machine(),
-        "cpu_flags": _cpu_flags(),
+        "cpu_flags": cpu_flags(),
         "torch": torch.__version__,
     }
     print(f"default products in {results['settings']['default_precision']}; {results['settings']['cpu_flags']}")
