@@ -55,9 +55,7 @@ class PEBBLE(AsksPreferences):
 
     def on_step(self) -> None:
         if self.t.env_steps % self.t.cfg.pebble.poll_interval == 0:
-            self.rounds.pull()
-            if self.rounds.take_fresh():
-                self.train_reward()
+            self.on_finish()
 
     def train_reward(self) -> None:
         t = self.t
@@ -74,6 +72,7 @@ class PEBBLE(AsksPreferences):
         return self.ensemble.returns(list(ids), self.t.store)
 
     def on_finish(self) -> None:
+        """Take what has arrived; new labels train the reward (the only time it is trained)."""
         self.rounds.pull()
         if self.rounds.take_fresh():
             self.train_reward()
