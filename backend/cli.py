@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     from backend.service_cli import add_parsers
 
     add_parsers(sub, _positive_int, _nonneg_int)
+    from backend.grid.cli import add_parsers as add_grid_parsers
+
+    add_grid_parsers(sub, _positive_int)
     return p
 
 
@@ -293,9 +296,10 @@ def _as_option(message: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
+    from backend.grid.cli import cmd_grid
     from backend.service_cli import HANDLERS
 
-    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, **HANDLERS}
+    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "grid": cmd_grid, **HANDLERS}
     try:
         return handlers[args.command](args)
     except ConfigError as exc:

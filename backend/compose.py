@@ -171,6 +171,21 @@ def build_trainer(
     return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)
 
 
+def warm_pretraining(cfg: RunConfig) -> Path | None:
+    """Pre-train (task, seed, settings) into the shared cache unless it is there already, so that
+    the runs that share it (a grid's methods, a teacher's next run) start learning at once.
+    Returns the cache file, or None where the method does not pre-train on state entropy."""
+    cfg = check_config(cfg)
+    if not (cfg.pretrain.cache and method_info(cfg.method).entropy_pretraining):
+        return None
+    trainer = build_trainer(cfg, None)
+    try:
+        trainer.pretrain()
+    finally:
+        trainer.close()
+    return pretrain_cache_path(cfg)
+
+
 def config_of_run(run_dir: Path) -> RunConfig:
     path = run_dir / CONFIG_NAME
     if not path.is_file():

@@ -14,6 +14,7 @@ episode in progress:
 
 from __future__ import annotations
 
+import os
 import time
 from collections import deque
 from collections.abc import Callable
@@ -120,6 +121,7 @@ class Trainer:
         """Set from any thread: checkpoint at the next episode end (time-based checkpoints)."""
         self._t0 = time.perf_counter()
         self._steps_at_t0 = 0
+        self._pretrain_only = False
         self.algo: Algorithm = ALGORITHMS[cfg.method](self)
         """The run's method (the only part that differs between methods)."""
 
@@ -172,6 +174,22 @@ class Trainer:
                 break
         return dict(self.log.last)
 
+    def close(self) -> None:
+        """Close the environments (their simulators and any renderer they hold)."""
+        self.env.close()
+        self.eval_env.close()
+
+    def pretrain(self) -> None:
+        """Only the reward-free pre-training, into its shared cache (unless that holds it
+        already): what warms the cache for later runs of the same task, seed and settings."""
+        if self.pretrain_cache is None or self.pretrain_cache.load_into(self):
+            return
+        self._pretrain_only = True
+        try:
+            self.train()
+        finally:
+            self._pretrain_only = False
+
     def _interrupt(self, on_progress: ProgressCallback | None) -> None:
         self.interrupt_requested = False
         self._recorder = None
@@ -183,6 +201,10 @@ class Trainer:
     def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
         """Work done between episodes. Returns True when the run is complete."""
         if self.pretraining and self.env_steps >= self._pretrain_length():
+            if self._pretrain_only:
+                assert self.pretrain_cache is not None
+                self.pretrain_cache.save_from(self)
+                return True
             self._finish_pretraining()
         if not self.pretraining:
             if self.learning_steps >= self.next_eval_at:
@@ -397,6 +419,6 @@ class PretrainCache:
         if self._usable(trainer) is not None:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")  # concurrent writers (a grid)
         torch.save(trainer.pretrain_state(), tmp)
         tmp.replace(self.path)

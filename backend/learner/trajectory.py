@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,7 +75,7 @@ def save_trajectories(path: Path, trajectories: list[Trajectory], meta: dict[str
     if all(c is not None for c in contexts):
         payload["context"] = np.stack([np.asarray(c, dtype=np.float64) for c in contexts])
     payload["meta"] = np.array(json.dumps(meta))
-    tmp = path.with_name(path.name + ".tmp.npz")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp.npz")  # own name: concurrent writers (a grid)
     np.savez_compressed(tmp, **payload)
     tmp.replace(path)
 
