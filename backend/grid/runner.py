@@ -19,6 +19,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -30,10 +31,13 @@ from backend.grid.spec import Cell, GridSpec
 from backend.learner.algorithms import method_info
 from backend.learner.config import RunConfig, to_dict
 from backend.learner.trainer import Progress
+from backend.machine import machine_info
 
 GRID_NAME = "grid.json"
 """The grid as last run into a results folder: what the report expects to find."""
 CELLS_DIR = "cells"
+SITTINGS_LOG = "sittings.jsonl"
+"""One line per ``ailp grid run`` that ran cells: when, on how many CPUs, which CPU."""
 
 
 def cell_dir(results: Path, cell: Cell) -> Path:
@@ -92,9 +96,7 @@ def _pretrain_task(cfg: RunConfig) -> str | None:
 
 
 @ray.remote(max_calls=1)
-def _cell_task(
-    cell_id: str, variant: str, cfg: RunConfig, directory: str, board: Any, *_after: Any
-) -> dict[str, Any]:
+def _cell_task(cell_id: str, variant: str, cfg: RunConfig, directory: str, board: Any, *_after: Any) -> dict[str, Any]:
     # ``_after``: the pre-training this cell loads from its cache (Ray passes its result only
     # once it is done, so the cell starts after it).
     pretrain = _pretrain_length(cfg)
@@ -183,6 +185,7 @@ def run_grid(
     elif not ray.is_initialized():
         # A small object store: cells exchange results of a few kilobytes, not tensors.
         ray.init(include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20)
+    started, t0, finished_before = datetime.now(UTC), time.perf_counter(), len(outcome.done)
     try:
         board = ProgressBoard.remote()  # type: ignore[attr-defined]
         pretrains: dict[Path, Any] = {}
@@ -231,7 +234,22 @@ def run_grid(
         out.write(f"\ngrid {spec.name}: {len(outcome.done)}/{len(spec.cells)} done, {len(outcome.failed)} failed\n")
         return outcome
     finally:
+        cpus = float(ray.cluster_resources().get("CPU", 0)) if ray.is_initialized() else 0.0
         ray.shutdown()
+        info = machine_info()
+        sitting = {
+            "started": started.isoformat(timespec="seconds"),
+            "ended": datetime.now(UTC).isoformat(timespec="seconds"),
+            "wall_seconds": round(time.perf_counter() - t0, 1),
+            "cluster_cpus": cpus,
+            "cpus_per_cell": cpus_per_cell,
+            "cpu": info["cpu"],
+            "cpu_flags": info["cpu_flags"],
+            "finished_here": len(outcome.done) - finished_before,
+            "failed_here": len(outcome.failed),
+        }
+        with (results / SITTINGS_LOG).open("a") as f:
+            f.write(json.dumps(sitting) + "\n")
 
 
 def cell_configs(spec: GridSpec) -> list[dict[str, Any]]:

@@ -61,12 +61,12 @@ _TOP_KEYS = {"name", "description", "steps", "steps_per_task", "config", "axes",
 _DEFAULTS = to_dict(RunConfig())
 
 
-def _axis_path(name: str) -> str:
+def _axis_path(name: str, where: str = "axes") -> str:
     path = SHORT_TO_PATH.get(name, name)
     if path in NOT_AN_AXIS:
-        raise ConfigError(f"axes.{name}: not an axis (the budget is `steps`; the machine's settings are flags)")
+        raise ConfigError(f"{where}.{name}: not an axis (the budget is `steps`; the machine's settings are flags)")
     if path not in {f.path for f in leaf_fields(RunConfig)}:
-        raise ConfigError(f"axes.{name}: not a config field")
+        raise ConfigError(f"{where}.{name}: not a config field")
     return path
 
 
@@ -212,7 +212,7 @@ def parse_grid(text: str, source: str = "grid") -> GridSpec:
     for i, rule in enumerate(raw.get("exclude", [])):
         if not isinstance(rule, dict) or not rule:
             raise ConfigError(f"exclude[{i}]: expected a table of axis = value")
-        excludes.append({_axis_path(k): v for k, v in rule.items()})
+        excludes.append({_axis_path(k, f"exclude[{i}]"): v for k, v in rule.items()})
 
     base_data = merge_config(_DEFAULTS, base)
     cells: dict[str, Cell] = {}

@@ -1,0 +1,286 @@
+"""``ailp grid report``: a grid's results as IQM curves (PNG), a markdown table of final IQM
+[95 % CI] per variant, the probability of improvement of the reference variant over every other,
+the SAC budget rule, the compute spent, and, plainly, the cells that are missing.
+
+The report folder also receives a copy of the grid record and of every cell's result and
+sittings files, in the results folder's own layout, so that ``ailp grid report`` can rebuild the
+report from a committed report folder alone.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from backend.grid.cell import RESULT_NAME, SITTINGS_NAME
+from backend.grid.plots import Curve, aggregate_figure, per_task_figure
+from backend.grid.results import METRIC_LABELS, METRICS, GridData, load_grid_results
+from backend.grid.runner import CELLS_DIR, GRID_NAME, SITTINGS_LOG
+from backend.grid.stats import Estimate, improvement_estimate, iqm_estimate
+from backend.learner.algorithms import method_info
+from backend.learner.config import Method
+
+_PRETTY = {
+    "demos": lambda v: f"{v} demo" + ("" if v == "1" else "s"),
+    "demo_kind": lambda v: f"{v} demos",
+    "prefs_per_round": lambda v: f"{v} prefs/round",
+    "alpha": lambda v: f"α = {v}",
+    "pref_loss": lambda v: f"{v} loss",
+    "log_pi": lambda v: "log π in R" if v == "True" else "no log π",
+    "teacher": lambda v: f"{v} teacher",
+}
+
+
+def variant_label(variant: str) -> str:
+    """``ailp demos=1 alpha=10.0`` -> ``AILP, 1 demo, α = 10.0``."""
+    method, *parts = variant.split(" ")
+    words = [method_info(Method(method)).label]
+    for p in parts:
+        k, v = p.split("=", 1)
+        words.append(_PRETTY.get(k, lambda v, k=k: f"{k} = {v}")(v))
+    return ", ".join(words)
+
+
+def _copy_inputs(results: Path, out: Path) -> None:
+    if results.resolve() == out.resolve():
+        return
+    shutil.copy2(results / GRID_NAME, out / GRID_NAME)
+    if (results / SITTINGS_LOG).is_file():
+        shutil.copy2(results / SITTINGS_LOG, out / SITTINGS_LOG)
+    for name in (RESULT_NAME, SITTINGS_NAME):
+        for f in (results / CELLS_DIR).glob(f"**/{name}"):
+            dest = out / f.relative_to(results)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(f, dest)
+
+
+def _first_full_success(data: GridData, task: str) -> list[int | None]:
+    """Per SAC seed on the task, the first learning step with 100 % evaluation success."""
+    firsts: list[int | None] = []
+    for c in data.cells:
+        if c.task != task or not c.variant.startswith("sac") or c.result is None:
+            continue
+        hit = [int(p["step"]) for p in c.result["curve"] if p.get("success") == 1.0]
+        firsts.append(min(hit) if hit else None)
+    return firsts
+
+
+def _budget_lines(data: GridData) -> list[str]:
+    lines = [
+        "| task | budget (learning steps) | SAC seeds with 100 % success by then | first 100 % of each SAC seed |",
+        "|---|---|---|---|",
+    ]
+    for t in data.tasks:
+        firsts = _first_full_success(data, t)
+        budget = data.budget(t)
+        by = sum(1 for f in firsts if f is not None and f <= budget)
+        shown = ", ".join(f"{f:,}" if f is not None else "never" for f in firsts) or "no SAC cell done"
+        lines.append(f"| {t} | {budget:,} | {by} of {len(firsts)} | {shown} |")
+    return lines
+
+
+def _compute_lines(data: GridData, results: Path) -> list[str]:
+    per_machine: dict[str, float] = defaultdict(float)
+    for c in data.cells:
+        for s in (c.result or {}).get("sittings", []):
+            flags = ", ".join(s.get("cpu_flags", [])) or "no flags"
+            key = f"{s.get('cpu')} ({flags}), {s.get('threads')} thread(s) per cell"
+            per_machine[key] += float(s.get("seconds", 0.0))
+    lines = [f"- {h / 3600:.1f} cell-hours on {k}" for k, h in sorted(per_machine.items())]
+    log = results / SITTINGS_LOG
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            s = json.loads(line)
+            lines.append(
+                f"- sitting {s['started']} → {s['ended']}: {s['wall_seconds'] / 3600:.2f} h wall-clock on "
+                f"{s['cluster_cpus']:g} CPUs ({s['cpu']}, {', '.join(s['cpu_flags'])}); "
+                f"{s['finished_here']} cell(s) finished"
+            )
+    return lines or ["- no finished cell yet"]
+
+
+def _table(data: GridData, rng: np.random.Generator, reps: int) -> tuple[list[str], dict[str, Any]]:
+    lines = [
+        "| variant | done cells | tasks | "
+        + " | ".join(f"final IQM {METRIC_LABELS[m]} [95 % CI]" for m in METRICS)
+        + " |",
+        "|---|---|---|" + "---|" * len(METRICS),
+    ]
+    summary: dict[str, Any] = {}
+    for v in data.variants:
+        total = sum(1 for c in data.cells if c.variant == v)
+        done = sum(1 for c in data.cells if c.variant == v and c.done)
+        cols: list[str] = []
+        entry: dict[str, Any] = {"done": done, "cells": total}
+        for m in METRICS:
+            scores = data.finals(v, m)
+            if scores:
+                e = iqm_estimate(scores, rng, reps)
+                cols.append(str(e))
+                entry[m] = [e.value, e.low, e.high]
+            else:
+                cols.append("–")
+        tasks = len(data.tasks_with(v, "success"))
+        lines.append(f"| {variant_label(v)} | {done}/{total} | {tasks}/{len(data.tasks)} | " + " | ".join(cols) + " |")
+        summary[v] = entry
+    return lines, summary
+
+
+def _improvement(data: GridData, rng: np.random.Generator, reps: int) -> tuple[list[str], dict[str, Any]]:
+    ref = data.record.get("reference")
+    if not ref:
+        return ["No reference variant is named in the grid file (`report.reference`)."], {}
+    lines = [
+        f"P(X > Y): the probability that a run of **{variant_label(ref)}** (X) scores higher than a run of Y "
+        "on the same task, averaged over the tasks both have, with a 95 % stratified-bootstrap CI. "
+        "0.5 is a tie; a CI that includes 0.5 shows no clear difference.",
+        "",
+        "| Y | tasks | P(X > Y), final " + " | P(X > Y), final ".join(METRIC_LABELS[m] for m in METRICS) + " |",
+        "|---|---|" + "---|" * len(METRICS),
+    ]
+    summary: dict[str, Any] = {}
+    for v in data.variants:
+        if v == ref:
+            continue
+        cols, entry = [], {}
+        shared = [t for t in data.tasks_with(ref, "success") if t in data.tasks_with(v, "success")]
+        for m in METRICS:
+            tasks = [t for t in shared if t in data.tasks_with(ref, m) and t in data.tasks_with(v, m)]
+            if not tasks:
+                cols.append("–")
+                continue
+            e = improvement_estimate(data.finals(ref, m, tasks), data.finals(v, m, tasks), rng, reps)
+            cols.append(str(e))
+            entry[m] = [e.value, e.low, e.high]
+        lines.append(f"| {variant_label(v)} | {len(shared)} | " + " | ".join(cols) + " |")
+        summary[v] = entry
+    return lines, summary
+
+
+def _curves(data: GridData, variants: list[str], rng: np.random.Generator, reps: int) -> dict[str, list[Curve]]:
+    axis = data.axis()
+    out: dict[str, list[Curve]] = {}
+    for m in METRICS:
+        out[m] = []
+        for v in variants:
+            xs: list[float] = []
+            ests: list[Estimate] = []
+            for x, index in axis:
+                scores = data.scores_at(v, m, index)
+                if scores and len(scores) == len(data.tasks_with(v, m)):
+                    xs.append(x)
+                    ests.append(iqm_estimate(scores, rng, reps))
+            if xs:
+                out[m].append(Curve(variant_label(v), xs, ests))
+    return out
+
+
+def _per_task(data: GridData, rng: np.random.Generator, reps: int) -> dict[tuple[str, str], list[Curve]]:
+    panels: dict[tuple[str, str], list[Curve]] = {}
+    for m in METRICS:
+        for t in data.tasks:
+            n, iv = data.budget(t) // data.interval(t), data.interval(t)
+            for v in data.variants:
+                cells = data.of(v, t)
+                xs, ests = [], []
+                for k in range(n + 1):
+                    vals = [x for c in cells if (x := c.points(m).get(k)) is not None]
+                    if vals and len(vals) == len(cells):
+                        # The mean over seeds (a single task's IQM of 3 runs trims none).
+                        e = iqm_estimate([np.array(vals)], rng, reps)
+                        xs.append(float(k * iv))
+                        ests.append(Estimate(float(np.mean(vals)), e.low, e.high))
+                if xs:
+                    panels.setdefault((m, t), []).append(Curve(variant_label(v), xs, ests))
+    return panels
+
+
+def _missing_lines(data: GridData) -> list[str]:
+    missing = [c for c in data.cells if not c.done]
+    if not missing:
+        return [f"All {len(data.cells)} cells are done."]
+    lines = [
+        f"**{len(missing)} of {len(data.cells)} cells are missing**; every figure and table above uses only "
+        "the done cells, so a variant with missing cells is estimated from fewer runs (its row says how many).",
+        "",
+    ]
+    for c in missing:
+        state = f"partial: checkpoint at {c.reached:,} environment steps" if c.reached else "not started"
+        lines.append(f"- `{c.id}` ({c.steps:,} learning steps): {state}")
+    return lines
+
+
+def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any]:
+    """Write ``report.md``, one PNG per figure of the grid file (or one of every variant) and
+    ``per_task.png`` into ``out``; returns the figures as a dict (also ``summary.json``)."""
+    data = load_grid_results(results)
+    out.mkdir(parents=True, exist_ok=True)
+    _copy_inputs(results, out)
+    rng = np.random.default_rng(seed)
+    fraction = not data.same_budgets()
+    budgets = ", ".join(f"{t} {data.budget(t):,}" for t in data.tasks)
+    seeds = len({c.seed for c in data.cells})
+    subtitle = f"IQM over {len(data.tasks)} task(s) × {seeds} seed(s); budgets: {budgets} learning steps"
+    figures = data.record.get("figures") or [{"name": "all_variants", "title": data.name, "variants": []}]
+    images = []
+    for fig in figures:
+        variants = fig["variants"] or data.variants
+        curves = _curves(data, variants, rng, reps)
+        if any(curves.values()):
+            aggregate_figure(out / f"{fig['name']}.png", fig["title"], curves, fraction, subtitle)
+            images.append((fig["title"], f"{fig['name']}.png"))
+    panels = _per_task(data, rng, reps)
+    metrics_drawn = [m for m in METRICS if any(k[0] == m for k in panels)]
+    if panels:
+        per_task_figure(out / "per_task.png", panels, data.tasks, metrics_drawn)
+        images.append(("Per task", "per_task.png"))
+
+    table, final = _table(data, rng, reps)
+    poi, improvement = _improvement(data, rng, reps)
+    done = sum(1 for c in data.cells if c.done)
+    md = [
+        f"# Grid `{data.name}`: {done} of {len(data.cells)} cells done",
+        "",
+        data.record.get("description", "").strip(),
+        "",
+        f"Scores are evaluations of {data.eval_episodes()} rollouts (success: the task's criterion met "
+        "during the episode; normalised return: the episode's return over the expert's mean return) "
+        "at the end of each cell's budget, aggregated as the interquartile mean (IQM) over tasks and seeds with 95 % "
+        f"stratified-bootstrap confidence intervals ({reps} resamples; Agarwal et al. 2021). "
+        "Pre-training steps are not counted.",
+        "",
+        "## Final performance",
+        "",
+        *table,
+        "",
+        "## Probability of improvement",
+        "",
+        *poi,
+        "",
+        "## Budgets: the steps SAC on the true reward needs",
+        "",
+        *_budget_lines(data),
+        "",
+        "## Figures",
+        "",
+        *[f"### {title}\n\n![{title}]({name})\n" for title, name in images],
+        "## Missing cells",
+        "",
+        *_missing_lines(data),
+        "",
+        "## Compute",
+        "",
+        *_compute_lines(data, results),
+        "",
+        f"Regenerate with `ailp grid report {out} --out {out}` (this folder holds every result it used).",
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(md))
+    summary = {"grid": data.name, "done": done, "cells": len(data.cells), "final": final, "improvement": improvement}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary

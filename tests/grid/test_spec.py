@@ -1,0 +1,99 @@
+"""Grid files: the cells of the cartesian product, excludes, budgets, and clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from backend.grid.spec import load_grid, parse_grid
+from backend.learner.config import ConfigError, Method
+
+BASE = """
+name = "t"
+steps = 3000
+[steps_per_task]
+drawer-close-v3 = 1000
+[axes]
+task = ["button-press", "drawer-close"]
+method = ["ailp", "pebble", "airl", "sac"]
+demos = [0, 1]
+alpha = [0.5, 1.0]
+seed = [0, 1]
+[[exclude]]
+method = "airl"
+demos = 0
+[report]
+reference = "ailp demos=1 alpha=1.0"
+"""
+
+
+def test_product_excludes_and_canonical_cells() -> None:
+    g = parse_grid(BASE)
+    ids = [c.id for c in g.cells]
+    assert len(ids) == len(set(ids))
+    # ailp: 2 demos x 2 alpha; pebble and sac read neither demos nor alpha, airl reads demos
+    # (1 only) but not alpha (it asks no preferences): 4 + 1 + 1 + 1 variants.
+    assert g.variants == (
+        "ailp demos=0 alpha=0.5",
+        "ailp demos=0 alpha=1.0",
+        "ailp demos=1 alpha=0.5",
+        "ailp demos=1 alpha=1.0",
+        "pebble",
+        "airl demos=1",
+        "sac",
+    )
+    assert len(g.cells) == 7 * 2 * 2
+    pebble = [c for c in g.cells if c.config.method is Method.PEBBLE]
+    assert {c.config.demos for c in pebble} == {0}  # no demonstrations for a method that reads none
+    assert {c.config.steps for c in g.cells if c.config.task == "drawer-close"} == {1000}
+    assert {c.config.steps for c in g.cells if c.config.task == "button-press"} == {3000}
+    assert g.cells[0].id == "button-press/ailp_demos=0_alpha=0.5/seed-0"
+
+
+def test_ids_do_not_depend_on_the_budget() -> None:
+    a = parse_grid(BASE)
+    b = parse_grid(BASE.replace("steps = 3000", "steps = 9000"))
+    assert [c.id for c in a.cells] == [c.id for c in b.cells]
+    assert {c.config.steps for c in b.cells if c.config.task == "button-press"} == {9000}
+
+
+def test_config_table_applies_to_every_cell() -> None:
+    g = parse_grid(BASE.replace("[axes]", "[config]\neval = { interval = 500, episodes = 3 }\n[axes]"))
+    assert {(c.config.eval.interval, c.config.eval.episodes) for c in g.cells} == {(500, 3)}
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("steps = 3000", "steps = 0"), "steps:"),
+        (('name = "t"', ""), "name:"),
+        (("alpha = [0.5, 1.0]", "alfa = [0.5]"), "axes.alfa: not a config field"),
+        (("alpha = [0.5, 1.0]", "threads = [1, 2]"), "axes.threads: not an axis"),
+        (("alpha = [0.5, 1.0]", "alpha = [-1.0]"), "ldre.alpha"),
+        (('method = ["ailp"', 'method = ["nope"'), "is not one of"),
+        (("drawer-close-v3 = 1000", "door-open = 1000"), "steps_per_task.door-open: not a task of this grid"),
+        (('reference = "ailp demos=1 alpha=1.0"', 'reference = "ailp"'), "report.reference"),
+        (('name = "t"', 'oops = 1\nname = "t"'), "oops: not a grid key"),
+        (("demos = 0\n[report]", "demos = 0\nalfa = 1\n[report]"), "exclude[0].alfa: not a config field"),
+    ],
+)
+def test_errors_name_the_key(edit: tuple[str, str], message: str) -> None:
+    text = BASE.replace(*edit)
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace(".", r"\.")):
+        parse_grid(text)
+
+
+def test_a_cell_that_no_run_could_have_is_refused() -> None:
+    text = BASE.replace('method = ["ailp", "pebble", "airl", "sac"]', 'method = ["bc-pebble"]')
+    with pytest.raises(ConfigError, match=r"cell .*method=bc-pebble.*demos=0.*clones the demonstrations"):
+        parse_grid(text)
+
+
+def test_shipped_grids_parse() -> None:
+    files = sorted(Path("bench/grids").glob("*.toml"))
+    assert {f.stem for f in files} >= {"fig2", "fig2-reduced", "fig3", "fig3-reduced", "fig5", "fig5-reduced"}
+    for f in files:
+        g = load_grid(f)
+        assert g.cells and g.description.strip(), f
+        assert g.reference is not None, f
