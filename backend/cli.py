@@ -284,6 +284,8 @@ def _as_option(message: str) -> str:
     if message.startswith("--") or ": " not in message:
         return message
     field_name, problem = message.split(": ", 1)
+    if field_name.isupper():  # a positional argument's metavar: GRID, RUN_DIR, DIR
+        return message
     flag = _flag_of_field(field_name)
     if flag is None:
         return f"config field {field_name}: {problem}"

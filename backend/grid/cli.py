@@ -47,7 +47,7 @@ def cmd_grid(args: argparse.Namespace) -> int:
         from backend.grid.report import write_report
 
         if not (args.results / "grid.json").is_file():
-            raise ConfigError(f"--results: {args.results} is not a grid's results folder (no grid.json)")
+            raise ConfigError(f"DIR: {args.results} is not a grid's results folder (no grid.json)")
         out = args.out or args.results / "report"
         summary = write_report(args.results, out, reps=args.reps)
         print(json.dumps(summary, indent=1))

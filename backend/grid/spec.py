@@ -264,4 +264,7 @@ def parse_grid(text: str, source: str = "grid") -> GridSpec:
 def load_grid(path: Path) -> GridSpec:
     if not path.is_file():
         raise ConfigError(f"GRID: no such file {path}")
-    return parse_grid(path.read_text(), str(path))
+    try:
+        return parse_grid(path.read_text(), str(path))
+    except ConfigError as exc:
+        raise ConfigError(f"GRID: {path}: {exc}") from None

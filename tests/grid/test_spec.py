@@ -97,3 +97,31 @@ def test_shipped_grids_parse() -> None:
         g = load_grid(f)
         assert g.cells and g.description.strip(), f
         assert g.reference is not None, f
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["grid", "run", "{tmp}/none.toml"], "ailp: error: GRID: no such file {tmp}/none.toml"),
+        (
+            ["grid", "run", "{tmp}/bad.toml", "--dry-run"],
+            "ailp: error: GRID: {tmp}/bad.toml: axes.alfa: not a config field",
+        ),
+        (["grid", "report", "{tmp}"], "ailp: error: DIR: {tmp} is not a grid's results folder"),
+        (["grid", "run", "{tmp}/bad.toml", "--cpus-per-cell", "0"], "--cpus-per-cell: '0' must be > 0"),
+    ],
+)
+def test_cli_errors_name_the_file_key_or_flag(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from backend.cli import main
+
+    (tmp_path / "bad.toml").write_text(BASE.replace("alpha = [0.5, 1.0]", "alfa = [0.5]"))
+    try:
+        code = main([a.format(tmp=tmp_path) for a in argv])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code  # type: ignore[assignment]
+    assert code == 2
+    err = capsys.readouterr().err
+    assert message.format(tmp=tmp_path) in err
+    assert "Traceback" not in err
