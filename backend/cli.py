@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     from backend.grid.cli import add_parsers as add_grid_parsers
 
     add_grid_parsers(sub, _positive_int)
+    from teacher_ui.cli import add_parser as add_teleop_parser
+
+    add_teleop_parser(sub, _positive_int, _nonneg_int)
     return p
 
 
@@ -300,8 +303,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from backend.grid.cli import cmd_grid
     from backend.service_cli import HANDLERS
+    from teacher_ui.cli import cmd_teleop
 
-    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "grid": cmd_grid, **HANDLERS}
+    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "grid": cmd_grid, "teleop": cmd_teleop}
+    handlers.update(HANDLERS)
     try:
         return handlers[args.command](args)
     except ConfigError as exc:

@@ -1,0 +1,302 @@
+"""``ailp teleop``: a viser app in which a teacher drives the robot and records demonstrations.
+
+The scene is the task's MuJoCo model (its visible geoms, meshes simplified as for clips), one
+scene frame per body, moved each frame from the simulation. A transform-controls gizmo is the
+end-effector target (a handle in the plane for point-reach); the control loop turns it into
+actions (``session.py``) at the rate the teacher sets, and sends the bodies that moved at up to
+``DISPLAY_HZ``. Saved takes are uploaded to the run through the HTTP API (``client.py``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from backend.envs.metaworld_env import MetaWorldTaskEnv
+from teacher_ui.client import TeachClient, TeleopError
+from teacher_ui.scene import PoseTracker, geom_mesh, visible_geoms
+from teacher_ui.session import MAX_RATE_HZ, TeleopSession
+
+DISPLAY_HZ = 60.0
+"""Pose updates per second at most (only bodies that moved are sent)."""
+_CAMERA = {"position": (0.95, 0.05, 0.6), "look_at": (0.0, 0.62, 0.12)}
+"""Frames the arm, the table and the objects in front of it."""
+
+
+@dataclass
+class LoopStats:
+    """What the benchmark reads: simulation steps, pose batches sent, and the latency from a
+    gizmo move to the first pose batch sent after the simulation reacted to it."""
+
+    sim_steps: int = 0
+    pose_updates: int = 0
+    latencies: list[float] = field(default_factory=list)
+    started: float = field(default_factory=time.perf_counter)
+
+
+def _rgb(rgba: tuple[float, float, float, float]) -> tuple[int, int, int]:
+    return (int(rgba[0] * 255), int(rgba[1] * 255), int(rgba[2] * 255))
+
+
+class TeleopApp:
+    def __init__(
+        self,
+        session: TeleopSession,
+        client: TeachClient | None,
+        title: str,
+        host: str = "127.0.0.1",
+        port: int = 8090,
+        idle_timeout: float | None = None,
+    ) -> None:
+        import viser
+
+        self.session = session
+        self.client = client
+        self.idle_timeout = idle_timeout
+        self.stats = LoopStats()
+        self.uploaded = 0
+        self.message = "Drag the gizmo to steer the gripper (the episode starts with the first move). Record: a take."
+        self._moved_at: float | None = None
+        self._stop = threading.Event()
+        self._replaying = threading.Event()
+        self._last_activity = time.monotonic()
+        self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        self.server.scene.set_up_direction("+z")
+        self.server.initial_camera.position = _CAMERA["position"]
+        self.server.initial_camera.look_at = _CAMERA["look_at"]
+        self._build_scene()
+        self._build_gui(title)
+        self.server.on_client_connect(lambda _c: self._touch())
+        self._loop = threading.Thread(target=self._run, name="teleop-loop", daemon=True)
+
+    @property
+    def port(self) -> int:
+        return int(self.server.get_port())
+
+    # ----- scene ------------------------------------------------------------------------------
+    def _build_scene(self) -> None:
+        scene = self.server.scene
+        env = self.session.env
+        self._mujoco = isinstance(env, MetaWorldTaskEnv)
+        if isinstance(env, MetaWorldTaskEnv):
+            from backend.render.frames import MESH_CELL
+            from backend.render.simplify import simplified_model
+
+            mw = self._mw = env.unwrapped
+            self._data = mw.data
+            shapes = visible_geoms(simplified_model(mw.model_name, MESH_CELL))
+            self._tracker = PoseTracker([g.body for g in shapes if g.body != 0])
+            self._bodies = {b: scene.add_frame(f"/robot/b{b}", show_axes=False) for b in self._tracker.bodies}
+            for k, g in enumerate(shapes):
+                verts, faces = geom_mesh(g)
+                parent = f"/robot/b{g.body}" if g.body != 0 else "/world"
+                scene.add_mesh_simple(
+                    f"{parent}/g{k}", verts, faces, color=_rgb(g.rgba), opacity=g.rgba[3] if g.rgba[3] < 1 else None,
+                    position=g.pos, wxyz=g.quat, side="double",  # simplified meshes lose some windings
+                )  # fmt: skip
+            self._goal = scene.add_icosphere("/goal", radius=0.015, color=(40, 200, 70), opacity=0.7)
+            start = self.session.target
+            self.gizmo = scene.add_transform_controls("/target", scale=0.18, disable_rotations=True, position=start)
+        else:
+            scene.add_box("/floor", color=(235, 235, 235), dimensions=(2.4, 2.4, 0.01), position=(0, 0, -0.01))
+            self._agent = scene.add_icosphere("/agent", radius=0.05, color=(30, 60, 200))
+            self._goal = scene.add_icosphere("/goal", radius=0.1, color=(40, 160, 60), opacity=0.4)
+            self.gizmo = scene.add_transform_controls(
+                "/target", scale=0.3, disable_rotations=True, active_axes=(True, True, False),
+                position=(*self.session.target, 0.0),
+            )  # fmt: skip
+            self.server.initial_camera.position = (0.0, -1.8, 2.2)
+            self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
+
+        @self.gizmo.on_update
+        def _(_event: Any) -> None:
+            self.on_gizmo(self.gizmo.position)
+
+        self._update_scene(force=True)
+
+    def on_gizmo(self, position: Any) -> None:
+        """What the gizmo calls: the session's target, and the start of a latency sample."""
+        self.session.move_target(position)
+        self._moved_at = time.perf_counter()
+        self._touch()
+
+    def _update_scene(self, force: bool = False) -> int:
+        """Send the poses that changed; returns how many nodes were updated."""
+        with self.session.lock, self.server.atomic():
+            obs = self.session.obs
+            if self._mujoco:
+                if force:
+                    self._tracker.forget()
+                changed = self._tracker.changed(self._data)
+                for b, (pos, quat) in changed.items():
+                    self._bodies[b].position = pos
+                    self._bodies[b].wxyz = quat
+                goal = getattr(self._mw, "_target_pos", None)
+                if goal is not None and (force or changed):
+                    self._goal.position = np.asarray(goal, dtype=float)
+                n = len(changed)
+            else:
+                self._agent.position = (float(obs[0]), float(obs[1]), 0.05)
+                self._goal.position = (float(obs[2]), float(obs[3]), 0.0)
+                n = 2
+        return n
+
+    # ----- GUI --------------------------------------------------------------------------------
+    def _build_gui(self, title: str) -> None:
+        gui = self.server.gui
+        gui.add_markdown(f"**{title}**")
+        self._status = gui.add_markdown(self._status_text())
+        rec = gui.add_button_group("Take", ("Record", "Stop", "Discard"))
+        rec.on_click(lambda e: self._on_take(e.target.value))
+        keep = gui.add_button_group("Saved", ("Save", "Replay", "Upload"))
+        keep.on_click(lambda e: self._on_keep(e.target.value))
+        reset = gui.add_button("Reset to a new layout")
+        reset.on_click(lambda _e: self._act(self.session.reset, "A new episode: objects and goal re-drawn."))
+        if self.session.effector.gripper:
+            grip = gui.add_button_group("Gripper", ("Open", "Close"))
+            grip.on_click(lambda e: self._act(lambda: self.session.set_grip(1.0 if e.target.value == "Close" else -1)))
+        rate = gui.add_slider("Steps per second", 1, MAX_RATE_HZ, 1, self.session.rate_hz,
+                              hint="Simulation speed; real time is 80 steps/s")  # fmt: skip
+        rate.on_update(lambda _e: self._act(lambda: self.session.set_rate(rate.value)))
+
+    def _act(self, fn: Any, message: str | None = None) -> None:
+        self._touch()
+        fn()
+        if message:
+            self.message = message
+        self._reset_gizmo()
+        self._status.content = self._status_text()
+
+    def _reset_gizmo(self) -> None:
+        t = self.session.target
+        self.gizmo.position = tuple(t) if len(t) == 3 else (float(t[0]), float(t[1]), 0.0)
+
+    def _on_take(self, which: str) -> None:
+        s = self.session
+        if which == "Record":
+            self._act(s.record, "Recording from your first move; the take ends with the episode or with Stop.")
+        elif which == "Stop":
+            self._act(s.stop, "Stopped: Save keeps the take, Replay shows it, Discard drops it.")
+        else:
+            self._act(s.discard, "Take discarded.")
+
+    def _on_keep(self, which: str) -> None:
+        s = self.session
+        if which == "Save":
+            take = s.save()
+            self._act(lambda: None, "Saved; Upload sends it to the run." if take is not None else "No take to save.")
+        elif which == "Replay":
+            self.replay()
+        else:
+            self.upload()
+
+    def _status_text(self) -> str:
+        st = self.session.status()
+        take = st["take"]
+        lines = [
+            f"Step **{st['steps']} / {st['max_steps']}**, success: **{'yes' if st['success'] else 'no'}**"
+            + (" · recording" if st["recording"] else ""),
+            f"Take: {take['steps']} steps, {'succeeded' if take['success'] else 'did not succeed'}"
+            if take
+            else "Take: none",
+            f"Saved: {st['saved']} · uploaded: {self.uploaded}",
+            self.message,
+        ]
+        return "\n\n".join(lines)
+
+    # ----- replay and upload -------------------------------------------------------------------
+    def replay(self) -> None:
+        """Play the last take (or the last saved one) in the scene, at the simulation rate."""
+        s = self.session
+        traj = s.take or (s.saved[-1] if s.saved else None)
+        if traj is None:
+            self._act(lambda: None, "Nothing to replay: record a take first.")
+            return
+
+        def play() -> None:
+            self._replaying.set()
+            try:
+                for i in range(len(traj) + 1):
+                    if self._stop.is_set():
+                        return
+                    s.show_state(traj, i)
+                    self._update_scene()
+                    time.sleep(1.0 / s.rate_hz)
+            finally:
+                self._replaying.clear()
+                self.message = "Replayed. Reset or Record starts a new episode."
+                self._status.content = self._status_text()
+
+        threading.Thread(target=play, name="teleop-replay", daemon=True).start()
+
+    def upload(self) -> list[dict[str, Any]]:
+        """Upload the saved takes not uploaded yet; returns the stored demonstrations."""
+        s = self.session
+        pending = s.saved[self.uploaded :]
+        if self.client is None or not pending:
+            self._act(lambda: None, "Nothing to upload." if self.client else "No run to upload to (no --api).")
+            return []
+        try:
+            stored = self.client.upload(pending, "teleop.npz", s.env.name)
+        except TeleopError as exc:
+            self._act(lambda: None, f"Upload failed: {exc}")
+            return []
+        self.uploaded += len(pending)
+        ok = sum(1 for d in stored if d.get("success"))
+        done = f"Uploaded {len(stored)} demonstration(s), {ok} successful; the learner takes them next."
+        self._act(lambda: None, done)
+        return stored
+
+    # ----- the loop --------------------------------------------------------------------------
+    def _touch(self) -> None:
+        self._last_activity = time.monotonic()
+
+    def idle_for(self) -> float:
+        return time.monotonic() - self._last_activity
+
+    def _run(self) -> None:
+        period = 1.0 / DISPLAY_HZ
+        due, last, last_status = 0.0, time.perf_counter(), 0.0
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            due = min(due + (now - last) * self.session.rate_hz, 4.0)  # never a burst after a stall
+            last = now
+            stepped = 0
+            while due >= 1.0 and not self._replaying.is_set():
+                due -= 1.0
+                stepped += self.session.tick()
+            self.stats.sim_steps += stepped
+            if stepped and self._update_scene():
+                self.stats.pose_updates += 1
+                if self._moved_at is not None:
+                    self.stats.latencies.append(time.perf_counter() - self._moved_at)
+                    self._moved_at = None
+            if now - last_status > 0.2:
+                self._status.content = self._status_text()
+                last_status = now
+            if self.server.get_clients():
+                self._touch()
+            if self.idle_timeout is not None and self.idle_for() > self.idle_timeout:
+                self._stop.set()
+                break
+            time.sleep(max(0.0, period - (time.perf_counter() - now)))
+
+    def start(self) -> TeleopApp:
+        self._loop.start()
+        return self
+
+    def wait(self) -> None:
+        """Until stopped (idle timeout, or stop() from another thread)."""
+        while not self._stop.wait(0.5):
+            pass
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._loop.is_alive():
+            self._loop.join(5)
+        self.server.stop()
+        self.session.close()

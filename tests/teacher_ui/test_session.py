@@ -1,0 +1,99 @@
+"""The teleop session without a viewer: the gizmo's handler drives the task, takes are whole
+episodes with their physics states, and those states re-create the recorded path."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from backend.envs import make_env
+from backend.learner.trajectory import Trajectory
+from teacher_ui.session import TeleopSession, effector_of
+from tests.teacher_ui.driving import press_button, reach_goal
+
+
+def replayed_hand_path(task: str, traj: Trajectory) -> np.ndarray:
+    """The end effector at every stored state, re-created in a fresh simulator (never stepped)."""
+    env = make_env(task, 123)
+    mw = env.unwrapped
+    mw._last_rand_vec = np.asarray(traj.context)
+    mw._freeze_rand_vec = True
+    env.reset()
+    path = []
+    for qpos, qvel in zip(traj.qpos, traj.qvel, strict=True):
+        mw.data.qpos[:] = qpos
+        mw.data.qvel[:] = qvel
+        mujoco.mj_forward(mw.model, mw.data)
+        path.append(np.array(mw._get_curr_obs_combined_no_goal()[:3]))  # the hand, as obs[0:3]
+    env.close()
+    return np.array(path)
+
+
+@pytest.fixture(scope="module")
+def button_take() -> Trajectory:
+    s = TeleopSession("button-press", seed=3)
+    s.record()
+    assert not s.running  # waits for the teacher's first move
+    press_button(s, s.move_target)
+    take = s.save()
+    s.close()
+    assert take is not None
+    return take
+
+
+def test_the_gizmo_path_presses_the_button(button_take: Trajectory) -> None:
+    assert button_take.success
+    assert len(button_take) == 250  # a whole episode
+    assert button_take.qpos.shape[0] == button_take.qvel.shape[0] == 251
+    assert np.all(np.abs(button_take.actions) <= 1.0)
+    assert button_take.context is not None
+
+
+def test_stored_states_recreate_the_recorded_path(button_take: Trajectory) -> None:
+    path = replayed_hand_path("button-press", button_take)
+    recorded = np.concatenate([button_take.obs[:, 0:3], button_take.next_obs[-1:, 0:3]])
+    # obs are float32: agreement to float32 precision.
+    np.testing.assert_allclose(path, recorded, atol=2e-6)
+    assert np.linalg.norm(path[-1] - path[0]) > 0.1  # it went somewhere
+
+
+def test_action_is_the_position_error_over_the_scale() -> None:
+    s = TeleopSession("button-press", seed=0)
+    eff = s.effector
+    hand = eff.position(s.obs)
+    a = eff.action(s.obs, hand + np.array([0.005, -0.5, 0.0]), grip=1.0)
+    np.testing.assert_allclose(a, [0.5, -1.0, 0.0, 1.0], atol=1e-9)  # scale 0.01 m, clipped, gripper
+    far = s.move_target([9.0, 9.0, 9.0])
+    np.testing.assert_allclose(far, eff.high)  # the target stays in the workspace
+    s.close()
+
+
+def test_replay_shows_the_takes_states() -> None:
+    s = TeleopSession("button-press", seed=5)
+    s.record()
+    press_button(s, s.move_target)
+    take = s.stop()
+    assert take is not None
+    s.show_state(take, 0)
+    np.testing.assert_allclose(s.env.physics_state()[0], take.qpos[0])
+    s.show_state(take, 120)
+    np.testing.assert_allclose(s.env.physics_state()[0], take.qpos[120])
+    assert not s.running
+    s.discard()
+    assert s.take is None and s.save() is None
+    s.close()
+
+
+def test_point_reach_takes_a_2d_target() -> None:
+    s = TeleopSession("point-reach", seed=1)
+    assert s.effector.dims == 2 and not s.effector.gripper
+    s.record()
+    reach_goal(s, s.move_target)
+    take = s.save()
+    assert take is not None and take.success and take.actions.shape[1] == 2
+
+
+def test_a_task_without_an_effector_is_refused() -> None:
+    with pytest.raises(ValueError, match="cannot be tele-operated"):
+        effector_of(make_env("HalfCheetah-v5", 0))

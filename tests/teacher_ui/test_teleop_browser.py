@@ -1,0 +1,50 @@
+"""Headless Chromium (Debian's) opens the teleop viewer and its screenshot shows the scene: not
+blank, with the robot in view. Saved under test-output/teleop/ and copied to docs/screenshots/."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+from matplotlib import image
+
+from teacher_ui.app import TeleopApp
+from teacher_ui.session import TeleopSession
+from tests.processes import free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+OUT = ROOT / "test-output" / "teleop"
+
+
+def test_the_viewer_shows_the_robot_and_the_task(tmp_path: Path) -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    shot = OUT / "teleop-button-press.png"
+    session = TeleopSession("button-press", seed=2)
+    app = TeleopApp(session, None, "Practice: button-press", port=free_port()).start()
+    try:
+        env = {**os.environ, "TELEOP_URL": f"http://127.0.0.1:{app.port}/", "OUT_FILE": str(shot)}
+        proc = subprocess.run(["node", "e2e/teleop_screenshot.mjs"], cwd=ROOT / "frontend", env=env,
+                              capture_output=True, text=True, timeout=240)  # fmt: skip
+    finally:
+        app.stop()
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result.get("ok"), result
+    assert result["external_requests"] == []  # the viewer is served whole by viser: no CDN
+
+    pixels = image.imread(str(shot))[..., :3]  # floats in [0, 1]
+    assert pixels.shape[:2] == (800, 1280)
+    assert float(pixels.std()) > 0.05  # not a blank page
+    # The Sawyer arm is red: a good share of the frame has its colour.
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    arm = (r > 0.55) & (g < 0.45) & (b < 0.45)
+    assert arm.mean() > 0.01, f"robot pixels: {arm.mean():.4f}"
+    # The table (light grey) and the button's box (yellow-brown) are in view too.
+    box = (r > 0.6) & (g > 0.45) & (g < 0.75) & (b < 0.35)
+    assert box.mean() > 0.001, f"button box pixels: {box.mean():.4f}"
+    docs = ROOT / "docs" / "screenshots"
+    docs.mkdir(parents=True, exist_ok=True)
+    shutil.copy(shot, docs / shot.name)
