@@ -78,3 +78,14 @@ class Settings(BaseSettings):
     train_niceness: Annotated[int, Field(ge=0, le=19)] = 10
     """Niceness added to a worker's training loop; its clip renderer keeps normal priority, so
     that on a busy machine teachers wait for clips as little as possible."""
+    teleop_local: bool = True
+    """The dashboard's "Record a demonstration" starts a tele-operation viewer on this machine
+    (one-machine deployments); otherwise it shows the ``ailp teleop`` command to run."""
+    teleop_idle_seconds: Annotated[float, Field(gt=0)] = 300.0
+    """A viewer the service started stops after this long with no browser and no input; its
+    token is revoked then."""
+    teleop_token_seconds: Annotated[float, Field(gt=0)] = 4 * 3600.0
+    """Lifetime of a tele-operation session's token (it works for its one run only)."""
+    teleop_public_url: str | None = None
+    """The API's URL as a teacher's machine reaches it, for the ``ailp teleop`` command the
+    dashboard shows (default: the URL the browser used)."""

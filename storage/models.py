@@ -118,6 +118,10 @@ class Token(Base):
     """The first characters, to tell tokens apart in listings."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     revoked_at: Mapped[datetime | None] = mapped_column(default=None)
+    expires_at: Mapped[datetime | None] = mapped_column(default=None)
+    """A session token's end (a tele-operation session's); None: valid until revoked."""
+    run_id: Mapped[int | None] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), default=None)
+    """A session token sees this one run, with a teacher's rights whatever its user's role."""
 
 
 class RunAccess(Base):

@@ -10,7 +10,8 @@ from fastapi import FastAPI
 from backend.service import errors
 from backend.service.auth import ClipSigner, ensure_admin
 from backend.service.deps import CallerCache
-from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs, tokens
+from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs, teleop, tokens
+from backend.service.teleop import TeleopSessions
 from backend.service.web import SecurityHeaders, install_docs, install_method_errors, install_ui
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
@@ -35,6 +36,7 @@ def create_app(
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         with companions() if companions is not None else nullcontext():
             yield
+        app.state.teleop.stop_all()
         engine.dispose()
 
     app = FastAPI(
@@ -57,7 +59,11 @@ def create_app(
     app.state.signer = ClipSigner.from_settings(settings.secret_key, settings.artifact_dir)
     app.state.new_admin_token = admin_token
     app.state.caller_cache = CallerCache(settings.token_cache_seconds)
-    for r in (health, me, runs, queries, clips, demonstrations, metrics, tokens):
+    app.state.teleop = TeleopSessions(
+        factory, settings.teleop_idle_seconds, settings.teleop_token_seconds,
+        lambda token_hash: app.state.caller_cache.evict(token_hash=token_hash),
+    )  # fmt: skip
+    for r in (health, me, runs, queries, clips, demonstrations, metrics, tokens, teleop):
         app.include_router(r.router, prefix=API_PREFIX)
     install_method_errors(app)
     if (settings.frontend_dir / "index.html").is_file():

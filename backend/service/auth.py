@@ -6,9 +6,10 @@ import hashlib
 import hmac
 import secrets
 import time
+from datetime import timedelta
 from pathlib import Path
 
-from sqlalchemy import select
+from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
 from backend.service.schemas import TokenOut
@@ -25,9 +26,15 @@ def new_token() -> str:
     return TOKEN_PREFIX + secrets.token_urlsafe(32)
 
 
-def issue_token(session: Session, user: User, token: str | None = None) -> str:
+def issue_token(
+    session: Session, user: User, token: str | None = None, run_id: int | None = None, ttl_seconds: float | None = None
+) -> str:
+    """A new token of ``user``; with ``run_id``, a session token for that run only (a teacher's
+    rights), and with ``ttl_seconds`` one that expires."""
     token = token or new_token()
-    session.add(Token(user_id=user.id, token_hash=hash_token(token), prefix=token[:12]))
+    expires = utcnow() + timedelta(seconds=ttl_seconds) if ttl_seconds is not None else None
+    session.add(Token(user_id=user.id, token_hash=hash_token(token), prefix=token[:12], run_id=run_id,
+                      expires_at=expires))  # fmt: skip
     return token
 
 
@@ -46,12 +53,23 @@ def ensure_admin(session: Session, token: str | None) -> str | None:
     return tok
 
 
-def user_for_token(session: Session, token: str) -> User | None:
-    return session.scalars(
-        select(User)
+def token_for(session: Session, token: str) -> tuple[User, Token] | None:
+    """The live (not revoked, not expired) token and its user."""
+    row = session.execute(
+        select(User, Token)
         .join(Token, Token.user_id == User.id)
-        .where(Token.token_hash == hash_token(token), Token.revoked_at.is_(None))
+        .where(
+            Token.token_hash == hash_token(token),
+            Token.revoked_at.is_(None),
+            or_(Token.expires_at.is_(None), Token.expires_at > utcnow()),
+        )
     ).first()
+    return (row[0], row[1]) if row is not None else None
+
+
+def user_for_token(session: Session, token: str) -> User | None:
+    found = token_for(session, token)
+    return found[0] if found is not None else None
 
 
 class ClipSigner:

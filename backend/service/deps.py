@@ -6,7 +6,7 @@ import re
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
@@ -15,7 +15,7 @@ from pydantic import BeforeValidator, Field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from backend.service.auth import ClipSigner, hash_token, user_for_token
+from backend.service.auth import ClipSigner, hash_token, token_for
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.models import Role, Run, RunAccess, User
@@ -130,16 +130,28 @@ def get_caller(
         caller, runs = hit
         session.info["ailp_runs"] = (caller.user.id, runs)
         return caller
-    user = user_for_token(session, credentials.credentials)
-    if user is None:
+    found = caller_of(session, credentials.credentials)
+    if found is None:
         raise HTTPException(
-            status.HTTP_401_UNAUTHORIZED, "invalid or revoked token", headers={"WWW-Authenticate": "Bearer"}
+            status.HTTP_401_UNAUTHORIZED, "invalid, expired or revoked token", headers={"WWW-Authenticate": "Bearer"}
         )
-    caller = Caller(Principal.of(user))
-    runs = _run_ids(session, caller)
+    caller, runs = found
     cache.put(key, caller, runs)
-    session.info["ailp_runs"] = (user.id, runs)
+    session.info["ailp_runs"] = (caller.user.id, runs)
     return caller
+
+
+def caller_of(session: Session, token: str) -> tuple[Caller, list[int] | None] | None:
+    """Who a live token is and the runs it may see (None: all); the one place that decides."""
+    found = token_for(session, token)
+    if found is None:
+        return None
+    user, tok = found
+    if tok.run_id is not None:
+        # A session token (tele-operation): a teacher of its one run, whoever it was issued to.
+        return Caller(replace(Principal.of(user), role=Role.TEACHER)), [tok.run_id]
+    caller = Caller(Principal.of(user))
+    return caller, _run_ids(session, caller)
 
 
 CallerDep = Annotated[Caller, Depends(get_caller)]

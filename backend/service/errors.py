@@ -67,5 +67,9 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
 
 def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
     """Further error responses of one route: 409, 413."""
-    text = {409: "Conflicts with the resource's state", 413: "The upload is larger than the limit"}
+    text = {
+        409: "Conflicts with the resource's state",
+        413: "The upload is larger than the limit",
+        503: "A helper process could not be started",
+    }
     return {c: {"model": ErrorOut, "description": text[c]} for c in codes}

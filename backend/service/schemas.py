@@ -359,6 +359,20 @@ def setting_out(f: ConfigField) -> SettingOut:
                       json_schema=f.json_schema(), default=f.default)  # fmt: skip
 
 
+class TeleopOut(BaseModel):
+    """A tele-operation session for one run."""
+
+    url: str | None
+    """The viewer the service started on this machine (open it in a browser); null where the
+    service does not start viewers (then run ``command``)."""
+    command: str
+    """The ``ailp teleop`` command that opens the same viewer on the teacher's machine."""
+    expires_at: datetime | None
+    """When the session's token stops working (it works for this run only)."""
+    idle_timeout_seconds: float | None
+    """A started viewer stops after this long with no browser and no input (null: none started)."""
+
+
 class TokenOut(BaseModel):
     id: int
     user_id: int

@@ -23,7 +23,9 @@ def test_schemathesis_finds_nothing(database_url: str, tmp_path: Path) -> None:
     port = free_port()
     env = {**os.environ, "DATABASE_URL": database_url, "ARTIFACT_DIR": str(tmp_path / "art"),
            "DATA_DIR": str(tmp_path / "data"), "ADMIN_TOKEN": TOKEN, "PORT": str(port), "WORKERS": "0",
-           "PUBLIC_DOCS": "1", "AILP_TOKEN": TOKEN}  # fmt: skip
+           "PUBLIC_DOCS": "1", "AILP_TOKEN": TOKEN,
+           # The API's contract, not a viewer process per generated run (tests/service/test_teleop_api.py).
+           "TELEOP_LOCAL": "0"}  # fmt: skip
     log = (tmp_path / "serve.log").open("wb")
     serve = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve"], env=env, stdout=log,
                              stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip

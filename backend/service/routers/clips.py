@@ -9,16 +9,13 @@ from fastapi.responses import FileResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from backend.service.auth import user_for_token
 from backend.service.deps import (
     ArtifactsDep,
-    Caller,
-    Principal,
     SessionDep,
     SignerDep,
     UnixTimeParam,
+    caller_of,
     valid_id,
-    visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES
 from storage.models import ClipStatus, TrajectoryRecord
@@ -30,10 +27,10 @@ _bearer = HTTPBearer(auto_error=False)
 def _authorised(session: Session, rec: TrajectoryRecord, credentials: HTTPAuthorizationCredentials | None) -> bool:
     if credentials is None:
         return False
-    user = user_for_token(session, credentials.credentials)
-    if user is None:
+    found = caller_of(session, credentials.credentials)
+    if found is None:
         return False
-    allowed = visible_run_ids(session, Caller(Principal.of(user)))
+    allowed = found[1]
     return allowed is None or rec.run_id in allowed
 
 
