@@ -20,7 +20,7 @@ from backend.service.app import create_app
 from backend.service.auth import issue_token
 from backend.settings import Settings
 from storage.db import transaction
-from storage.models import Role, Run, RunStatus, User
+from storage.models import Role, RunStatus, User
 from tests import factories as f
 from tests.processes import free_port, wait_healthy, wait_until
 
@@ -43,7 +43,7 @@ def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_u
             run, other, done = f.run(s, admin), f.run(s, admin), f.run(s, admin)
             done.status = RunStatus.COMPLETED
             teacher, teacher_token = f.user(s, Role.TEACHER, "ana")
-            outsider, outsider_token = f.user(s, Role.TEACHER, "bob")
+            _outsider, outsider_token = f.user(s, Role.TEACHER, "bob")
             f.invite(s, teacher, run)
             f.invite(s, teacher, other)
             ids = (run.id, other.id, done.id)
@@ -55,7 +55,7 @@ def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_u
         assert r.status_code == 201, r.text
         body = r.json()
         assert body["url"] is None and body["idle_timeout_seconds"] is None and body["expires_at"]
-        assert body["command"].startswith(f"ailp teleop --api https://teach.example --token ailp_")
+        assert body["command"].startswith("ailp teleop --api https://teach.example --token ailp_")
         assert body["command"].endswith(f"--run {ids[0]}")
         session_token = _token_of(body["command"])
         # The session token sees its one run, as a teacher, even though its user sees two.
