@@ -115,6 +115,17 @@ try {
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
   step("dashboard");
 
+  // Record a demonstration: the service starts a tele-operation viewer and the UI opens it.
+  const [popup] = await Promise.all([page.waitForEvent("popup", { timeout: 30_000 }), page.click("#teleop-start")]);
+  await page.waitForFunction(() => document.querySelector("#teleop-note")?.textContent.startsWith("Viewer open"),
+    null, { timeout: 90_000 });
+  await popup.waitForURL(/^http:\/\/127\.0\.0\.1:\d+\/$/, { timeout: 30_000 });
+  await popup.waitForSelector("canvas", { timeout: 60_000 });
+  result.teleop_url = popup.url();
+  result.teleop_note = await page.textContent("#teleop-note");
+  await popup.close();
+  step("teleop viewer");
+
   // Pause from the runs list: the row shows the request at once, before the worker confirms.
   await page.goto(`${BASE}/#/runs`);
   await page.click(`tr[data-run="${result.run_id}"] button[data-action="pause"]`);

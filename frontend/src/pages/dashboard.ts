@@ -1,4 +1,4 @@
-import { api, streamEvents, type Demonstration, type Run } from "../api";
+import { api, errorText, streamEvents, type Demonstration, type Run } from "../api";
 import { renderChart, type Series } from "../logic/chart";
 import { h, mount } from "../dom";
 
@@ -42,6 +42,36 @@ function summary(run: Run): HTMLElement {
   );
 }
 
+/** "Record a demonstration": the service starts a tele-operation viewer for this run and the
+ * UI opens it; where the service starts none, the ``ailp teleop`` command to run instead. */
+function teleopBox(runId: number): HTMLElement {
+  const note = h("p", { class: "muted", id: "teleop-note" },
+    "Drive the robot yourself: the demonstration you record is uploaded to this run.");
+  const start = async () => {
+    // Opened now, while the click still counts as the user's: after the wait a browser would
+    // block a new window as a pop-up.
+    const viewer = window.open("about:blank", "_blank");
+    note.textContent = "Starting the viewer…";
+    const { data, error } = await api.POST("/api/runs/{run_id}/teleop", { params: { path: { run_id: runId } } });
+    if (!data) {
+      viewer?.close();
+      note.textContent = `Could not start a viewer: ${errorText(error)}`;
+      return;
+    }
+    if (data.url) {
+      if (viewer) viewer.location.href = data.url;
+      const minutes = Math.round((data.idle_timeout_seconds ?? 0) / 60);
+      note.replaceChildren("Viewer open at ", h("a", { href: data.url, target: "_blank", rel: "noopener" }, data.url),
+        ` (it stops after ${minutes} min without a browser). Or run it on your own machine: `, h("code", {}, data.command));
+    } else {
+      viewer?.close();
+      note.replaceChildren("Run this on your machine (the token works for this run only): ", h("code", {}, data.command));
+    }
+  };
+  return h("section", { class: "card" }, h("h2", {}, "Demonstrations"),
+    h("p", {}, h("button", { id: "teleop-start", type: "button", onclick: () => void start() }, "Record a demonstration")), note);
+}
+
 /** Uploads the learner could not use: quarantined with the reason, the run went on without them. */
 function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
   const bad = demos.filter((d) => d.rejected);
@@ -53,10 +83,11 @@ function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
 
 export async function dashboardPage(root: HTMLElement, runId: number): Promise<() => void> {
   const head = h("div", { class: "card" });
+  const teleop = teleopBox(runId);
   const grid = h("div", { class: "charts" });
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
-  mount(root, head, h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
+  mount(root, head, teleop, h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
     h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
   let clipId = -1;
   const refresh = async () => {
