@@ -18,7 +18,7 @@ import numpy as np
 
 from backend.envs.metaworld_env import MetaWorldTaskEnv
 from teacher_ui.client import TeachClient, TeleopError
-from teacher_ui.scene import PoseTracker, geom_mesh, visible_geoms
+from teacher_ui.scene import PoseInterpolator, PoseTracker, geom_mesh, visible_geoms
 from teacher_ui.session import MAX_RATE_HZ, TeleopSession
 
 DISPLAY_HZ = 60.0
@@ -90,6 +90,7 @@ class TeleopApp:
             self._data = mw.data
             shapes = visible_geoms(simplified_model(mw.model_name, MESH_CELL))
             self._tracker = PoseTracker([g.body for g in shapes if g.body != 0])
+            self._motion = PoseInterpolator()
             self._bodies = {b: scene.add_frame(f"/robot/b{b}", show_axes=False) for b in self._tracker.bodies}
             for k, g in enumerate(shapes):
                 verts, faces = geom_mesh(g)
@@ -116,7 +117,15 @@ class TeleopApp:
         def _(_event: Any) -> None:
             self.on_gizmo(self.gizmo.position)
 
+        self._new_state(immediate=True)
         self._update_scene(force=True)
+
+    def _new_state(self, immediate: bool = False) -> None:
+        """The simulation moved: the display approaches its new state over one tick."""
+        if self._mujoco:
+            with self.session.lock:
+                poses = self._tracker.poses(self._data)
+            self._motion.target(poses, time.perf_counter(), 0.0 if immediate else 1.0 / self.session.rate_hz)
 
     def on_gizmo(self, position: Any) -> None:
         """What the gizmo calls: the session's target, and the start of a latency sample."""
@@ -130,8 +139,8 @@ class TeleopApp:
             obs = self.session.obs
             if self._mujoco:
                 if force:
-                    self._tracker.forget()
-                changed = self._tracker.changed(self._data)
+                    self._motion.forget()
+                changed = self._motion.frame(time.perf_counter())
                 for b, (pos, quat) in changed.items():
                     self._bodies[b].position = pos
                     self._bodies[b].wxyz = quat
@@ -166,6 +175,7 @@ class TeleopApp:
     def _act(self, fn: Any, message: str | None = None) -> None:
         self._touch()
         fn()
+        self._new_state(immediate=True)  # a reset jumps: nothing to glide through
         if message:
             self.message = message
         self._reset_gizmo()
@@ -224,6 +234,7 @@ class TeleopApp:
                     if self._stop.is_set():
                         return
                     s.show_state(traj, i)
+                    self._new_state(immediate=True)
                     self._update_scene()
                     time.sleep(1.0 / s.rate_hz)
             finally:
@@ -270,9 +281,11 @@ class TeleopApp:
                 due -= 1.0
                 stepped += self.session.tick()
             self.stats.sim_steps += stepped
-            if stepped and self._update_scene():
+            if stepped:
+                self._new_state()
+            if not self._replaying.is_set() and self._update_scene():
                 self.stats.pose_updates += 1
-                if self._moved_at is not None:
+                if self._moved_at is not None and stepped:
                     self.stats.latencies.append(time.perf_counter() - self._moved_at)
                     self._moved_at = None
             if now - last_status > 0.2:

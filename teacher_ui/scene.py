@@ -1,5 +1,6 @@
 """The visible geometry of a MuJoCo model, as a browser scene needs it: per body, its geoms with
-their shape, colour and pose in the body; and each frame, the poses of the bodies that moved.
+their shape, colour and pose in the body; and each display frame, the poses of the bodies that
+moved (interpolated between simulation steps).
 
 Nothing here imports viser: the app (``app.py``) turns these into scene nodes, and tests check
 them against MuJoCo directly.
@@ -76,30 +77,13 @@ def visible_geoms(model: Any) -> list[GeomShape]:
 
 
 class PoseTracker:
-    """The poses of the bodies that carry visible geoms; ``changed`` gives only those that moved
-    since the last call, so a still scene sends nothing."""
+    """The world poses of the bodies that carry visible geoms."""
 
-    def __init__(self, bodies: list[int], tolerance: float = 1e-5) -> None:
+    def __init__(self, bodies: list[int]) -> None:
         self.bodies = sorted(set(bodies))
-        self.tolerance = tolerance
-        self._last: dict[int, np.ndarray] = {}
 
     def poses(self, data: Any) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         return {b: (np.array(data.xpos[b]), np.array(data.xquat[b])) for b in self.bodies}
-
-    def changed(self, data: Any) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        out = {}
-        for b, (pos, quat) in self.poses(data).items():
-            key = np.concatenate([pos, quat])
-            last = self._last.get(b)
-            if last is None or float(np.max(np.abs(last - key))) > self.tolerance:
-                self._last[b] = key
-                out[b] = (pos, quat)
-        return out
-
-    def forget(self) -> None:
-        """Send every pose at the next call (a client that just connected)."""
-        self._last.clear()
 
 
 def _sphere(rx: float, ry: float, rz: float, rings: int = 10, segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
@@ -170,3 +154,45 @@ def geom_mesh(g: GeomShape) -> tuple[np.ndarray, np.ndarray]:
         return g.vertices, g.faces
     v, f = primitive_mesh(g.kind, g.size)
     return v.astype(np.float32), f.astype(np.uint32)
+
+
+class PoseInterpolator:
+    """Body poses for a display faster than the simulation: each new simulation state is
+    approached from what is on screen over one simulation tick, so that a 20-steps/s episode
+    still moves at the display's rate. ``frame`` returns only the bodies that moved."""
+
+    def __init__(self, tolerance: float = 1e-5) -> None:
+        self.tolerance = tolerance
+        self._from: dict[int, np.ndarray] = {}
+        self._to: dict[int, np.ndarray] = {}
+        self._shown: dict[int, np.ndarray] = {}
+        self._t0 = 0.0
+        self._duration = 0.0
+
+    def target(self, poses: dict[int, tuple[np.ndarray, np.ndarray]], now: float, duration: float) -> None:
+        """A new state to reach in ``duration`` seconds (0: at once)."""
+        for b, (pos, quat) in poses.items():
+            key = np.concatenate([pos, quat])
+            self._from[b] = self._shown.get(b, key)
+            self._to[b] = key
+        self._t0, self._duration = now, duration
+
+    def frame(self, now: float) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        alpha = 1.0 if self._duration <= 0 else min(1.0, (now - self._t0) / self._duration)
+        out = {}
+        for b, to in self._to.items():
+            frm = self._from[b]
+            pose = frm + alpha * (to - frm)
+            q = pose[3:]
+            if np.dot(frm[3:], to[3:]) < 0:  # the short way round (q and -q are one rotation)
+                q = frm[3:] + alpha * (-to[3:] - frm[3:])
+            pose = np.concatenate([pose[:3], q / np.linalg.norm(q)])
+            last = self._shown.get(b)
+            if last is None or float(np.max(np.abs(last - pose))) > self.tolerance:
+                self._shown[b] = pose
+                out[b] = (pose[:3], pose[3:])
+        return out
+
+    def forget(self) -> None:
+        """Send every pose at the next frame (a client that just connected)."""
+        self._shown.clear()

@@ -97,3 +97,22 @@ def test_point_reach_takes_a_2d_target() -> None:
 def test_a_task_without_an_effector_is_refused() -> None:
     with pytest.raises(ValueError, match="cannot be tele-operated"):
         effector_of(make_env("HalfCheetah-v5", 0))
+
+
+def test_the_display_glides_between_simulation_states() -> None:
+    from teacher_ui.scene import PoseInterpolator
+
+    m = PoseInterpolator()
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    m.target({1: (np.zeros(3), q)}, now=0.0, duration=0.0)
+    assert set(m.frame(0.0)) == {1}
+    assert m.frame(0.01) == {}  # nothing moved: nothing sent
+    m.target({1: (np.array([1.0, 0.0, 0.0]), q)}, now=1.0, duration=0.05)
+    half = m.frame(1.025)[1][0]
+    np.testing.assert_allclose(half, [0.5, 0.0, 0.0])
+    np.testing.assert_allclose(m.frame(1.2)[1][0], [1.0, 0.0, 0.0])  # arrived, and stays
+    assert m.frame(1.3) == {}
+    # Quaternions go the short way and stay unit.
+    m.target({1: (np.array([1.0, 0.0, 0.0]), -q)}, now=2.0, duration=0.1)
+    _, quat = m.frame(2.05).get(1, (None, q))
+    assert abs(np.linalg.norm(quat) - 1) < 1e-9
