@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -61,6 +62,13 @@ def cmd_grid(args: argparse.Namespace) -> int:
         return _dry_run(spec, results)
     from backend.grid.runner import run_grid
 
+    def interrupt(_sig: int, _frame: object) -> None:
+        raise KeyboardInterrupt
+
+    # SIGTERM (kill, a scheduler) and SIGINT even where a shell started us in the background
+    # with it ignored: Ray shuts down cleanly and every cell keeps its last checkpoint.
+    signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGINT, interrupt)
     outcome = run_grid(
         spec,
         Path(args.grid).read_text(),

@@ -210,7 +210,7 @@ def _missing_lines(data: GridData) -> list[str]:
         "",
     ]
     for c in missing:
-        state = f"partial: checkpoint at {c.reached:,} environment steps" if c.reached else "not started"
+        state = f"partial: checkpoint at {c.reached:,} environment steps" if c.reached else "no checkpoint yet"
         lines.append(f"- `{c.id}` ({c.steps:,} learning steps): {state}")
     return lines
 
@@ -249,7 +249,8 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
         data.record.get("description", "").strip(),
         "",
         f"Scores are evaluations of {data.eval_episodes()} rollouts (success: the task's criterion met "
-        "during the episode; normalised return: the episode's return over the expert's mean return) "
+        "during the episode; normalised return: the episode's return over the scripted expert's mean return, "
+        "which can exceed 1 because that expert is not return-optimal) "
         "at the end of each cell's budget, aggregated as the interquartile mean (IQM) over tasks and seeds with 95 % "
         f"stratified-bootstrap confidence intervals ({reps} resamples; Agarwal et al. 2021). "
         "Pre-training steps are not counted.",
