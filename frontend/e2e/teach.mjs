@@ -123,6 +123,7 @@ try {
   await popup.waitForSelector("canvas", { timeout: 60_000 });
   result.teleop_url = popup.url();
   result.teleop_note = await page.textContent("#teleop-note");
+  result.demo_list = await page.textContent("#demo-list");
   await popup.close();
   step("teleop viewer");
 

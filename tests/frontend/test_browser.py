@@ -93,6 +93,7 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["docs_operations"] >= 20  # Swagger UI rendered the API's operations
         # "Record a demonstration" started a viewer on this machine and the UI opened it.
         assert result["teleop_url"].startswith("http://127.0.0.1:") and "ailp teleop" in result["teleop_note"]
+        assert result["demo_list"] == "No demonstrations uploaded yet."  # the run's only demo was generated
         # In the database: four labels standing, the undone one kept as retracted.
         engine = create_engine(db_url)
         with engine.connect() as c:

@@ -44,7 +44,7 @@ function summary(run: Run): HTMLElement {
 
 /** "Record a demonstration": the service starts a tele-operation viewer for this run and the
  * UI opens it; where the service starts none, the ``ailp teleop`` command to run instead. */
-function teleopBox(runId: number): HTMLElement {
+function teleopBox(runId: number, list: HTMLElement): HTMLElement {
   const note = h("p", { class: "muted", id: "teleop-note" },
     "Drive the robot yourself: the demonstration you record is uploaded to this run.");
   const start = async () => {
@@ -69,7 +69,17 @@ function teleopBox(runId: number): HTMLElement {
     }
   };
   return h("section", { class: "card" }, h("h2", {}, "Demonstrations"),
-    h("p", {}, h("button", { id: "teleop-start", type: "button", onclick: () => void start() }, "Record a demonstration")), note);
+    h("p", {}, h("button", { id: "teleop-start", type: "button", onclick: () => void start() }, "Record a demonstration")), note, list);
+}
+
+/** The run's uploaded demonstrations: whether each succeeded, and whether the learner has it. */
+function demoTable(demos: Demonstration[]): HTMLElement {
+  if (demos.length === 0) return h("p", { class: "muted", id: "demo-list" }, "No demonstrations uploaded yet.");
+  const state = (d: Demonstration) => (d.rejected ? "rejected" : d.used ? "taken by the learner" : "waiting for the learner");
+  return h("table", { id: "demo-list" },
+    h("thead", {}, h("tr", {}, h("th", {}, "Name"), h("th", {}, "Steps"), h("th", {}, "Succeeded"), h("th", {}, "State"))),
+    h("tbody", {}, ...demos.map((d) => h("tr", { "data-demo": d.id },
+      h("td", {}, d.name), h("td", {}, String(d.length)), h("td", {}, d.success ? "yes" : "no"), h("td", {}, state(d))))));
 }
 
 /** Uploads the learner could not use: quarantined with the reason, the run went on without them. */
@@ -83,7 +93,8 @@ function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
 
 export async function dashboardPage(root: HTMLElement, runId: number): Promise<() => void> {
   const head = h("div", { class: "card" });
-  const teleop = teleopBox(runId);
+  const demoList = h("div", {});
+  const teleop = teleopBox(runId, demoList);
   const grid = h("div", { class: "charts" });
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
@@ -101,6 +112,7 @@ export async function dashboardPage(root: HTMLElement, runId: number): Promise<(
       ...(run.data.error ? [h("p", { class: "warning", id: "dash-error" }, run.data.error)] : []),
       ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
       h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")));
+    if (demos.data) demoList.replaceChildren(demoTable(demos.data));
     if (metrics.data) grid.replaceChildren(...charts(metrics.data.series as SeriesMap));
     if (clip.data && clip.data.trajectory_id !== clipId) {
       clipId = clip.data.trajectory_id;
