@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from backend.envs import make_env
+from backend.envs import METAWORLD_TASKS, make_env
 from backend.learner.trajectory import Trajectory
 from teacher_ui.session import TeleopSession, effector_of
 from tests.teacher_ui.driving import press_button, reach_goal
@@ -116,3 +116,23 @@ def test_the_display_glides_between_simulation_states() -> None:
     m.target({1: (np.array([1.0, 0.0, 0.0]), -q)}, now=2.0, duration=0.1)
     _, quat = m.frame(2.05).get(1, (None, q))
     assert abs(np.linalg.norm(quat) - 1) < 1e-9
+
+
+@pytest.mark.parametrize("task", METAWORLD_TASKS)
+def test_every_metaworld_task_can_be_driven_and_drawn(task: str) -> None:
+    from backend.render.frames import MESH_CELL
+    from backend.render.simplify import simplified_model
+    from teacher_ui.scene import geom_mesh, visible_geoms
+
+    s = TeleopSession(task, seed=0)
+    start = s.effector.position(s.obs)
+    s.move_target(start + np.array([0.0, 0.0, 0.05]))
+    for _ in range(15):
+        s.tick()
+    assert s.effector.position(s.obs)[2] > start[2] + 0.02  # the gripper followed the target up
+    shapes = visible_geoms(simplified_model(s.env.unwrapped.model_name, MESH_CELL))
+    assert len({g.body for g in shapes}) > 10  # the arm's links and the task's objects
+    for g in shapes:
+        v, f = geom_mesh(g)
+        assert len(v) and len(f) and int(f.max()) < len(v)
+    s.close()
