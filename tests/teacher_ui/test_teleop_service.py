@@ -87,13 +87,23 @@ def test_a_teleoperated_demonstration_reaches_the_learner(tmp_path: Path) -> Non
         recorded = np.concatenate([d.obs[:, 0:3], d.next_obs[-1:, 0:3]])
         np.testing.assert_allclose(replayed_hand_path("button-press", d), recorded, atol=2e-6)
 
-        def learner_has_it() -> bool:
+        # A take that does not succeed is accepted too, and marked so (imperfect demonstrations
+        # are part of the method).
+        session.record()
+        app.on_gizmo(session.target + np.array([0.0, 0.0, 0.05]))
+        for _ in range(40):
+            session.tick()
+        assert session.stop() is not None and session.save() is not None
+        failed = app.upload()
+        assert len(failed) == 1 and not failed[0]["success"] and failed[0]["length"] == 40
+
+        def learner_has_them() -> bool:
             m = http.get(f"/api/runs/{rid}/metrics", params={"name": ["feedback/demonstrations"]}).json()
             points = m["series"].get("feedback/demonstrations", [])
-            return bool(points) and points[-1]["value"] == 1.0
+            return bool(points) and points[-1]["value"] == 2.0
 
-        wait_until(learner_has_it, 240, "the worker's learner to count the demonstration", every=1.0)
-        assert http.get(f"/api/runs/{rid}/demonstrations").json()[0]["used"]
+        wait_until(learner_has_them, 240, "the worker's learner to count both demonstrations", every=1.0)
+        assert all(d["used"] for d in http.get(f"/api/runs/{rid}/demonstrations").json())
     finally:
         if app is not None:
             app.stop()
