@@ -84,3 +84,26 @@ def per_task_figure(
     fig.tight_layout(rect=(0, 0.08 if len(labels) <= 4 else 0.13, 1, 0.96))
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def improvement_figure(path: Path, reference: str, rows: dict[str, dict[str, Estimate]], metrics: list[str]) -> None:
+    """rliable's probability-of-improvement plot: P(reference > Y) with its 95 % CI per Y."""
+    names = list(rows)
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5.6 * len(metrics), 0.6 * len(names) + 1.6), squeeze=False)
+    for ax, m in zip(axes[0], metrics, strict=True):
+        for i, n in enumerate(names):
+            e = rows[n].get(m)
+            if e is None:
+                continue
+            ax.plot([e.low, e.high], [i, i], color="C0", linewidth=6, alpha=0.35, solid_capstyle="butt")
+            ax.plot([e.value], [i], marker="|", color="C0", markersize=14, markeredgewidth=2)
+        ax.axvline(0.5, color="grey", linestyle="--", linewidth=1)
+        ax.set_xlim(-0.02, 1.02)
+        ax.set_yticks(range(len(names)), names if m == metrics[0] else [""] * len(names))
+        ax.invert_yaxis()
+        ax.set_xlabel(f"P({reference} > Y), final {METRIC_LABELS[m]}")
+        ax.grid(axis="x", alpha=0.3)
+    fig.suptitle(f"Probability of improvement of {reference} (95 % CI; 0.5: no difference)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

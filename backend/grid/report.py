@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from backend.grid.cell import RESULT_NAME, SITTINGS_NAME
-from backend.grid.plots import Curve, aggregate_figure, per_task_figure
+from backend.grid.plots import Curve, aggregate_figure, improvement_figure, per_task_figure
 from backend.grid.results import METRIC_LABELS, METRICS, GridData, load_grid_results
 from backend.grid.runner import CELLS_DIR, GRID_NAME, SITTINGS_LOG
 from backend.grid.stats import Estimate, improvement_estimate, iqm_estimate
@@ -242,6 +242,13 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
 
     table, final = _table(data, rng, reps)
     poi, improvement = _improvement(data, rng, reps)
+    ref = data.record.get("reference")
+    drawn = {
+        variant_label(v): {m: Estimate(*vals) for m, vals in entry.items()} for v, entry in improvement.items() if entry
+    }
+    if ref and drawn:
+        improvement_figure(out / "improvement.png", variant_label(ref), drawn, list(METRICS))
+        poi += ["", f"![Probability of improvement of {variant_label(ref)}](improvement.png)"]
     done = sum(1 for c in data.cells if c.done)
     md = [
         f"# Grid `{data.name}`: {done} of {len(data.cells)} cells done",

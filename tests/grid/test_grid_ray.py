@@ -167,7 +167,7 @@ def test_report_has_iqm_with_cis_figures_and_improvement(uninterrupted: Path, tm
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["final"]) == {"ailp", "sac"}
     assert summary["improvement"]["sac"]["success"][1] <= summary["improvement"]["sac"]["success"][2]
-    for png in ("all_variants.png", "per_task.png"):
+    for png in ("all_variants.png", "per_task.png", "improvement.png"):
         data = (out / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, png
     # The report folder is self-contained: it rebuilds from its own copy of the results.
