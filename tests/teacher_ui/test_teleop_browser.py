@@ -9,6 +9,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 from matplotlib import image
 
 from teacher_ui.app import TeleopApp
@@ -38,12 +39,12 @@ def test_the_viewer_shows_the_robot_and_the_task(tmp_path: Path) -> None:
     pixels = image.imread(str(shot))[..., :3]  # floats in [0, 1]
     assert pixels.shape[:2] == (800, 1280)
     assert float(pixels.std()) > 0.05  # not a blank page
-    # The Sawyer arm is red: a good share of the frame has its colour.
+    # By hue, not by shade (the lighting's exposure varies from run to run): the Sawyer arm is
+    # red, and a good share of the frame has its colour; the button's box is yellow-brown.
     r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
-    arm = (r > 0.55) & (g < 0.45) & (b < 0.45)
+    arm = (r - np.maximum(g, b)) > 0.15
     assert arm.mean() > 0.01, f"robot pixels: {arm.mean():.4f}"
-    # The table (light grey) and the button's box (yellow-brown) are in view too.
-    box = (r > 0.6) & (g > 0.45) & (g < 0.75) & (b < 0.35)
+    box = ((r - b) > 0.25) & ((g - b) > 0.15)
     assert box.mean() > 0.001, f"button box pixels: {box.mean():.4f}"
     docs = ROOT / "docs" / "screenshots"
     docs.mkdir(parents=True, exist_ok=True)
