@@ -140,6 +140,9 @@ def run_cell(
             trainer = resume_trainer(cell_dir, config=cfg, on_checkpoint=on_checkpoint)
         else:
             trainer = build_trainer(cfg, cell_dir, on_checkpoint=on_checkpoint)
+            # A sitting that died before its first checkpoint left records that this start
+            # recomputes: drop them, as a resume drops those after its checkpoint.
+            trainer.log.truncate_after(-1)
         sittings.resumed_at(trainer.env_steps)
         try:
             trainer.train(on_progress=report)

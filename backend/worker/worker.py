@@ -180,8 +180,10 @@ class Worker:
             # of whichever machine wrote the checkpoint).
             trainer = resume_trainer(run_dir, feedback=feedback, metrics_sink=sink, on_checkpoint=hook, config=cfg)
         else:
-            sink.truncate_after(-1)  # a first attempt that died before its first checkpoint
             trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=sink, on_checkpoint=hook)
+            # A first attempt that died before its first checkpoint: its records, in the
+            # database and in the run folder's metrics.jsonl, are recomputed now.
+            trainer.log.truncate_after(-1)
         return trainer, feedback
 
     def _checkpoint_hook(self, claim: Claim, feedback: DatabaseFeedback, beats: Heartbeat) -> Any:
