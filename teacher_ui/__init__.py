@@ -1,1 +1,1 @@
-"""Tele-operation recorder for demonstrations (arrives with its own issue)."""
+"""``ailp teleop``: record demonstrations by tele-operating a task in a browser (viser)."""

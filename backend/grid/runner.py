@@ -29,7 +29,7 @@ from backend.compose import pretrain_cache_path, warm_pretraining
 from backend.grid.cell import has_checkpoint, is_done, run_cell
 from backend.grid.spec import Cell, GridSpec
 from backend.learner.algorithms import method_info
-from backend.learner.config import RunConfig, to_dict
+from backend.learner.config import RunConfig
 from backend.learner.trainer import Progress
 from backend.machine import machine_info
 
@@ -250,8 +250,3 @@ def run_grid(
         }
         with (results / SITTINGS_LOG).open("a") as f:
             f.write(json.dumps(sitting) + "\n")
-
-
-def cell_configs(spec: GridSpec) -> list[dict[str, Any]]:
-    """Every cell's whole configuration (``ailp grid run --dry-run``)."""
-    return [{"id": c.id, "config": to_dict(c.config)} for c in spec.cells]
