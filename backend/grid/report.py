@@ -176,7 +176,10 @@ def _curves(data: GridData, variants: list[str], rng: np.random.Generator, reps:
                     xs.append(x)
                     ests.append(iqm_estimate(scores, rng, reps))
             if xs:
-                out[m].append(Curve(variant_label(v), xs, ests))
+                # Say what each curve stands on: a half-filled grid compares unequal sets.
+                runs, tasks = sum(1 for c in data.cells if c.variant == v and c.done), len(data.tasks_with(v, m))
+                label = f"{variant_label(v)} ({runs} run{'s' * (runs != 1)}, {tasks} task{'s' * (tasks != 1)})"
+                out[m].append(Curve(label, xs, ests))
     return out
 
 
