@@ -10,17 +10,19 @@ import socket
 import subprocess
 import sys
 import time
+from datetime import timedelta
 from pathlib import Path
 from typing import Any
 
 import httpx
 from fastapi.testclient import TestClient
+from sqlalchemy import update
 
 from backend.service.app import create_app
-from backend.service.auth import issue_token
+from backend.service.auth import hash_token, issue_token
 from backend.settings import Settings
 from storage.db import transaction
-from storage.models import Role, RunStatus, User
+from storage.models import Role, RunStatus, Token, User, utcnow
 from tests import factories as f
 from tests.processes import free_port, wait_healthy, wait_until
 
@@ -78,10 +80,15 @@ def test_an_expired_session_token_is_refused(database_url: str, tmp_path: Path) 
         with transaction(app.state.sessionmaker) as s:
             admin = s.query(User).filter(User.role == Role.ADMIN).one()
             run = f.run(s, admin)
-            token = issue_token(s, admin, run_id=run.id, ttl_seconds=0.5)
+            token = issue_token(s, admin, run_id=run.id, ttl_seconds=3600)
             rid = run.id
         assert client.get(f"/api/runs/{rid}", headers={"Authorization": f"Bearer {token}"}).status_code == 200
-        time.sleep(0.6 + settings.token_cache_seconds)
+        # Move the expiry into the past rather than sleep through a short TTL: a loaded machine can
+        # take longer than any short TTL between issuing the token and the first request.
+        past = utcnow() - timedelta(seconds=1)
+        with transaction(app.state.sessionmaker) as s:
+            s.execute(update(Token).where(Token.token_hash == hash_token(token)).values(expires_at=past))
+        time.sleep(0.1 + settings.token_cache_seconds)
         r = client.get(f"/api/runs/{rid}", headers={"Authorization": f"Bearer {token}"})
         assert r.status_code == 401 and "expired" in r.json()["detail"]
 
