@@ -10,9 +10,9 @@ import gymnasium as gym
 import numpy as np
 
 SLOW_TASK = "AilpTestSlowReach-v0"
-STEP_SECONDS = 0.15
+STEP_SECONDS = 0.2
 EPISODE_STEPS = 12
-"""1.8 s per episode."""
+"""2.4 s per episode."""
 
 
 class SlowReach(gym.Env[np.ndarray, np.ndarray]):

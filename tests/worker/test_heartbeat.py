@@ -26,7 +26,8 @@ def test_a_worker_with_episodes_longer_than_the_stale_timeout_keeps_its_run(
 ) -> None:
     slow_env.register()
     _, factory = db
-    stale = 1.0
+    # Ten heartbeats per stale timeout: a loaded machine can delay a few, not ten.
+    stale = 2.0
     episode_seconds = slow_env.STEP_SECONDS * slow_env.EPISODE_STEPS
     assert episode_seconds > stale  # the premise of the test
     cfg = replace(
