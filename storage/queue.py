@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import ColumnElement, and_, func, or_, select, update
+from sqlalchemy import ColumnElement, and_, case, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
@@ -206,3 +206,39 @@ def expire_open_queries(session: Session, run_id: int) -> int:
         .execution_options(synchronize_session=False)
     )
     return int(res.rowcount)  # type: ignore[attr-defined]
+
+
+@dataclass(frozen=True)
+class TeacherProgress:
+    """What a teacher has done, counted by the server so that it survives a reload and an undo."""
+
+    labels: int
+    """The teacher's live (not retracted) labels on the runs in scope."""
+    round: int | None
+    """The run's latest round of queries (None: no single run in scope, or no queries yet)."""
+    round_answered: int
+    """Pairs of that round answered, by anyone."""
+    round_size: int
+    """Pairs the learner asked in that round."""
+
+
+def teacher_progress(
+    session: Session, user_id: int, run_ids: Sequence[int] | None, run_id: int | None
+) -> TeacherProgress:
+    """The teacher's label count over ``run_ids`` (None: all runs), and the progress of
+    ``run_id``'s latest round."""
+    labels = select(func.count()).where(LabelRecord.user_id == user_id, LabelRecord.retracted_at.is_(None))
+    if run_ids is not None:
+        labels = labels.where(LabelRecord.run_id.in_(run_ids))
+    n_labels = int(session.scalar(labels) or 0)
+    latest = None
+    if run_id is not None:
+        latest = session.scalar(select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id))
+    if latest is None:
+        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
+    size, done = session.execute(
+        select(func.count(), func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1)))).where(
+            QueryRecord.run_id == run_id, QueryRecord.round == latest
+        )
+    ).one()
+    return TeacherProgress(labels=n_labels, round=int(latest), round_answered=int(done), round_size=int(size))

@@ -228,9 +228,23 @@ class QueueState(BaseModel):
     """When the next pair should be ready, if one is being rendered."""
 
 
+class LabelProgress(BaseModel):
+    """The calling teacher's counts, from the server (they survive a reload and an undo)."""
+
+    labels: int
+    """The caller's labels on the runs asked about, less those undone."""
+    round: int | None
+    """The run's latest round of pairs; null when no single run is in question or none was asked."""
+    round_answered: int
+    """Pairs of that round answered so far, by any teacher."""
+    round_size: int
+    """Pairs the learner asked for in that round."""
+
+
 class NextQuery(BaseModel):
     query: QueryOut | None
     queue: QueueState
+    progress: LabelProgress
 
 
 class AnswerIn(Body):

@@ -2,8 +2,12 @@
 // the UI: sign in, create a run, wait for a pair, label with the mouse and the keyboard, undo one,
 // watch the counts; screenshots and timings go to OUT_DIR. Started by tests/frontend/test_browser.py.
 import { chromium } from "playwright-core";
-import { mkdirSync, writeFileSync } from "node:fs";
+import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
+import { createRequire } from "node:module";
 import { join } from "node:path";
+
+// axe-core from node_modules, evaluated in the page (CDP evaluation is outside the page's CSP).
+const AXE = readFileSync(createRequire(import.meta.url).resolve("axe-core/axe.min.js"), "utf8");
 
 const BASE = process.env.BASE_URL;
 const TOKEN = process.env.ADMIN_TOKEN;
@@ -16,8 +20,17 @@ const browser = await chromium.launch({
   headless: true,
   args: ["--no-sandbox", "--autoplay-policy=no-user-gesture-required"],
 });
-const result = { steps: [] };
+const result = { steps: [], axe: {} };
 const step = (name) => { result.steps.push(name); console.log("step:", name); };
+// Accessibility of the page as shown now: each rule broken, its impact and how many elements.
+const axe = async (page, name) => {
+  await page.evaluate(AXE);
+  const found = await page.evaluate(async () =>
+    (await window.axe.run(document, { resultTypes: ["violations"] })).violations.map((v) =>
+      ({ id: v.id, impact: v.impact, nodes: v.nodes.length, first: v.nodes[0]?.target?.join(" ") })));
+  result.axe[name] = found;
+  if (found.length) console.log(`axe ${name}:`, JSON.stringify(found));
+};
 try {
   const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
   // Offline, as on a machine without internet: anything not from the service is refused and counted.
@@ -33,10 +46,14 @@ try {
     if (m.text().includes("Content Security Policy")) result.csp_violations.push(m.text());
   });
   await page.goto(BASE);
+  await page.waitForSelector("#token");
+  result.nav_on_sign_in = await page.isVisible("#nav");
+  await axe(page, "sign-in");
   await page.fill("#token", TOKEN);
   await page.click("#sign-in");
   await page.waitForSelector("#create-run");
   step("signed in");
+  await axe(page, "runs");
 
   // What the form offers: each method, and the settings shown when it is chosen.
   result.form = {};
@@ -80,16 +97,42 @@ try {
       throw new Error(`waiting for answer ${n}: ${JSON.stringify(state)}`);
     }
   };
+  await axe(page, "label");
   const WATCH_MS = 1500; // a teacher watches the clips before answering (and the next pair preloads)
+  const count = () => page.evaluate(() => window.__ailp.answered);
   await page.waitForTimeout(WATCH_MS);
   await page.click("#ans-left"); // the mouse
   await answered(1);
+  result.saved = await page.textContent("#saved-text");
+  result.saved_undo = await page.isVisible("#saved-undo");
   step("answered with the mouse");
-  for (const [i, key] of ["ArrowRight", "ArrowUp", "ArrowDown"].entries()) {
-    await page.waitForTimeout(WATCH_MS);
-    await page.keyboard.press(key);
-    await answered(i + 2);
-  }
+  // Enter after a click answers nothing: not the next pair with the same label.
+  await page.keyboard.press("Enter");
+  await page.waitForTimeout(WATCH_MS);
+  result.answered_after_enter = await count();
+  // The keyboard traps: focus left on Speed, on the scrubber, on Loop; the shortcuts still act.
+  result.traps = {};
+  await page.selectOption("#speed", "1.5");
+  await page.focus("#speed");
+  await page.keyboard.press("ArrowRight");
+  await answered(2);
+  result.traps.speed = { value: await page.inputValue("#speed"), answered: await count() };
+  await page.waitForTimeout(WATCH_MS);
+  await page.click("#scrub");
+  await page.focus("#scrub");
+  await page.keyboard.press("ArrowUp");
+  await answered(3);
+  result.traps.scrubber = { answered: await count() };
+  await page.waitForTimeout(WATCH_MS);
+  await page.click("#loop"); // unticks it: a click is the control's
+  await page.focus("#loop");
+  const before = { loop: await page.isChecked("#loop"), play: await page.textContent("#play") };
+  await page.keyboard.press(" ");
+  await page.waitForFunction((t) => document.querySelector("#play").textContent !== t, before.play, { timeout: 5_000 });
+  result.traps.loop = { before, after: { loop: await page.isChecked("#loop"), play: await page.textContent("#play") },
+    answered: await count() };
+  await page.keyboard.press("ArrowDown");
+  await answered(4);
   step("answered with the keyboard");
   await page.keyboard.press("z");
   await page.waitForFunction(() => document.querySelector("#label-status").textContent.startsWith("Undone"));
@@ -99,7 +142,15 @@ try {
   await page.waitForFunction(() => document.querySelector("#stat-total").textContent === "4");
   result.page_total = await page.textContent("#stat-total");
   result.ready_ms = await page.evaluate(() => window.__ailp.readyTimes);
+  result.round_text = await page.textContent("#stat-round");
+  result.rate_text = await page.textContent("#stat-rate");
+  result.label_task = await page.textContent("#label-task");
   step("counts on the label page");
+  // The counts are the server's: a reload keeps them.
+  await page.reload();
+  await page.waitForFunction(() => document.querySelector("#stat-total")?.textContent === "4", null, { timeout: 30_000 });
+  result.total_after_reload = await page.textContent("#stat-total");
+  step("counts after a reload");
 
   await page.goto(`${BASE}/#/runs/${result.run_id}`);
   await page.waitForFunction(() => document.querySelector("#dash-labels")?.textContent === "4", null, { timeout: 60_000 });
@@ -113,6 +164,7 @@ try {
   }
   await page.waitForSelector(".chart svg path", { timeout: 60_000 });
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
+  await axe(page, "dashboard");
   step("dashboard");
 
   // Record a demonstration: the service starts a tele-operation viewer and the UI opens it.
@@ -139,6 +191,31 @@ try {
     result.run_id, { timeout: 60_000 });
   result.resume_offered = await page.isVisible(`tr[data-run="${result.run_id}"] button[data-action="resume"]`);
   step("paused");
+
+  // A teacher who opens a run they were not invited to: told so once, and nothing polls it.
+  const invite = await (await fetch(`${BASE}/api/runs/${result.run_id}/invites`, { method: "POST",
+    headers: { Authorization: `Bearer ${TOKEN}`, "Content-Type": "application/json" },
+    body: JSON.stringify({ name: "visitor", role: "teacher" }) })).json();
+  const teacher = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  await teacher.goto(BASE);
+  await teacher.fill("#token", invite.token);
+  await teacher.click("#sign-in");
+  await teacher.waitForSelector("#nav:not([hidden])");
+  const other = result.run_id + 1000;
+  result.refused = {};
+  for (const [name, hash, selector] of [["label", `#/label/${other}`, "#label-refused"], ["dashboard", `#/runs/${other}`, "#dash-refused"]]) {
+    await teacher.goto(`${BASE}/${hash}`);
+    await teacher.waitForSelector(selector, { timeout: 15_000 });
+    let calls = 0;
+    const counter = (req) => { if (req.url().includes(`/${other}`) || req.url().includes(`run_id=${other}`)) calls += 1; };
+    teacher.on("request", counter);
+    await teacher.waitForTimeout(3_000);
+    teacher.off("request", counter);
+    result.refused[name] = { text: await teacher.textContent(selector), requests_in_3s: calls };
+    await axe(teacher, `refused-${name}`);
+  }
+  await teacher.close();
+  step("inaccessible runs");
 
   // The API docs, offline, with the token the UI signed in with (the schema is private).
   await page.goto(`${BASE}/docs`);

@@ -6,6 +6,7 @@ import type { components, paths } from "./api-schema";
 export type Run = components["schemas"]["RunOut"];
 export type QueryOut = components["schemas"]["QueryOut"];
 export type NextQuery = components["schemas"]["NextQuery"];
+export type LabelProgress = components["schemas"]["LabelProgress"];
 export type TeacherLabel = components["schemas"]["TeacherLabel"];
 export type Me = components["schemas"]["MeOut"];
 export type Task = components["schemas"]["TaskOut"];

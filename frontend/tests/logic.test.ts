@@ -1,8 +1,8 @@
 import { describe, expect, it } from "vitest";
 import { renderChart, pathFor, extent, fmt } from "../src/logic/chart";
 import { SyncClock, type Media } from "../src/logic/clock";
-import { actionForKey, isAnswer } from "../src/logic/keys";
-import { LabelStats, waitingMessage } from "../src/logic/stats";
+import { ANSWER_LABEL, actionForKey, isAnswer, keyDecision } from "../src/logic/keys";
+import { LabelRate, rateText, roundText, waitingMessage } from "../src/logic/stats";
 import { applies, buildBody, ownSections, parseValue } from "../src/logic/settings";
 import type { Method, Setting } from "../src/api";
 
@@ -27,6 +27,19 @@ describe("keys", () => {
     expect(actionForKey("q")).toBeNull();
     expect(actionForKey("z", true)).toBeNull(); // Ctrl+Z stays the browser's
     expect(isAnswer("skip") && !isAnswer("undo")).toBe(true);
+    expect(ANSWER_LABEL.left).toBe("Left better");
+  });
+
+  it("lets shortcuts win over a focused control, and never lets Enter answer", () => {
+    // A range, a select or a checkbox would take the arrows and Space: the shortcut wins.
+    expect(keyDecision("ArrowLeft", false, "other")).toEqual({ action: "left", block: true });
+    expect(keyDecision(" ", false, "activatable")).toEqual({ action: "playpause", block: true });
+    // Enter on a clicked (focused) answer button does nothing at all.
+    expect(keyDecision("Enter", false, "activatable")).toEqual({ action: null, block: true });
+    expect(keyDecision("Enter", false, "other")).toEqual({ action: null, block: false });
+    // Typing stays typing, and browser shortcuts stay the browser's.
+    expect(keyDecision("z", false, "text")).toEqual({ action: null, block: false });
+    expect(keyDecision("ArrowLeft", true, "other")).toEqual({ action: null, block: false });
   });
 });
 
@@ -74,18 +87,29 @@ describe("SyncClock", () => {
   });
 });
 
-describe("LabelStats", () => {
-  it("counts per round and per minute, and undoes", () => {
-    const s = new LabelStats();
-    s.record(0, 0);
-    s.record(0, 30_000);
-    s.record(1, 60_000);
-    expect(s.inRound(0)).toBe(2);
-    expect(s.inRound(1)).toBe(1);
-    expect(s.perMinute(60_000)).toBeCloseTo(3);
-    s.undo(1);
-    expect(s.inRound(1)).toBe(0);
-    expect(s.total).toBe(2);
+describe("LabelRate", () => {
+  it("is a pace over a recent window, not hundreds a minute after two quick answers", () => {
+    const r = new LabelRate();
+    expect(r.perMinute(0)).toBeNull(); // nothing shown yet
+    r.start(0);
+    r.record(3_000);
+    r.record(3_300);
+    expect(r.perMinute(3_400)).toBeNull(); // 3.4 s of looking is too little to tell a pace
+    expect(r.perMinute(30_000)).toBeCloseTo(4); // 2 labels in 30 s
+    r.record(40_000);
+    r.undo();
+    expect(r.perMinute(60_000)).toBeCloseTo(2); // the undone one does not count
+    r.record(400_000);
+    // Only the last 5 minutes count: one label in them.
+    expect(r.perMinute(400_000)).toBeCloseTo(0.2);
+    expect(rateText(null)).toBe("–");
+    expect(rateText(12.345)).toBe("12.3");
+  });
+
+  it("shows a round as x of N", () => {
+    expect(roundText(3, 10)).toBe("3 of 10");
+    expect(roundText(0, 0)).toBe("–");
+    expect(roundText(11, 10)).toBe("10 of 10");
   });
 
   it("explains the wait", () => {

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -86,6 +87,28 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         offered = {m: sorted(keys) for m, keys in result["form"].items()}
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
+        assert result["total_after_reload"] == "4"  # the server's count, not the page's
+        assert re.fullmatch(r"\d+ of \d+", result["round_text"]), result["round_text"]
+        assert "point-reach" in result["label_task"]
+        # The keyboard cannot misfire: Enter after a click answers nothing; a shortcut acts
+        # whatever control has focus, and the control does not take the key.
+        assert result["saved"] == "Saved: Left better" and result["saved_undo"]
+        assert result["answered_after_enter"] == 1
+        assert result["traps"]["speed"] == {"value": "1.5", "answered": 2}
+        assert result["traps"]["scrubber"] == {"answered": 3}
+        loop = result["traps"]["loop"]
+        assert loop["after"]["loop"] == loop["before"]["loop"] and loop["after"]["play"] != loop["before"]["play"]
+        assert loop["answered"] == 3
+        # A run the teacher cannot see: a message, and no polling.
+        for name, seen in result["refused"].items():
+            assert "not been invited" in seen["text"] and seen["requests_in_3s"] == 0, (name, seen)
+        assert not result["nav_on_sign_in"]
+        # axe-core on every page: no critical or serious violation.
+        assert set(result["axe"]) >= {"sign-in", "runs", "label", "dashboard", "refused-label", "refused-dashboard"}
+        bad = {
+            page: [v for v in found if v["impact"] in ("critical", "serious")] for page, found in result["axe"].items()
+        }
+        assert not any(bad.values()), bad
         assert result["evaluation_clip"], "the dashboard shows the latest evaluation clip"
         assert (OUT / "label.png").stat().st_size > 10_000 and (OUT / "dashboard.png").stat().st_size > 10_000
         assert result["csp_violations"] == [] and result["external_requests"] == []  # works under its CSP, offline

@@ -38,6 +38,27 @@ def test_label_flow_idempotent_answers_conflicts_and_undo(api: Any) -> None:
     assert counts["labels"] == {"equal": 1} and counts["queries_answered"] == 1
 
 
+def test_the_label_counts_are_the_servers(api: Any) -> None:
+    run = api.ids["run"]
+    nxt = api.get("/api/queries/next", "teacher", params={"run_id": run}).json()
+    size = nxt["progress"]["round_size"]
+    assert nxt["progress"] == {"labels": 0, "round": 0, "round_answered": 0, "round_size": size} and size >= 2
+    q = nxt["query"]
+    assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "left"}).status_code == 200
+    mine = api.get("/api/queries/progress", "teacher", params={"run_id": run}).json()
+    assert (mine["labels"], mine["round_answered"]) == (1, 1)
+    # Another teacher sees the round's progress, and only their own label count.
+    theirs = api.get("/api/queries/progress", "teacher2", params={"run_id": run}).json()
+    assert (theirs["labels"], theirs["round_answered"]) == (0, 1)
+    assert api.post("/api/queries/undo", "teacher", json={"run_id": run}).status_code == 200
+    after = api.get("/api/queries/progress", "teacher", params={"run_id": run}).json()
+    assert (after["labels"], after["round_answered"]) == (0, 0)
+    # A run the caller cannot see is a 404 naming it, as everywhere else.
+    r = api.get("/api/queries/progress", "outsider", params={"run_id": run})
+    assert r.status_code == 404 and str(run) in r.json()["detail"]
+    assert api.get("/api/queries/progress", "teacher", params={"run_id": "x"}).status_code == 422
+
+
 def test_clips_are_signed_and_support_range_requests(api: Any, point_clip: Any) -> None:
     q = api.get("/api/queries/next", "teacher").json()["query"]
     url = q["left"]["url"]

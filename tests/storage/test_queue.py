@@ -9,8 +9,8 @@ from sqlalchemy import func, select, update
 
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
-from storage.models import LabelRecord, QueryRecord, QueryStatus, Role, RunStatus
-from storage.queue import QueueConflict, answer, expire_open_queries, lease_next, undo_last
+from storage.models import LabelRecord, QueryRecord, QueryStatus, Role, Run, RunStatus
+from storage.queue import QueueConflict, answer, expire_open_queries, lease_next, teacher_progress, undo_last
 from tests import factories as f
 
 
@@ -90,6 +90,35 @@ def test_undo_only_before_the_learner_used_the_label(setup: Any) -> None:
     with transaction(factory) as s:
         labels = s.scalars(select(LabelRecord).order_by(LabelRecord.id)).all()
         assert [(lab.label, lab.retracted_at is not None) for lab in labels] == [("first", True), ("second", False)]
+
+
+def test_progress_counts_live_labels_and_the_latest_round(setup: Any, tmp_path: Any) -> None:
+    factory, ids = setup
+    run, t1, t2 = ids["run"], ids["t1"], ids["t2"]
+    with transaction(factory) as s:
+        p = teacher_progress(s, t1, [run], run)
+        assert (p.labels, p.round, p.round_answered, p.round_size) == (0, 0, 0, 4)
+        for user in (t1, t1, t2):
+            q = lease_next(s, user, [run], 60)
+            assert q is not None
+            answer(s, q, user, "first", 5)
+    with transaction(factory) as s:
+        p = teacher_progress(s, t1, [run], run)
+        assert (p.labels, p.round, p.round_answered, p.round_size) == (2, 0, 3, 4)
+        undo_last(s, t1, [run], 60)
+    with transaction(factory) as s:
+        # An undo takes one back from both counts, once.
+        p = teacher_progress(s, t1, [run], run)
+        assert (p.labels, p.round_answered) == (1, 2)
+        assert teacher_progress(s, t2, [run], run).labels == 1
+        assert teacher_progress(s, t1, [], None) == type(p)(labels=0, round=None, round_answered=0, round_size=0)
+        # A new round of the learner starts a new count.
+        r = s.get(Run, run)
+        assert r is not None
+        f.query(s, ArtifactStore(tmp_path / "art"), r, 10).round = 1
+    with transaction(factory) as s:
+        p = teacher_progress(s, t1, [run], run)
+        assert (p.labels, p.round, p.round_answered, p.round_size) == (1, 1, 0, 1)
 
 
 def test_ended_runs_leave_the_queue(setup: Any) -> None:

@@ -31,6 +31,7 @@ from backend.service.schemas import (
     AnswerIn,
     ClipOut,
     LabelOut,
+    LabelProgress,
     NextQuery,
     QueryOut,
     QueryRewards,
@@ -38,7 +39,7 @@ from backend.service.schemas import (
     UndoIn,
 )
 from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, TrajectoryRecord
-from storage.queue import QueueConflict, answer, lease_next, undo_last
+from storage.queue import QueueConflict, answer, lease_next, teacher_progress, undo_last
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[IdText | None, Query(description="Only this run")]
@@ -125,6 +126,18 @@ def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
     return QueueState(ready=ready, rendering=rendering, estimate_seconds=estimate)
 
 
+def _progress(session: Session, caller: Caller, allowed: list[int] | None, run_id: int | None) -> LabelProgress:
+    if run_id is None and allowed is not None and len(allowed) == 1:
+        run_id = allowed[0]
+    p = teacher_progress(session, caller.user.id, allowed, run_id)
+    return LabelProgress(labels=p.labels, round=p.round, round_answered=p.round_answered, round_size=p.round_size)
+
+
+@router.get("/progress", summary="The caller's label count and the progress of the run's latest round")
+def progress(session: SessionDep, caller: CallerDep, run_id: RunFilter = None) -> LabelProgress:
+    return _progress(session, caller, _scope(session, caller, run_id), run_id)
+
+
 @router.get("/next", summary="Lease the next pair to label (or get the one already held)")
 def next_query(
     request: Request,
@@ -140,6 +153,7 @@ def next_query(
     return NextQuery(
         query=query_out(request, session, signer, q, caller) if q is not None else None,
         queue=_queue_state(session, allowed),
+        progress=_progress(session, caller, allowed, run_id if run_id is not None or q is None else q.run_id),
     )
 
 

@@ -1,35 +1,45 @@
-/** Progress figures of a labelling session. */
+/** Progress figures of a labelling session. The counts (labels in total, this round) come from
+ * the server; only the teacher's pace is measured here, from this page's answers. */
 
-export class LabelStats {
+export const RATE_WINDOW_MS = 5 * 60_000;
+/** Below this much observed time a rate is noise (two quick answers read as hundreds a minute). */
+export const RATE_MIN_SPAN_MS = 20_000;
+
+export class LabelRate {
   private times: number[] = [];
-  private perRound = new Map<number, number>();
+  private since: number | null = null;
 
-  record(round: number, atMs: number): void {
+  /** The teacher started looking (the first pair was shown): the pace counts from here. */
+  start(atMs: number): void {
+    this.since ??= atMs;
+  }
+
+  record(atMs: number): void {
+    this.start(atMs);
     this.times.push(atMs);
-    this.perRound.set(round, (this.perRound.get(round) ?? 0) + 1);
   }
 
-  undo(round: number): void {
+  undo(): void {
     this.times.pop();
-    const n = this.perRound.get(round) ?? 0;
-    if (n > 0) this.perRound.set(round, n - 1);
   }
 
-  get total(): number {
-    return this.times.length;
+  /** Labels per minute over the last `windowMs`, or null while too little time has passed. */
+  perMinute(nowMs: number, windowMs = RATE_WINDOW_MS): number | null {
+    if (this.since === null) return null;
+    const from = Math.max(nowMs - windowMs, this.since);
+    const span = nowMs - from;
+    if (span < RATE_MIN_SPAN_MS) return null;
+    const n = this.times.filter((t) => t >= from && t <= nowMs).length;
+    return (n / span) * 60_000;
   }
+}
 
-  inRound(round: number): number {
-    return this.perRound.get(round) ?? 0;
-  }
+export function rateText(perMinute: number | null): string {
+  return perMinute === null ? "–" : perMinute.toFixed(1);
+}
 
-  /** Labels per minute over the last `windowMs` (default 5 minutes). */
-  perMinute(nowMs: number, windowMs = 5 * 60_000): number {
-    const recent = this.times.filter((t) => nowMs - t <= windowMs);
-    if (recent.length < 2) return recent.length;
-    const span = Math.max(nowMs - recent[0], 1);
-    return (recent.length / span) * 60_000;
-  }
+export function roundText(answered: number, size: number): string {
+  return size > 0 ? `${Math.min(answered, size)} of ${size}` : "–";
 }
 
 export function waitingMessage(estimateSeconds: number | null | undefined, rendering: number): string {

@@ -5,7 +5,7 @@ import { h, mount } from "../dom";
 type SeriesMap = Record<string, Array<{ step: number; env_steps: number; value: number }>>;
 
 const CHARTS: Array<{ title: string; lines: Array<[string, string, string]>; yMin?: number; yMax?: number }> = [
-  { title: "Evaluation success rate", lines: [["eval/success", "success", "#2a7ae2"]], yMin: 0, yMax: 1 },
+  { title: "Evaluation success rate", lines: [["eval/success", "success", "#1f6fd1"]], yMin: 0, yMax: 1 },
   { title: "Normalised return", lines: [["eval/normalized_return", "normalised return", "#2ca02c"], ["eval/return", "return", "#999"]] },
   { title: "Feedback", lines: [["feedback/labels", "labels", "#d62728"], ["feedback/in_window", "in window", "#ff7f0e"], ["feedback/demonstrations", "demonstrations", "#9467bd"]] },
   { title: "LDRE losses", lines: [["train/ldre_demo_loss", "demonstration BCE", "#8c564b"], ["train/ldre_pref_loss", "preference hinge", "#e377c2"]] },
@@ -101,13 +101,23 @@ export async function dashboardPage(root: HTMLElement, runId: number): Promise<(
   mount(root, head, teleop, h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
     h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
   let clipId = -1;
+  let refused = false;
   const refresh = async () => {
+    if (refused) return;
     const [run, metrics, clip, demos] = await Promise.all([
       api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/metrics", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/evaluation-clip", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/demonstrations", { params: { path: { run_id: runId } } }),
     ]);
+    if (run.response.status === 404 || run.response.status === 403) {
+      // Said once; nothing polls a run this teacher cannot see.
+      refused = true;
+      mount(root, h("section", { class: "card", id: "dash-refused" }, h("h1", {}, "No such run"),
+        h("p", {}, `Run #${runId} does not exist, or you have not been invited to it.`),
+        h("p", {}, h("a", { href: "#/runs" }, "Back to the runs"))));
+      return;
+    }
     if (run.data) head.replaceChildren(h("h1", {}, `#${run.data.id} ${run.data.name}`), summary(run.data),
       ...(run.data.error ? [h("p", { class: "warning", id: "dash-error" }, run.data.error)] : []),
       ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
@@ -121,6 +131,7 @@ export async function dashboardPage(root: HTMLElement, runId: number): Promise<(
     }
   };
   await refresh();
+  if (refused) return () => undefined;
   const abort = new AbortController();
   let pending = false;
   void streamEvents(runId, () => {

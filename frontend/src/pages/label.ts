@@ -1,7 +1,7 @@
-import { api, errorText, type NextQuery, type QueryOut, type TeacherLabel } from "../api";
+import { api, errorText, type LabelProgress, type NextQuery, type QueryOut, type TeacherLabel } from "../api";
 import { SPEEDS, SyncClock } from "../logic/clock";
-import { actionForKey, isAnswer, SHORTCUTS, type Action } from "../logic/keys";
-import { LabelStats, waitingMessage } from "../logic/stats";
+import { ANSWER_LABEL, focusOf, isAnswer, keyDecision, SHORTCUTS, type Action } from "../logic/keys";
+import { LabelRate, rateText, roundText, waitingMessage } from "../logic/stats";
 import { h, mount } from "../dom";
 
 declare global {
@@ -24,7 +24,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const right = mk("clip-right");
   const preload = [mk("pre-left"), mk("pre-right")];
   const clock = new SyncClock([left, right]);
-  const stats = new LabelStats();
+  const rate = new LabelRate();
   let current: QueryOut | null = null;
   let next: QueryOut | null = null;
   let busy = false;
@@ -36,24 +36,45 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const done = new Set<number>(); // answered here: never shown again, whatever arrives late
 
   const status = h("p", { class: "muted", id: "label-status" });
+  const savedText = h("span", { id: "saved-text" });
+  const savedUndo = h("button", { class: "small", id: "saved-undo", onclick: () => void act("undo") }, "Undo");
+  const saved = h("div", { class: "saved", id: "saved", role: "status", "aria-live": "polite", hidden: true },
+    savedText, savedUndo);
+  let savedTimer: number | undefined;
+  const confirmSaved = (text: string) => {
+    savedText.textContent = text;
+    saved.hidden = false;
+    window.clearTimeout(savedTimer);
+    savedTimer = window.setTimeout(() => (saved.hidden = true), 4000);
+  };
   const error = h("p", { class: "error", id: "label-error" });
   const waiting = h("div", { class: "waiting", id: "waiting", hidden: true });
   const progress = {
-    round: h("strong", { id: "stat-round" }, "0"),
+    round: h("strong", { id: "stat-round" }, "–"),
     queue: h("strong", { id: "stat-queue" }, "0"),
-    rate: h("strong", { id: "stat-rate" }, "0"),
-    total: h("strong", { id: "stat-total" }, "0"),
+    rate: h("strong", { id: "stat-rate" }, "–"),
+    total: h("strong", { id: "stat-total" }, "–"),
   };
-  const scrub = h("input", { type: "range", id: "scrub", min: 0, max: 1, step: 0.01, value: 0 });
+  const heading = h("h1", { id: "label-title" }, runId == null ? "Which attempt is better?" : `Run #${runId}: which attempt is better?`);
+  const subject = h("p", { class: "muted", id: "label-task" });
+  const scrub = h("input", { type: "range", id: "scrub", min: 0, max: 1, step: 0.01, value: 0,
+    "aria-label": "Position in both clips" });
   scrub.addEventListener("input", () => clock.seek(Number(scrub.value)));
   const playBtn = h("button", { id: "play", class: "small", onclick: () => clock.toggle() }, "Pause");
   const speed = h("select", { id: "speed" }, ...SPEEDS.map((s) => h("option", { value: s, selected: s === 1 }, `${s}×`)));
   speed.addEventListener("change", () => clock.setRate(Number(speed.value)));
   const loop = h("input", { type: "checkbox", id: "loop", checked: true });
   loop.addEventListener("change", () => (clock.loop = loop.checked));
+  // The controls give focus back once used, so that the page's shortcuts reach the page.
+  for (const el of [scrub, speed, loop, playBtn]) {
+    el.addEventListener("change", () => el.blur());
+    el.addEventListener("pointerup", () => window.setTimeout(() => el.blur(), 0));
+  }
 
+  // A click does not move focus onto an answer button: a focused button would take Enter.
   const button = (id: string, text: string, action: Action) =>
-    h("button", { id, class: "answer", onclick: () => void act(action) }, text);
+    h("button", { id, class: "answer", onmousedown: (e: Event) => e.preventDefault(),
+      onclick: () => void act(action) }, text);
   const stage = h("div", { class: "stage", id: "stage" },
     h("div", { class: "clip-box" }, left, h("span", { class: "tag" }, "Left")),
     h("div", { class: "clip-box" }, right, h("span", { class: "tag" }, "Right")),
@@ -62,9 +83,9 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   mount(root,
     h("section", { class: "card label-page" },
       h("div", { class: "label-head" },
-        h("h1", {}, runId == null ? "Which attempt is better?" : `Run #${runId}: which attempt is better?`),
+        h("div", {}, heading, subject),
         h("div", { class: "stats" },
-          h("div", { class: "stat" }, h("span", {}, "Labels this round"), progress.round),
+          h("div", { class: "stat" }, h("span", {}, "This round"), progress.round),
           h("div", { class: "stat" }, h("span", {}, "Pairs ready"), progress.queue),
           h("div", { class: "stat" }, h("span", {}, "Labels / min"), progress.rate),
           h("div", { class: "stat" }, h("span", {}, "Labels in total"), progress.total))),
@@ -76,16 +97,33 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
         button("ans-skip", "↓ Can't tell", "skip"),
         button("ans-right", "Right better →", "right"),
         h("button", { id: "undo", class: "small", onclick: () => void act("undo") }, "Undo (Z)")),
-      status, error,
+      saved, status, error,
       h("details", { class: "shortcuts", open: true }, h("summary", {}, "Keyboard shortcuts"),
         h("ul", {}, ...SHORTCUTS.map((s) => h("li", {}, h("kbd", {}, s.keys), ` ${s.label}`))))),
     h("div", { class: "preload", "aria-hidden": "true" }, ...preload));
 
+  const showProgress = (p: LabelProgress) => {
+    progress.round.textContent = roundText(p.round_answered, p.round_size);
+    progress.total.textContent = String(p.labels);
+  };
   const updateStats = (queueReady?: number) => {
-    progress.round.textContent = String(current ? stats.inRound(current.round) : 0);
-    progress.rate.textContent = stats.perMinute(performance.now()).toFixed(1);
-    progress.total.textContent = String(stats.total);
+    progress.rate.textContent = rateText(rate.perMinute(performance.now()));
     if (queueReady !== undefined) progress.queue.textContent = String(queueReady);
+  };
+  const refreshProgress = async () => {
+    const { data } = await api.GET("/api/queries/progress", {
+      params: { query: { run_id: runId ?? current?.run_id ?? undefined } },
+    });
+    if (data && alive) showProgress(data);
+  };
+  const rateTimer = window.setInterval(() => updateStats(), 5000);
+
+  // A run this teacher cannot see (or that does not exist): say so once, and stop asking.
+  const refuse = (message: string) => {
+    alive = false;
+    window.clearTimeout(poll);
+    mount(root, h("section", { class: "card", id: "label-refused" }, h("h1", {}, "Nothing to label here"),
+      h("p", {}, message), h("p", {}, h("a", { href: "#/runs" }, "Back to the runs"))));
   };
 
   const setWaiting = (nq: NextQuery | null) => {
@@ -93,6 +131,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     waiting.hidden = !isWaiting;
     stage.classList.toggle("is-waiting", isWaiting);
     for (const b of root.querySelectorAll<HTMLButtonElement>("button.answer")) b.disabled = isWaiting;
+    scrub.disabled = isWaiting;
     if (isWaiting && nq) waiting.textContent = waitingMessage(nq.queue.estimate_seconds, nq.queue.rendering);
   };
 
@@ -109,6 +148,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     clock.seek(0);
     clock.play();
     shownAt = performance.now();
+    rate.start(shownAt);
     probe.shown = q.id;
     if (answeredAt !== null) {
       probe.readyTimes.push(shownAt - answeredAt);
@@ -118,10 +158,17 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
 
   const fetchNext = async (exclude: number[]): Promise<NextQuery | null> => {
-    const { data } = await api.GET("/api/queries/next", {
+    const { data, error: err, response } = await api.GET("/api/queries/next", {
       params: { query: { run_id: runId ?? undefined, exclude: exclude.length ? exclude : undefined } },
     });
-    if (data) updateStats(data.queue.ready);
+    if (response.status === 404 || response.status === 403) {
+      refuse(runId == null ? errorText(err) : `Run #${runId} does not exist, or you have not been invited to it.`);
+      return null;
+    }
+    if (data) {
+      updateStats(data.queue.ready);
+      showProgress(data.progress);
+    }
     return data ?? null;
   };
 
@@ -156,9 +203,9 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     if (nq?.query && !done.has(nq.query.id)) {
       await show(nq.query);
       void prefetch();
-    } else {
+    } else if (alive) {
       setWaiting(nq);
-      if (alive) poll = window.setTimeout(() => void advance(), 1000);
+      poll = window.setTimeout(() => void advance(), 1000);
     }
   };
 
@@ -176,7 +223,9 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
         }
         if (current && current.id !== data.id) next = current;
         done.delete(data.id);
-        stats.undo(data.round);
+        rate.undo();
+        saved.hidden = true;
+        void refreshProgress();
         await show(data);
         status.textContent = `Undone: pair ${data.id} is back`;
         return;
@@ -196,7 +245,9 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
       }
       probe.answered += 1;
       done.add(q.id);
-      stats.record(q.round, performance.now());
+      rate.record(performance.now());
+      confirmSaved(`Saved: ${ANSWER_LABEL[action]}`);
+      void refreshProgress();
       await advance();
     } finally {
       busy = false;
@@ -204,14 +255,22 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     }
   };
 
+  // In the capture phase, before the focused control sees the key.
+  const modified = (e: KeyboardEvent) => e.ctrlKey || e.metaKey || e.altKey;
   const onKey = (e: KeyboardEvent) => {
-    if ((e.target as HTMLElement).closest("input, select, textarea")) return;
-    const a = actionForKey(e.key, e.ctrlKey || e.metaKey || e.altKey);
-    if (!a) return;
-    e.preventDefault();
-    void act(a);
+    const d = keyDecision(e.key, modified(e), focusOf(document.activeElement));
+    if (d.block) {
+      e.preventDefault();
+      e.stopPropagation();
+    }
+    if (d.action && !e.repeat) void act(d.action);
   };
-  document.addEventListener("keydown", onKey);
+  // A button or a checkbox acts on Space's key-up: that half is the page's too.
+  const onKeyUp = (e: KeyboardEvent) => {
+    if (keyDecision(e.key, modified(e), focusOf(document.activeElement)).block) e.preventDefault();
+  };
+  document.addEventListener("keydown", onKey, { capture: true });
+  document.addEventListener("keyup", onKeyUp, { capture: true });
 
   let raf = 0;
   const frame = () => {
@@ -226,10 +285,20 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   raf = requestAnimationFrame(frame);
   void advance();
+  if (runId != null) {
+    void api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId } } }).then(({ data }) => {
+      if (!data || !alive) return;
+      heading.textContent = `${data.name || `Run #${data.id}`}: which attempt is better?`;
+      subject.textContent = `Run #${data.id} · task ${data.task}`;
+    });
+  }
 
   return () => {
     alive = false;
-    document.removeEventListener("keydown", onKey);
+    window.clearInterval(rateTimer);
+    window.clearTimeout(savedTimer);
+    document.removeEventListener("keydown", onKey, { capture: true });
+    document.removeEventListener("keyup", onKeyUp, { capture: true });
     cancelAnimationFrame(raf);
     window.clearTimeout(poll);
     clock.pause();

@@ -147,13 +147,13 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
 export async function runsPage(root: HTMLElement, isAdmin: boolean): Promise<() => void> {
   const body = h("tbody", { id: "runs-body" });
   const table = h("table", { class: "runs" },
-    h("thead", {}, h("tr", {}, ...["Run", "Task", "Status", "Progress", "Labels", "Success", ""].map((c) => h("th", {}, c)))),
+    h("thead", {}, h("tr", {}, ...["Run", "Task", "Status", "Progress", "Labels", "Success", "Actions"].map((c) => h("th", {}, c)))),
     body);
   const refresh = async () => {
     const { data } = await api.GET("/api/runs");
     body.replaceChildren(...(data ?? []).map((r) => runRow(r, isAdmin, refresh)));
   };
-  const parts: Node[] = [h("section", { class: "card" }, h("h2", {}, "Runs"), table)];
+  const parts: Node[] = [h("section", { class: "card" }, h("h1", {}, "Runs"), table)];
   if (isAdmin) parts.unshift(await createForm(refresh));
   mount(root, ...parts);
   await refresh();
