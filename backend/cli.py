@@ -75,6 +75,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=_nonneg_int, default=0)
     d.add_argument("--out", required=True, help="output .npz")
 
+    w = sub.add_parser(
+        "pretrain", help="warm the pre-training caches that new runs start from (the service's DATA_DIR)"
+    )
+    add_config_flags(w)
+    w.add_argument("--seeds", help="seeds to warm: 0-4, 0,2,7 or 3 (default: --seed)")
+    w.add_argument("--config", help="TOML or JSON file with any RunConfig fields (those of the runs to come)")
+
     from backend.service_cli import add_parsers
 
     add_parsers(sub, _positive_int, _nonneg_int)
@@ -221,6 +228,35 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pretrain(args: argparse.Namespace) -> int:
+    """Pre-train each seed into the cache the service's workers read, as they would (their
+    threads, device and DATA_DIR), so that runs created later start learning at once."""
+    import time
+    from dataclasses import replace
+
+    from backend.learner.algorithms import shares_pretraining
+    from backend.learner.config import to_dict
+    from backend.service_cli import _settings
+    from backend.warm_start import cache_ready, parse_seeds, warm
+    from backend.worker.worker import run_config_for_worker
+
+    cfg = _run_config(args)
+    if not shares_pretraining(cfg):
+        raise ConfigError(f"method: {cfg.method.value} does not pre-train on state entropy; nothing to warm")
+    seeds = parse_seeds(args.seeds) if args.seeds is not None else [cfg.seed]
+    cfg = run_config_for_worker(to_dict(cfg), _settings(args))
+    for seed in seeds:
+        one = replace(cfg, seed=seed)
+        if cache_ready(one):
+            print(json.dumps({"task": one.task, "seed": seed, "cache": "ready"}))
+            continue
+        t0 = time.perf_counter()
+        path = warm(one)
+        print(json.dumps({"task": one.task, "seed": seed, "cache": "warmed", "path": str(path),
+                          "seconds": round(time.perf_counter() - t0, 1)}), flush=True)  # fmt: skip
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     import torch
 
@@ -305,7 +341,8 @@ def main(argv: list[str] | None = None) -> int:
     from backend.service_cli import HANDLERS
     from teacher_ui.cli import cmd_teleop
 
-    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "grid": cmd_grid, "teleop": cmd_teleop}
+    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "grid": cmd_grid, "teleop": cmd_teleop,
+                "pretrain": cmd_pretrain}  # fmt: skip
     handlers.update(HANDLERS)
     try:
         return handlers[args.command](args)

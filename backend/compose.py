@@ -16,7 +16,7 @@ import numpy as np
 
 from backend.demos import DemoError, expert_mean_return, generate_demos
 from backend.envs import TASKS_WITH_EXPERT, make_env, validate_task
-from backend.learner.algorithms import method_info
+from backend.learner.algorithms import method_info, shares_pretraining
 from backend.learner.checkpoint import load_checkpoint, save_checkpoint
 from backend.learner.config import (
     ConfigError,
@@ -165,25 +165,9 @@ def build_trainer(
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / CONFIG_NAME).write_text(json.dumps(config_dict, indent=2) + "\n")
     # One cache for every method that pre-trains on state entropy (the paper shares it).
-    use_cache = cfg.pretrain.cache and method_info(cfg.method).entropy_pretraining
-    cache = PretrainCache(pretrain_cache_path(cfg)) if use_cache else None
+    cache = PretrainCache(pretrain_cache_path(cfg)) if shares_pretraining(cfg) else None
     log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None, metrics_sink)
     return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)
-
-
-def warm_pretraining(cfg: RunConfig) -> Path | None:
-    """Pre-train (task, seed, settings) into the shared cache unless it is there already, so that
-    the runs that share it (a grid's methods, a teacher's next run) start learning at once.
-    Returns the cache file, or None where the method does not pre-train on state entropy."""
-    cfg = check_config(cfg)
-    if not (cfg.pretrain.cache and method_info(cfg.method).entropy_pretraining):
-        return None
-    trainer = build_trainer(cfg, None)
-    try:
-        trainer.pretrain()
-    finally:
-        trainer.close()
-    return pretrain_cache_path(cfg)
 
 
 def config_of_run(run_dir: Path) -> RunConfig:

@@ -75,6 +75,9 @@ class Settings(BaseSettings):
     API); otherwise the schema needs a token, and /docs signs its requests with the UI's."""
     frontend_dir: Path = Path(__file__).resolve().parents[1] / "frontend" / "dist"
     """The built browser UI (``npm run build``), served at /; absent: the API alone."""
+    prewarm_seeds: Annotated[int, Field(ge=0, le=16)] = 2
+    """Seeds per task in use that an idle worker keeps pre-trained ahead of new runs, so that a
+    new run without a fixed seed starts learning at once (0: none; ``backend/warm_start.py``)."""
     train_niceness: Annotated[int, Field(ge=0, le=19)] = 10
     """Niceness added to a worker's training loop; its clip renderer keeps normal priority, so
     that on a busy machine teachers wait for clips as little as possible."""

@@ -77,3 +77,14 @@ def heartbeat(session: Session, run_id: int, epoch: int, progress: dict[str, Any
     status = session.scalar(select(Run.status).where(Run.id == run_id))
     assert status is not None
     return status
+
+
+def seeds_in_use(session: Session, task: str) -> set[int]:
+    """The seeds of the task's runs, whatever their status (a new run prefers another)."""
+    configs = session.scalars(select(Run.config).where(Run.task == task))
+    return {int(c["seed"]) for c in configs if isinstance(c, dict) and isinstance(c.get("seed"), int)}
+
+
+def queued_run_waiting(session: Session) -> bool:
+    """A run waits for a worker: what an idle worker's warm-up gives way to."""
+    return session.scalar(select(Run.id).where(Run.status == RunStatus.QUEUED).limit(1)) is not None

@@ -6,6 +6,9 @@ import pytest
 import torch
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Workers in tests train what each test gives them: warming seeds ahead on an idle worker (on by
+# default) is tested on its own, in tests/worker/test_warm_ahead.py.
+os.environ.setdefault("PREWARM_SEEDS", "0")
 torch.set_num_threads(1)
 
 from backend.learner.config import (  # noqa: E402

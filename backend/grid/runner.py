@@ -25,13 +25,14 @@ from typing import Any, TextIO
 
 import ray
 
-from backend.compose import pretrain_cache_path, warm_pretraining
+from backend.compose import pretrain_cache_path
 from backend.grid.cell import has_checkpoint, is_done, run_cell
 from backend.grid.spec import Cell, GridSpec
-from backend.learner.algorithms import method_info
+from backend.learner.algorithms import method_info, pretrain_length
 from backend.learner.config import RunConfig
 from backend.learner.trainer import Progress
 from backend.machine import machine_info
+from backend.warm_start import warm
 
 GRID_NAME = "grid.json"
 """The grid as last run into a results folder: what the report expects to find."""
@@ -67,11 +68,6 @@ def grid_record(spec: GridSpec, source_text: str) -> dict[str, Any]:
     }
 
 
-def _pretrain_length(cfg: RunConfig) -> int:
-    p = cfg.pretrain
-    return p.random_steps + (p.entropy_steps if method_info(cfg.method).entropy_pretraining else 0)
-
-
 @ray.remote(num_cpus=0)
 class ProgressBoard:
     """Where running cells report; the driver reads it for the progress line."""
@@ -91,7 +87,7 @@ class ProgressBoard:
 
 @ray.remote(max_calls=1)
 def _pretrain_task(cfg: RunConfig) -> str | None:
-    path = warm_pretraining(cfg)
+    path = warm(cfg)
     return str(path) if path is not None else None
 
 
@@ -99,7 +95,7 @@ def _pretrain_task(cfg: RunConfig) -> str | None:
 def _cell_task(cell_id: str, variant: str, cfg: RunConfig, directory: str, board: Any, *_after: Any) -> dict[str, Any]:
     # ``_after``: the pre-training this cell loads from its cache (Ray passes its result only
     # once it is done, so the cell starts after it).
-    pretrain = _pretrain_length(cfg)
+    pretrain = pretrain_length(cfg)
 
     def report(p: Progress) -> None:
         remaining = (cfg.steps - p.learning_steps) + max(0, pretrain - p.env_steps)
@@ -190,7 +186,7 @@ def run_grid(
         board = ProgressBoard.remote()  # type: ignore[attr-defined]
         pretrains: dict[Path, Any] = {}
         pending: dict[Any, Cell] = {}
-        queued_steps = {cell.id: cfg.steps + _pretrain_length(cfg) for cell, cfg in todo}
+        queued_steps = {cell.id: cfg.steps + pretrain_length(cfg) for cell, cfg in todo}
         waiting = list(todo)
 
         def submit(cell: Cell, cfg: RunConfig) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from backend.envs.base import TaskEnv
-from backend.learner.algorithms import ALGORITHMS, Algorithm
+from backend.learner.algorithms import ALGORITHMS, Algorithm, pretrain_length
 from backend.learner.config import RunConfig
 from backend.learner.demo_buffer import DemoBuffer
 from backend.learner.evaluation import evaluate
@@ -139,10 +139,6 @@ class Trainer:
         """The method reads labels or demonstrations that arrive during the run."""
         return self.algo.takes_feedback
 
-    def _pretrain_length(self) -> int:
-        p = self.cfg.pretrain
-        return p.random_steps + (p.entropy_steps if self.algo.info.entropy_pretraining else 0)
-
     def _rewards(self, t: Transitions) -> torch.Tensor:
         if self.pretraining and self.algo.info.entropy_pretraining:
             return self.entropy_reward(t)
@@ -179,14 +175,15 @@ class Trainer:
         self.env.close()
         self.eval_env.close()
 
-    def pretrain(self) -> None:
+    def pretrain(self, on_progress: ProgressCallback | None = None) -> None:
         """Only the reward-free pre-training, into its shared cache (unless that holds it
-        already): what warms the cache for later runs of the same task, seed and settings."""
+        already): what warms the cache for later runs of the same task, seed and settings.
+        ``on_progress`` returning False stops it short, and nothing is cached."""
         if self.pretrain_cache is None or self.pretrain_cache.load_into(self):
             return
         self._pretrain_only = True
         try:
-            self.train()
+            self.train(on_progress)
         finally:
             self._pretrain_only = False
 
@@ -200,7 +197,7 @@ class Trainer:
 
     def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
         """Work done between episodes. Returns True when the run is complete."""
-        if self.pretraining and self.env_steps >= self._pretrain_length():
+        if self.pretraining and self.env_steps >= pretrain_length(self.cfg):
             if self._pretrain_only:
                 assert self.pretrain_cache is not None
                 self.pretrain_cache.save_from(self)

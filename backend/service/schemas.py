@@ -115,11 +115,24 @@ def _run_rules(schema: dict[str, Any]) -> None:
     ]  # fmt: skip
 
 
+CHOSEN_BY_SERVER = {
+    "seed": "Leave it out for a seed whose pre-training is ready (a warm start: the first pair in seconds)."
+}
+"""Top-level settings the server chooses when a request leaves them out (default null)."""
+
+
+def _chosen_help(f: ConfigField) -> str:
+    return f"{f.help.rstrip('.')}. {CHOSEN_BY_SERVER[f.path]}"
+
+
 def _top_level_field(f: ConfigField) -> tuple[Any, Any]:
     """The pydantic type and Field of a RunConfig field at RunCreate's top level, with its range
     and documentation from the dataclass."""
     tp = f.type
     bounds = pydantic_bounds(f.field)
+    if f.path in CHOSEN_BY_SERVER:
+        assert tp is int
+        return Annotated[int, Field(**bounds), JSON_INTEGER] | None, Field(None, description=_chosen_help(f))
     if f.path == "task":
         return str, Field(max_length=100, description=f.help, json_schema_extra=_task_enum)
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
@@ -369,8 +382,11 @@ class MethodsOut(BaseModel):
 
 def setting_out(f: ConfigField) -> SettingOut:
     top = TOP_LEVEL_OF.get(f.path)
+    default, schema = f.default, f.json_schema()
+    if f.path in CHOSEN_BY_SERVER:
+        default, schema = None, {**schema, "description": _chosen_help(f)}
     return SettingOut(key=top or f.path, top_level=top is not None, path=f.path, section=f.section,
-                      json_schema=f.json_schema(), default=f.default)  # fmt: skip
+                      json_schema=schema, default=default)  # fmt: skip
 
 
 class TeleopOut(BaseModel):

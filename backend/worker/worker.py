@@ -24,6 +24,7 @@ from backend.settings import Settings
 from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
 from backend.worker.heartbeat import Heartbeat, progress_values
 from backend.worker.rendering import render_forever
+from backend.worker.warm_ahead import WarmAhead
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
 from storage.events import add_event
@@ -66,6 +67,8 @@ class Worker:
         self._render_proc: mp.process.BaseProcess | None = None
         self._beats: Heartbeat | None = None
         """The heartbeat of the run being trained, if any."""
+        self.warm_ahead = WarmAhead(self.factory, settings, lambda c: run_config_for_worker(c, settings),
+                                    self._should_stop)  # fmt: skip
 
     # ----- process lifetime -------------------------------------------------------------
     def start_renderer(self) -> None:
@@ -90,7 +93,8 @@ class Worker:
                 if claim is None:
                     if once:
                         return
-                    self.stop_event.wait(self.settings.poll_seconds)
+                    if not self.warm_ahead.step():
+                        self.stop_event.wait(self.settings.poll_seconds)
                     continue
                 try:
                     self.execute(claim)

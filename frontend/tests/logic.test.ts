@@ -159,6 +159,16 @@ describe("run settings", () => {
     expect(parseValue(levels, "0, 0.25 1")).toEqual([0, 0.25, 1]);
   });
 
+  it("leaves a blank server-chosen setting (the seed) out of the request", () => {
+    const seed = s("seed", "seed", null, true, null, "integer");
+    expect(parseValue(seed, "")).toBeNull();
+    expect(parseValue(seed, "7")).toBe(7);
+    const body = buildBody("button-press", pebble, new Map<Setting, number | null>([[seed, null], [steps, 10]]), own, undefined);
+    expect(body).toEqual({ task: "button-press", method: "pebble", steps: 10 });
+    expect(buildBody("button-press", pebble, new Map([[seed, 3]]), own, undefined)).toEqual(
+      { task: "button-press", method: "pebble", seed: 3 });
+  });
+
   it("puts top-level settings at the top and changed own ones under config", () => {
     const values = new Map<Setting, number | number[]>([[steps, 5000], [alpha, 2], [ens, 3], [levels, [0, 1]]]);
     const body = buildBody("button-press", pebble, values, own, { sac: { batch_size: 64 } });

@@ -10,7 +10,7 @@ from backend.learner.algorithms.ailp import AILP, AIRL
 from backend.learner.algorithms.base import Algorithm, MethodInfo
 from backend.learner.algorithms.pebble import PEBBLE, BCPebble, DrexPebble
 from backend.learner.algorithms.reference import TrueRewardSAC
-from backend.learner.config import Method
+from backend.learner.config import Method, RunConfig
 
 ALGORITHMS: dict[Method, type[Algorithm]] = {
     cls.info.method: cls for cls in (AILP, AIRL, PEBBLE, BCPebble, DrexPebble, TrueRewardSAC)
@@ -22,4 +22,17 @@ def method_info(method: Method) -> MethodInfo:
     return ALGORITHMS[method].info
 
 
-__all__ = ["ALGORITHMS", "Algorithm", "MethodInfo", "method_info"]
+def pretrain_length(cfg: RunConfig) -> int:
+    """Environment steps of a run's pre-training: the random steps, then the state-entropy steps
+    for the methods that pre-train on state entropy."""
+    p = cfg.pretrain
+    return p.random_steps + (p.entropy_steps if method_info(cfg.method).entropy_pretraining else 0)
+
+
+def shares_pretraining(cfg: RunConfig) -> bool:
+    """The run's pre-training is cached and shared with every run of the same task, seed and
+    settings (its method pre-trains on state entropy, as the paper's do)."""
+    return cfg.pretrain.cache and method_info(cfg.method).entropy_pretraining
+
+
+__all__ = ["ALGORITHMS", "Algorithm", "MethodInfo", "method_info", "pretrain_length", "shares_pretraining"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import json
+from dataclasses import replace
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request, status
@@ -13,7 +14,16 @@ from sqlalchemy.orm import Session
 from backend.compose import check_config
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
 from backend.service.auth import create_user
-from backend.service.deps import AdminDep, Caller, CallerDep, SessionDep, get_run_for, valid_id, visible_run_ids
+from backend.service.deps import (
+    AdminDep,
+    Caller,
+    CallerDep,
+    SessionDep,
+    SettingsDep,
+    get_run_for,
+    valid_id,
+    visible_run_ids,
+)
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
 from backend.service.schemas import (
     NOT_IN_CONFIG,
@@ -27,6 +37,8 @@ from backend.service.schemas import (
     RunCreate,
     RunOut,
 )
+from backend.warm_start import choose_seed
+from backend.worker.worker import run_config_for_worker
 from storage.events import add_event
 from storage.models import (
     DemonstrationRecord,
@@ -40,6 +52,7 @@ from storage.models import (
     User,
 )
 from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
+from storage.runs import seeds_in_use
 
 router = APIRouter(prefix="/runs", tags=["runs"], responses=ERROR_RESPONSES)
 
@@ -156,11 +169,15 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, summary="Create a run (queued for a worker)")
-def create_run(body: RunCreate, session: SessionDep, admin: AdminDep) -> RunOut:
+def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: SettingsDep) -> RunOut:
     try:
         cfg = build_config(body)
     except ConfigError as exc:
         raise config_error_loc(exc) from None
+    if getattr(body, "seed", None) is None:
+        # No seed asked for: one whose pre-training is cached, so that the first pair comes soon.
+        on_worker = run_config_for_worker(to_dict(cfg), settings)
+        cfg = replace(cfg, seed=choose_seed(on_worker, seeds_in_use(session, cfg.task)))
     run = Run(
         name=body.name or f"{cfg.task}-{cfg.method.value}",
         task=cfg.task,

@@ -14,7 +14,7 @@ export function applies(setting: Setting, method: Method, own: Set<string>): boo
   return section == null || !own.has(section) || method.sections.includes(section);
 }
 
-type Value = string | number | boolean | number[];
+type Value = string | number | boolean | number[] | null;
 
 /** The typed value of an input's text for a setting's JSON Schema, or an error message. */
 export function parseValue(setting: Setting, text: string | boolean): Value | { error: string } {
@@ -22,6 +22,7 @@ export function parseValue(setting: Setting, text: string | boolean): Value | { 
   if (typeof text === "boolean") return text;
   if (schema.enum) return text;
   if (schema.type === "integer" || schema.type === "number") {
+    if (text.trim() === "" && setting.default == null) return null; // the server chooses
     const v = Number(text);
     if (text.trim() === "" || !Number.isFinite(v)) return { error: `${setting.key}: not a number` };
     if (schema.type === "integer" && !Number.isInteger(v)) return { error: `${setting.key}: not an integer` };
@@ -51,7 +52,7 @@ export function buildBody(
   const body: Record<string, unknown> = { task, method: method.name };
   const config: Record<string, unknown> = structuredClone(advanced ?? {});
   for (const [s, v] of values) {
-    if (!applies(s, method, own)) continue;
+    if (!applies(s, method, own) || v === null) continue;
     if (s.top_level) {
       body[s.key] = v;
       continue;

@@ -48,7 +48,9 @@ function settingInput(s: Setting): HTMLInputElement | HTMLSelectElement {
   }
   if (schema.type === "boolean") return h("input", { type: "checkbox", name: s.key, id, checked: s.default === true });
   if (schema.type === "integer" || schema.type === "number") {
-    return h("input", { type: "number", name: s.key, id, value: String(s.default),
+    // A null default is the server's choice (the seed): blank, and left out of the request.
+    return h("input", { type: "number", name: s.key, id, value: s.default == null ? "" : String(s.default),
+      placeholder: s.default == null ? "auto" : undefined,
       step: schema.type === "integer" ? "1" : "any", min: schema.minimum, max: schema.maximum });
   }
   return h("input", { type: "text", name: s.key, id, value: Array.isArray(s.default) ? s.default.join(", ") : String(s.default ?? "") });
@@ -120,7 +122,7 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
         for (const [s, input] of inputs) {
           if (!applies(s, m, own)) continue;
           const v = parseValue(s, input instanceof HTMLInputElement && input.type === "checkbox" ? input.checked : input.value);
-          if (typeof v === "object" && !Array.isArray(v)) {
+          if (v !== null && typeof v === "object" && !Array.isArray(v)) {
             error.textContent = v.error;
             return;
           }
