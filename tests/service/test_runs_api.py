@@ -27,6 +27,29 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
     assert api.get(f"/api/runs/{rid}").json()["status"] == "stopped"
 
 
+def test_a_run_without_a_seed_takes_one_whose_pretraining_is_ready(api: Any) -> None:
+    from dataclasses import replace
+
+    from backend.learner.config import RunConfig, from_dict, to_dict
+    from backend.warm_start import warm
+    from backend.worker.worker import run_config_for_worker
+
+    body = {"task": "point-reach", "steps": 100, "config": TINY}
+    first = api.post("/api/runs", json=body).json()["config"]["seed"]
+    assert first == 0  # nothing is warm: the lowest seed no run of the task holds
+    assert api.post("/api/runs", json=body).json()["config"]["seed"] == 1
+    # A cache for seed 5 on this machine, as ailp pretrain or an idle worker leaves it.
+    on_worker = {"task": "point-reach", **TINY}
+    cfg = run_config_for_worker(to_dict(from_dict(RunConfig, on_worker)), api.client.app.state.settings)
+    assert warm(replace(cfg, seed=5)) is not None
+    assert api.post("/api/runs", json=body).json()["config"]["seed"] == 5
+    assert api.post("/api/runs", json={**body, "seed": 3}).json()["config"]["seed"] == 3  # a fixed seed is kept
+    assert api.post("/api/runs", json={**body, "seed": None}).json()["config"]["seed"] == 5  # taken, yet still warm
+    schema = api.get("/api/methods").json()["common"]
+    seed = next(x for x in schema if x["key"] == "seed")
+    assert seed["default"] is None and "pre-training is ready" in seed["json_schema"]["description"]
+
+
 @pytest.mark.parametrize(
     ("body", "field"),
     [
