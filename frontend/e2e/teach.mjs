@@ -70,6 +70,7 @@ try {
   await page.fill("#steps", "100000");
   await page.click("#advanced summary");
   await page.fill("#config", CONFIG);
+  const createdAt = Date.now();
   await page.click("#create");
   await page.waitForFunction(() => document.querySelector("#runs-body tr[data-run]")
     || document.querySelector("#create-error").textContent);
@@ -81,6 +82,9 @@ try {
 
   await page.goto(`${BASE}/#/label/${result.run_id}`);
   await page.waitForFunction(() => window.__ailp && window.__ailp.shown !== null, null, { timeout: 240_000 });
+  result.first_pair_seconds = (Date.now() - createdAt) / 1000;
+  result.seed = (await (await fetch(`${BASE}/api/runs/${result.run_id}`,
+    { headers: { Authorization: `Bearer ${TOKEN}` } })).json()).config.seed;
   step("first pair playable");
   await page.waitForTimeout(500);
   await page.screenshot({ path: join(OUT, "label.png") });

@@ -65,6 +65,13 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
     env = {**os.environ, "DATABASE_URL": db_url, "ARTIFACT_DIR": str(tmp_path / "art"),
            "DATA_DIR": str(tmp_path / "data"), "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKER_THREADS": "1",
            "HEARTBEAT_SECONDS": "0.5", "POLL_SECONDS": "0.3"}  # fmt: skip
+    # A warm pre-training cache, as `ailp pretrain` leaves it, for a seed no run holds: a new run
+    # without a seed takes it (a cold choice would be seed 0) and starts learning at once.
+    (tmp_path / "pretrain.json").write_text(json.dumps({k: CONFIG[k] for k in ("sac", "pretrain")}))
+    warm = subprocess.run([sys.executable, "-m", "backend.cli", "pretrain", "--task", "point-reach", "--seeds", "3",
+                           "--config", str(tmp_path / "pretrain.json")], env=env, capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert warm.returncode == 0 and '"cache": "warmed"' in warm.stdout, warm.stdout + warm.stderr
     log = (tmp_path / "serve.log").open("wb")
     serve = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve"], env=env, stdout=log,
                              stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
@@ -88,6 +95,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
         assert result["total_after_reload"] == "4"  # the server's count, not the page's
+        # Time to the first pair of a new run with a warm cache (the goal: under 30 s).
+        assert result["seed"] == 3 and result["first_pair_seconds"] < 30, result["first_pair_seconds"]
         assert re.fullmatch(r"\d+ of \d+", result["round_text"]), result["round_text"]
         assert "point-reach" in result["label_task"]
         # The keyboard cannot misfire: Enter after a click answers nothing; a shortcut acts
@@ -134,7 +143,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
             ("first", False),
         ]
         assert all(r[2] is not None and r[2] >= 0 for r in rows)
-        timings = {"answer_to_next_playable_ms": result["ready_ms"], "evaluation_clip": result["evaluation_clip"]}
+        timings = {"answer_to_next_playable_ms": result["ready_ms"], "evaluation_clip": result["evaluation_clip"],
+                   "create_to_first_playable_pair_s": result["first_pair_seconds"]}  # fmt: skip
         (OUT / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
     finally:
         os.killpg(serve.pid, signal.SIGTERM)
