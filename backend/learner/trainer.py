@@ -119,8 +119,7 @@ class Trainer:
         Unlike a checkpoint between episodes, this one does not resume bit-identically."""
         self.checkpoint_requested = False
         """Set from any thread: checkpoint at the next episode end (time-based checkpoints)."""
-        self._t0 = time.perf_counter()
-        self._steps_at_t0 = 0
+        self._rate = RecentRate()
         self._pretrain_only = False
         self.algo: Algorithm = ALGORITHMS[cfg.method](self)
         """The run's method (the only part that differs between methods)."""
@@ -156,7 +155,8 @@ class Trainer:
             self.started = True
         self._recorder = None
         self.stopped = False
-        self._t0, self._steps_at_t0 = time.perf_counter(), self.env_steps
+        self._rate = RecentRate()
+        self._rate.observe(time.perf_counter(), self.env_steps)
         while True:
             if self._recorder is None:
                 # Between episodes: the only place where state is saved, so that a checkpoint
@@ -290,8 +290,10 @@ class Trainer:
         return "random" if self.env_steps < self.cfg.pretrain.random_steps else "pretrain"
 
     def steps_per_second(self) -> float:
-        dt = time.perf_counter() - self._t0
-        return (self.env_steps - self._steps_at_t0) / dt if dt > 0 else 0.0
+        """Environment steps per second over the last minute or so (what a time-left estimate
+        needs: the speed now, not the average since the start)."""
+        self._rate.observe(time.perf_counter(), self.env_steps)
+        return self._rate.rate()
 
     def _log_train(self) -> None:
         rec: dict[str, Any] = {
@@ -384,6 +386,26 @@ class Trainer:
         self.next_eval_at = int(s["next_eval_at"])
         self.averager.sums, self.averager.counts = dict(s["averager"][0]), dict(s["averager"][1])
         self.last_eval_success = s["last_eval_success"]
+
+
+class RecentRate:
+    """A count's rate over a sliding window of recent observations."""
+
+    def __init__(self, window_seconds: float = 60.0) -> None:
+        self.window = window_seconds
+        self.samples: deque[tuple[float, int]] = deque()
+
+    def observe(self, t: float, count: int) -> None:
+        self.samples.append((t, count))
+        # Keep one sample older than the window, so that the rate spans all of it.
+        while len(self.samples) > 2 and t - self.samples[1][0] >= self.window:
+            self.samples.popleft()
+
+    def rate(self) -> float:
+        if len(self.samples) < 2:
+            return 0.0
+        (t0, c0), (t1, c1) = self.samples[0], self.samples[-1]
+        return (c1 - c0) / (t1 - t0) if t1 > t0 else 0.0
 
 
 class PretrainCache:

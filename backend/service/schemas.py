@@ -191,6 +191,14 @@ class RunOut(BaseModel):
     actions: list[RunAction]
     """What the admin may ask of the run in this status (storage.run_states)."""
     phase: str
+    phase_label: str
+    """pre-training (reward-free, before the first pairs) or learning."""
+    phase_done: int
+    """Steps of that phase done: environment steps of pre-training, or learning steps."""
+    phase_planned: int
+    seconds_left: float | None
+    """Estimated time to the phase's end from the worker's recent speed; null when the run is
+    not running or its speed is unknown."""
     env_steps: int
     learning_steps: int
     steps: int

@@ -78,6 +78,7 @@ try {
   if (createError) throw new Error(`create run: ${createError}`);
   const row = await page.waitForSelector("#runs-body tr[data-run]");
   result.run_id = Number(await row.getAttribute("data-run"));
+  result.progress_note = await page.textContent(`tr[data-run="${result.run_id}"] .progress-note`);
   step("created run");
 
   await page.goto(`${BASE}/#/label/${result.run_id}`);
@@ -167,6 +168,7 @@ try {
     result.evaluation_clip = false;
   }
   await page.waitForSelector(".chart svg path", { timeout: 60_000 });
+  result.dashboard_progress = await page.textContent("#dash-progress");
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
   await axe(page, "dashboard");
   step("dashboard");

@@ -3,6 +3,7 @@ import { renderChart, pathFor, extent, fmt } from "../src/logic/chart";
 import { SyncClock, type Media } from "../src/logic/clock";
 import { ANSWER_LABEL, actionForKey, isAnswer, keyDecision } from "../src/logic/keys";
 import { LabelRate, rateText, roundText, waitingMessage } from "../src/logic/stats";
+import { duration, phaseFraction, phaseText, pretrainingWait } from "../src/logic/progress";
 import { applies, buildBody, ownSections, parseValue } from "../src/logic/settings";
 import type { Method, Setting } from "../src/api";
 
@@ -176,5 +177,23 @@ describe("run settings", () => {
       config: { sac: { batch_size: 64 } } }); // alpha is AILP's; ensemble_size unchanged; drex not pebble's
     const b2 = buildBody("button-press", drex, values, own, undefined);
     expect(b2.config).toEqual({ drex: { noise_levels: [0, 1] } });
+  });
+});
+
+describe("a run's wait", () => {
+  const pre = { phase_label: "pre-training", phase_done: 1250, phase_planned: 10000, seconds_left: 1750 };
+  it("says the phase, the steps and the time left", () => {
+    expect(phaseText(pre)).toBe("pre-training 1,250 / 10,000 steps · about 29 min left");
+    expect(phaseText({ ...pre, seconds_left: null })).toBe("pre-training 1,250 / 10,000 steps");
+    expect(phaseFraction(pre)).toBeCloseTo(0.125);
+    expect(pretrainingWait(pre)).toContain("1,250 of 10,000 steps, about 29 min left");
+    expect(pretrainingWait({ ...pre, phase_label: "learning" })).toBeNull();
+  });
+  it("rounds durations as a person says them", () => {
+    expect(duration(12)).toBe("about 10 s");
+    expect(duration(2)).toBe("about 5 s");
+    expect(duration(600)).toBe("about 10 min");
+    expect(duration(4800)).toBe("about 1 h 20 min");
+    expect(duration(7200)).toBe("about 2 h");
   });
 });

@@ -95,6 +95,9 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
         assert result["total_after_reload"] == "4"  # the server's count, not the page's
+        # Every page shows where the run stands: phase, steps done of planned (and time left).
+        assert re.fullmatch(r"(pre-training|learning) [\d,]+ / [\d,]+ steps.*", result["progress_note"])
+        assert re.fullmatch(r"learning [\d,]+ / 100,000 steps( · about .+ left)?", result["dashboard_progress"])
         # Time to the first pair of a new run with a warm cache (the goal: under 30 s).
         assert result["seed"] == 3 and result["first_pair_seconds"] < 30, result["first_pair_seconds"]
         assert re.fullmatch(r"\d+ of \d+", result["round_text"]), result["round_text"]

@@ -5,13 +5,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from backend.compose import build_trainer, pretrain_cache_path, resume_trainer
 from backend.envs import make_env
 from backend.learner.config import Method, PretrainConfig, RunConfig
 from backend.learner.metrics import read_metrics
-from backend.learner.trainer import Trainer
+from backend.learner.trainer import RecentRate, Trainer
 from backend.teachers.simulated import TEACHER_PRESETS, SimulatedTeacher
 from tests.conftest import tiny_config
 
@@ -193,3 +194,14 @@ def test_an_interrupt_checkpoints_mid_episode_and_the_run_resumes_from_there(tmp
     assert second.env_steps == first.env_steps and second.replay.size == first.replay.size
     second.train()
     assert not second.stopped and second.learning_steps >= cfg.steps
+
+
+def test_the_speed_is_recent_not_the_average_since_the_start() -> None:
+    r = RecentRate(window_seconds=60)
+    assert r.rate() == 0.0
+    for t in range(0, 121, 10):  # 100 steps/s for two minutes...
+        r.observe(float(t), 100 * t)
+    assert r.rate() == pytest.approx(100)
+    for t in range(130, 251, 10):  # ...then 10 steps/s: the rate follows within a window
+        r.observe(float(t), 12_000 + 10 * (t - 120))
+    assert r.rate() == pytest.approx(10)

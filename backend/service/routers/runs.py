@@ -25,6 +25,7 @@ from backend.service.deps import (
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
+from backend.service.run_progress import phase_progress
 from backend.service.schemas import (
     NOT_IN_CONFIG,
     TEACHER_LABEL,
@@ -145,6 +146,7 @@ def public_error(error: str | None) -> str | None:
 
 def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) -> RunOut:
     steps = int(run.config.get("steps", 1))
+    where = phase_progress(run)
     return RunOut(
         id=run.id,
         name=run.name,
@@ -153,6 +155,10 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
         status=run.status,
         actions=allowed_actions(run.status),
         phase=run.phase,
+        phase_label=where.phase,
+        phase_done=where.done,
+        phase_planned=where.planned,
+        seconds_left=where.seconds_left,
         env_steps=run.env_steps,
         learning_steps=run.learning_steps,
         steps=steps,

@@ -1,5 +1,6 @@
 import { api, errorText, streamEvents, type Demonstration, type Run } from "../api";
 import { renderChart, type Series } from "../logic/chart";
+import { phaseText } from "../logic/progress";
 import { h, mount } from "../dom";
 
 type SeriesMap = Record<string, Array<{ step: number; env_steps: number; value: number }>>;
@@ -32,6 +33,7 @@ function summary(run: Run): HTMLElement {
   return h("div", { class: "stats" },
     cell("Status", run.status, "dash-status"),
     cell("Phase", run.phase, "dash-phase"),
+    cell("Progress", run.status === "completed" ? "done" : phaseText(run), "dash-progress"),
     cell("Learning steps", `${run.learning_steps} / ${run.steps}`, "dash-steps"),
     cell("Speed", `${run.steps_per_second.toFixed(0)} steps/s`, "dash-speed"),
     cell("Labels", String(labels), "dash-labels"),

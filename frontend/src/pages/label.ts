@@ -2,6 +2,7 @@ import { api, errorText, type LabelProgress, type NextQuery, type QueryOut, type
 import { SPEEDS, SyncClock } from "../logic/clock";
 import { ANSWER_LABEL, focusOf, isAnswer, keyDecision, SHORTCUTS, type Action } from "../logic/keys";
 import { LabelRate, rateText, roundText, waitingMessage } from "../logic/stats";
+import { pretrainingWait } from "../logic/progress";
 import { h, mount } from "../dom";
 
 declare global {
@@ -118,6 +119,17 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   const rateTimer = window.setInterval(() => updateStats(), 5000);
 
+  // Nothing to judge and nothing rendering: the run's own phase says how long (every 5 s).
+  let explainedAt = -Infinity;
+  let runWait: string | null = null;
+  const explainWait = async () => {
+    if (performance.now() - explainedAt < 5000) return;
+    explainedAt = performance.now();
+    const { data } = await api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId as number } } });
+    runWait = data ? pretrainingWait(data) : null;
+    if (runWait && current === null && alive) waiting.textContent = runWait;
+  };
+
   // A run this teacher cannot see (or that does not exist): say so once, and stop asking.
   const refuse = (message: string) => {
     alive = false;
@@ -132,7 +144,11 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     stage.classList.toggle("is-waiting", isWaiting);
     for (const b of root.querySelectorAll<HTMLButtonElement>("button.answer")) b.disabled = isWaiting;
     scrub.disabled = isWaiting;
-    if (isWaiting && nq) waiting.textContent = waitingMessage(nq.queue.estimate_seconds, nq.queue.rendering);
+    if (isWaiting && nq) {
+      const idle = nq.queue.rendering === 0;
+      waiting.textContent = (idle && runWait) || waitingMessage(nq.queue.estimate_seconds, nq.queue.rendering);
+      if (idle && runId != null) void explainWait();
+    }
   };
 
   const show = async (q: QueryOut) => {

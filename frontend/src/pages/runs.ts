@@ -1,11 +1,16 @@
 import { api, errorText, type Run, type Setting } from "../api";
 import { h, mount } from "../dom";
 import { applies, buildBody, ownSections, parseValue } from "../logic/settings";
+import { phaseFraction, phaseText } from "../logic/progress";
 
 function progressBar(run: Run): HTMLElement {
-  const pct = Math.round(run.progress * 100);
-  return h("div", { class: "progress", title: `${run.learning_steps} / ${run.steps} learning steps` },
-    h("div", { class: "progress-fill", style: `width:${pct}%` }), h("span", {}, `${pct}%`));
+  // The phase's own progress: pre-training fills the bar too, instead of sitting at 0 %.
+  const done = run.status === "completed";
+  const pct = Math.round((done ? 1 : phaseFraction(run)) * 100);
+  return h("div", { class: "progress-cell" },
+    h("div", { class: "progress", title: phaseText(run) },
+      h("div", { class: "progress-fill", style: `width:${pct}%` }), h("span", {}, `${pct}%`)),
+    h("div", { class: "progress-note" }, done ? "done" : phaseText(run)));
 }
 
 function runRow(run: Run, isAdmin: boolean, refresh: () => void): HTMLElement {

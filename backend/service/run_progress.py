@@ -1,0 +1,45 @@
+"""Where a run stands: its phase's steps done of steps planned, and the time left, from the
+worker's recent speed (``Trainer.steps_per_second``), so that every page can show a wait."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+
+from backend.learner.algorithms import pretrain_length
+from backend.learner.config import RunConfig, from_dict
+from storage.models import Run, RunStatus, utcnow
+
+STALE_SPEED_SECONDS = 30.0
+"""A speed reported longer ago than this is no basis for an estimate (the worker is gone)."""
+
+
+@dataclass(frozen=True)
+class PhaseProgress:
+    phase: str
+    """pre-training or learning (or the run's status when neither runs)."""
+    done: int
+    """Environment steps of pre-training, or learning steps, done."""
+    planned: int
+    seconds_left: float | None
+    """Until the phase ends; None when nothing runs or the speed is unknown or stale."""
+
+
+def phase_progress(run: Run, now: datetime | None = None) -> PhaseProgress:
+    try:
+        cfg = from_dict(RunConfig, dict(run.config))
+    except Exception:  # a run whose settings no longer load: no estimate, not a 500
+        return PhaseProgress(run.phase, run.learning_steps, int(run.config.get("steps", 1)), None)
+    pre = pretrain_length(cfg)
+    pretraining = run.phase in ("queued", "random", "pretrain") and run.learning_steps == 0
+    if pretraining and pre > 0:
+        phase, done, planned = "pre-training", min(run.env_steps, pre), pre
+    else:
+        phase, done, planned = "learning", min(run.learning_steps, cfg.steps), cfg.steps
+    left = None
+    fresh = (
+        run.heartbeat_at is not None and ((now or utcnow()) - run.heartbeat_at).total_seconds() < STALE_SPEED_SECONDS
+    )
+    if run.status is RunStatus.RUNNING and fresh and run.steps_per_second > 0:
+        left = round(max(planned - done, 0) / run.steps_per_second, 1)
+    return PhaseProgress(phase, done, planned, left)
