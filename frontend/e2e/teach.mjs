@@ -167,7 +167,8 @@ try {
   } catch {
     result.evaluation_clip = false;
   }
-  await page.waitForSelector(".chart svg path", { timeout: 60_000 });
+  // Drawn, not "visible": a flat line (success 0 throughout) has an empty bounding box.
+  await page.waitForFunction(() => document.querySelectorAll(".chart svg path").length > 0, null, { timeout: 60_000 });
   result.dashboard_progress = await page.textContent("#dash-progress");
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
   await axe(page, "dashboard");
