@@ -64,7 +64,9 @@ def test_an_idle_worker_warms_the_next_seeds_and_gives_way_to_a_queued_run(
         waited = time.monotonic() - t0
         # At the warm-up's next episode end (2.4 s episodes), not after its 50,000 steps.
         assert waited < 15, waited
-        assert not cache_ready(replace(run_config_for_worker(to_dict(slow), settings), seed=1))  # gave up, cached nothing
+        assert not cache_ready(
+            replace(run_config_for_worker(to_dict(slow), settings), seed=1)
+        )  # gave up, cached nothing
     finally:
         worker.stop_event.set()
         thread.join(60)
