@@ -154,6 +154,8 @@ class Run(Base):
     steps_per_second: Mapped[float] = mapped_column(Float, default=0.0)
     last_success: Mapped[float | None] = mapped_column(Float, default=None)
     error: Mapped[str | None] = mapped_column(Text, default=None)
+    instructions: Mapped[str | None] = mapped_column(Text, default=None)
+    """What "better" means for this run, in the admin's words; None: the task's sentence."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow, onupdate=utcnow)
     finished_at: Mapped[datetime | None] = mapped_column(default=None)

@@ -165,6 +165,13 @@ class RunCreate(_RunCreateBase):
     name: str | None = Field(
         None, max_length=200, pattern=PLAIN_TEXT, description="Display name (default: task-method)"
     )
+    instructions: str | None = Field(
+        None,
+        min_length=1,
+        max_length=500,
+        pattern=PLAIN_TEXT,
+        description="What 'better' means for this run, shown to its teachers (default: the task's sentence)",
+    )
     config: dict[str, Any] | None = Field(None, json_schema_extra=_config_schema)
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, json_schema_extra=_run_rules)
@@ -191,6 +198,8 @@ class RunOut(BaseModel):
     actions: list[RunAction]
     """What the admin may ask of the run in this status (storage.run_states)."""
     phase: str
+    instructions: str
+    """What "better" means for this run: the admin's words, or the task's sentence."""
     phase_label: str
     """pre-training (reward-free, before the first pairs) or learning."""
     phase_done: int
@@ -355,6 +364,8 @@ class TaskOut(BaseModel):
     name: str
     family: str
     expert_return: float | None
+    goal: str
+    """What "better" means for the task, in one sentence (a run's instructions by default)."""
 
 
 class SettingOut(BaseModel):

@@ -68,6 +68,9 @@ try {
   await page.fill("#prefs_per_round", "6");
   await page.fill("#query_interval", "300");
   await page.fill("#steps", "100000");
+  await page.fill("#run-name", "browser run");
+  result.instructions_placeholder = await page.getAttribute("#instructions", "placeholder");
+  await page.fill("#instructions", "Better is the dot reaching the ring in a straight line.");
   await page.click("#advanced summary");
   await page.fill("#config", CONFIG);
   const createdAt = Date.now();
@@ -79,6 +82,7 @@ try {
   const row = await page.waitForSelector("#runs-body tr[data-run]");
   result.run_id = Number(await row.getAttribute("data-run"));
   result.progress_note = await page.textContent(`tr[data-run="${result.run_id}"] .progress-note`);
+  result.created = await page.textContent("#created");
   step("created run");
 
   await page.goto(`${BASE}/#/label/${result.run_id}`);
@@ -150,6 +154,8 @@ try {
   result.round_text = await page.textContent("#stat-round");
   result.rate_text = await page.textContent("#stat-rate");
   result.label_task = await page.textContent("#label-task");
+  result.label_goal = await page.textContent("#label-goal");
+  result.label_title = await page.textContent("#label-title");
   step("counts on the label page");
   // The counts are the server's: a reload keeps them.
   await page.reload();

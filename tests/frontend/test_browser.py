@@ -102,6 +102,11 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["seed"] == 3 and result["first_pair_seconds"] < 30, result["first_pair_seconds"]
         assert re.fullmatch(r"\d+ of \d+", result["round_text"]), result["round_text"]
         assert "point-reach" in result["label_task"]
+        # Named at creation, confirmed, and its teachers told what "better" means.
+        assert result["created"].startswith(f'Created run #{result["run_id"]} "browser run" (seed 3)')
+        assert "green ring" in result["instructions_placeholder"]  # the task's own sentence, by default
+        assert result["label_goal"] == "Better is the dot reaching the ring in a straight line."
+        assert result["label_title"].startswith("browser run:")
         # The keyboard cannot misfire: Enter after a click answers nothing; a shortcut acts
         # whatever control has focus, and the control does not take the key.
         assert result["saved"] == "Saved: Left better" and result["saved_undo"]

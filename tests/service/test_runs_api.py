@@ -27,6 +27,18 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
     assert api.get(f"/api/runs/{rid}").json()["status"] == "stopped"
 
 
+def test_a_run_tells_its_teachers_what_better_means(api: Any) -> None:
+    goals = {t["name"]: t["goal"] for t in api.get("/api/tasks").json()}
+    assert "red button" in goals["button-press"] and all(goals.values())
+    plain = api.post("/api/runs", json={"task": "button-press", "config": TINY}).json()
+    assert plain["instructions"] == goals["button-press"]
+    own = "Better is pressing the button with the gripper closed."
+    r = api.post("/api/runs", json={"task": "button-press", "name": "closed grip", "instructions": f"  {own} "})
+    assert r.status_code == 201 and r.json()["instructions"] == own and r.json()["name"] == "closed grip"
+    # A teacher of the run reads them too.
+    assert api.get(f"/api/runs/{api.ids['run']}", "teacher").json()["instructions"] == goals["point-reach"]
+
+
 def test_a_run_without_a_seed_takes_one_whose_pretraining_is_ready(api: Any) -> None:
     from dataclasses import replace
 
@@ -62,6 +74,8 @@ def test_a_run_without_a_seed_takes_one_whose_pretraining_is_ready(api: Any) -> 
         ({"task": "button-press", "steps": 0}, "steps"),
         ({"task": "button-press", "colour": "red"}, "colour"),
         ({"task": "button-press", "seed": 3, "config": {"seed": 4}}, "config.seed"),
+        ({"task": "button-press", "instructions": "x" * 501}, "instructions"),
+        ({"task": "button-press", "instructions": "press\u0000it"}, "instructions"),
     ],
 )
 def test_bad_run_requests_name_the_field(api: Any, body: dict[str, Any], field: str) -> None:

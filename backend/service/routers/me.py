@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from backend.demos import expert_mean_return
+from backend.envs.goals import goal_of
 from backend.envs.metaworld_env import METAWORLD_TASKS
 from backend.learner.algorithms import ALGORITHMS
 from backend.learner.config import RunConfig
@@ -24,8 +25,10 @@ def me(session: SessionDep, caller: CallerDep) -> MeOut:
 
 @router.get("/tasks", summary="Tasks with a scripted expert (any Gymnasium id is accepted too)")
 def tasks(caller: CallerDep) -> list[TaskOut]:
-    out = [TaskOut(name=t, family="metaworld", expert_return=expert_mean_return(t)) for t in METAWORLD_TASKS]
-    out.append(TaskOut(name="point-reach", family="toy", expert_return=expert_mean_return("point-reach")))
+    out = [TaskOut(name=t, family="metaworld", expert_return=expert_mean_return(t), goal=goal_of(t))
+           for t in METAWORLD_TASKS]  # fmt: skip
+    out.append(TaskOut(name="point-reach", family="toy", expert_return=expert_mean_return("point-reach"),
+                       goal=goal_of("point-reach")))  # fmt: skip
     return out
 
 

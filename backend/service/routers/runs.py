@@ -12,6 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.compose import check_config
+from backend.envs.goals import goal_of
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
 from backend.service.auth import create_user
 from backend.service.deps import (
@@ -155,6 +156,7 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
         status=run.status,
         actions=allowed_actions(run.status),
         phase=run.phase,
+        instructions=run.instructions or goal_of(run.task),
         phase_label=where.phase,
         phase_done=where.done,
         phase_planned=where.planned,
@@ -186,6 +188,7 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: 
         cfg = replace(cfg, seed=choose_seed(on_worker, seeds_in_use(session, cfg.task)))
     run = Run(
         name=body.name or f"{cfg.task}-{cfg.method.value}",
+        instructions=body.instructions.strip() if body.instructions and body.instructions.strip() else None,
         task=cfg.task,
         method=cfg.method.value,
         config=to_dict(cfg),

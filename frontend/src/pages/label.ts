@@ -58,6 +58,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   const heading = h("h1", { id: "label-title" }, runId == null ? "Which attempt is better?" : `Run #${runId}: which attempt is better?`);
   const subject = h("p", { class: "muted", id: "label-task" });
+  const goal = h("p", { class: "goal", id: "label-goal" });
   const scrub = h("input", { type: "range", id: "scrub", min: 0, max: 1, step: 0.01, value: 0,
     "aria-label": "Position in both clips" });
   scrub.addEventListener("input", () => clock.seek(Number(scrub.value)));
@@ -84,7 +85,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   mount(root,
     h("section", { class: "card label-page" },
       h("div", { class: "label-head" },
-        h("div", {}, heading, subject),
+        h("div", {}, heading, goal, subject),
         h("div", { class: "stats" },
           h("div", { class: "stat" }, h("span", {}, "This round"), progress.round),
           h("div", { class: "stat" }, h("span", {}, "Pairs ready"), progress.queue),
@@ -306,6 +307,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
       if (!data || !alive) return;
       heading.textContent = `${data.name || `Run #${data.id}`}: which attempt is better?`;
       subject.textContent = `Run #${data.id} · task ${data.task}`;
+      goal.textContent = data.instructions;
     });
   }
 

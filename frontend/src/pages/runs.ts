@@ -72,9 +72,15 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
   const own = ownSections(methods);
   const task = h("select", { name: "task", id: "task" }, ...(tasks ?? []).map((t) => h("option", { value: t.name }, t.name)));
   const preview = h("img", { class: "task-preview", alt: "task preview", width: 160, height: 120 });
-  const showPreview = () => (preview.src = `/tasks/${task.value}.png`);
+  const name = h("input", { type: "text", name: "name", id: "run-name", maxlength: 200 });
+  const instructions = h("textarea", { name: "instructions", id: "instructions", rows: 2, maxlength: 500 });
+  // The task's own sentence is the default; the admin may write the run's instead.
+  const showPreview = () => {
+    preview.src = `/tasks/${task.value}.png`;
+    instructions.placeholder = (tasks ?? []).find((t) => t.name === task.value)?.goal ?? "";
+    name.placeholder = `${task.value}-${method.value}`;
+  };
   task.addEventListener("change", showPreview);
-  showPreview();
   const method = h("select", { name: "method", id: "method" },
     ...methods.map((m) => h("option", { value: m.name, title: m.summary }, m.label)));
   const summary = h("p", { class: "hint", id: "method-summary" });
@@ -106,9 +112,12 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
     for (const [sec, box] of sectionBoxes) box.hidden = !m?.sections.includes(sec.split(".")[0]);
   };
   method.addEventListener("change", showMethod);
+  method.addEventListener("change", showPreview);
   showMethod();
+  showPreview();
   const advanced = h("textarea", { name: "config", id: "config", rows: 3, placeholder: '{"sac": {"batch_size": 256}}' });
   const error = h("p", { class: "error", id: "create-error" });
+  const created = h("p", { class: "created", id: "created", role: "status", "aria-live": "polite" });
   return h("form", {
       class: "card create",
       id: "create-run",
@@ -134,20 +143,30 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
           values.set(s, v);
         }
         const body = buildBody(task.value, m, values as Map<Setting, Exclude<ReturnType<typeof parseValue>, { error: string }>>, own, config);
+        if (name.value.trim()) body.name = name.value.trim();
+        if (instructions.value.trim()) body.instructions = instructions.value.trim();
         const { data, error: err } = await api.POST("/api/runs", { body });
-        if (!data) error.textContent = errorText(err);
-        else onCreated();
+        created.replaceChildren();
+        if (!data) {
+          error.textContent = errorText(err);
+          return;
+        }
+        created.replaceChildren(`Created run #${data.id} "${data.name}" (seed ${String(data.config?.seed ?? "?")}). `,
+          h("a", { href: `#/runs/${data.id}` }, "Open its dashboard"), " or ",
+          h("a", { href: `#/label/${data.id}` }, "label it"), ".");
+        onCreated();
       },
     },
     h("h2", {}, "New run"),
     h("div", { class: "create-grid" },
       h("div", {}, field("Task", task), preview),
-      h("div", { class: "fields" }, field("Method", method), summary, ...common),
+      h("div", { class: "fields" }, field("Method", method), summary, field("Name", name), ...common),
     ),
+    field("Instructions for teachers: what “better” means (blank: the task's sentence)", instructions),
     h("details", { id: "method-settings" }, h("summary", {}, "Method settings"), ...sectionBoxes.values()),
     h("details", { id: "advanced" }, h("summary", {}, "Advanced config (JSON, any learner field)"), advanced),
     h("button", { type: "submit", id: "create" }, "Create run"),
-    error,
+    error, created,
   );
 }
 
