@@ -242,3 +242,42 @@ def teacher_progress(
         )
     ).one()
     return TeacherProgress(labels=n_labels, round=int(latest), round_answered=int(done), round_size=int(size))
+
+
+@dataclass(frozen=True)
+class TeacherStats:
+    """How one teacher labels a run: what an admin checks before trusting their answers."""
+
+    labels: int
+    """Live (not retracted) labels."""
+    median_ms: float | None
+    """Median time from a pair shown to its answer."""
+    skip_rate: float | None
+    equal_rate: float | None
+
+
+def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
+    """Per teacher (user id) of the run, over their live labels."""
+    rows = session.execute(
+        select(LabelRecord.user_id, LabelRecord.label, LabelRecord.time_taken_ms).where(
+            LabelRecord.run_id == run_id, LabelRecord.retracted_at.is_(None)
+        )
+    ).all()
+    by_user: dict[int, list[tuple[str, int | None]]] = {}
+    for user_id, label, ms in rows:
+        by_user.setdefault(int(user_id), []).append((label, ms))
+    out = {}
+    for user_id, labels in by_user.items():
+        times = sorted(ms for _, ms in labels if ms is not None)
+        n = len(labels)
+        median = None
+        if times:
+            mid = len(times) // 2
+            median = float(times[mid]) if len(times) % 2 else (times[mid - 1] + times[mid]) / 2
+        out[user_id] = TeacherStats(
+            labels=n,
+            median_ms=median,
+            skip_rate=sum(lab == "skip" for lab, _ in labels) / n,
+            equal_rate=sum(lab == "equal" for lab, _ in labels) / n,
+        )
+    return out

@@ -143,3 +143,14 @@ def revoke_token(session: Session, token_id: int) -> str | None:
     if tok.revoked_at is None:
         tok.revoked_at = utcnow()
     return tok.token_hash
+
+
+def revoke_user_tokens(session: Session, user_id: int) -> int:
+    """Revoke every live token of a (non-admin) user; returns how many."""
+    user = session.get(User, user_id)
+    if user is None or user.role is Role.ADMIN:
+        return 0
+    live = session.scalars(select(Token).where(Token.user_id == user_id, Token.revoked_at.is_(None))).all()
+    for t in live:
+        t.revoked_at = utcnow()
+    return len(live)

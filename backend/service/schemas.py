@@ -440,3 +440,11 @@ class InvitedOut(BaseModel):
     name: str
     role: Role
     invited_at: datetime
+    labels: int
+    """Their labels on this run, less those undone."""
+    median_seconds: float | None
+    """Median time from a pair shown to their answer; null before any timed answer."""
+    skip_rate: float | None
+    """Share of their labels that are "can't tell"; null before any label."""
+    equal_rate: float | None
+    """Share of their labels that are "equal"."""

@@ -32,7 +32,8 @@ const axe = async (page, name) => {
   if (found.length) console.log(`axe ${name}:`, JSON.stringify(found));
 };
 try {
-  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 },
+    permissions: ["clipboard-read", "clipboard-write"] });
   // Offline, as on a machine without internet: anything not from the service is refused and counted.
   result.external_requests = [];
   await page.route((url) => !url.href.startsWith(BASE), (route) => {
@@ -179,6 +180,24 @@ try {
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
   await axe(page, "dashboard");
   step("dashboard");
+
+  // Teachers, from the run's page: invite one (token shown once, copied), see them listed, revoke.
+  await page.fill("#invite-name", "ana");
+  await page.click("#invite");
+  const anaToken = (await (await page.waitForSelector("#invite-token")).textContent()).trim();
+  await page.click("#invite-copy");
+  await page.waitForFunction(() => document.querySelector("#invite-copy").textContent === "Copied");
+  result.invite = { copied: (await page.evaluate(() => navigator.clipboard.readText())) === anaToken };
+  const me = async (tok) => (await fetch(`${BASE}/api/me`, { headers: { Authorization: `Bearer ${tok}` } })).status;
+  result.invite.before = await me(anaToken);
+  const anaRow = page.locator("#teachers tbody tr", { hasText: "ana" });
+  result.invite.listed = await anaRow.count();
+  await anaRow.locator('button[data-action="revoke"]').click();
+  await page.waitForFunction(() => ![...document.querySelectorAll("#teachers tbody tr td:first-child")]
+    .some((td) => td.textContent === "ana"), null, { timeout: 10_000 });
+  result.invite.after = await me(anaToken);
+  result.invite.note = await page.textContent("#invite-result");
+  step("invited and revoked a teacher");
 
   // Record a demonstration: the service starts a tele-operation viewer and the UI opens it.
   const [popup] = await Promise.all([page.waitForEvent("popup", { timeout: 30_000 }), page.click("#teleop-start")]);

@@ -44,7 +44,7 @@ async function route(): Promise<void> {
     return;
   }
   let m: RegExpMatchArray | null;
-  if ((m = hash.match(/^#\/runs\/(\d+)$/))) leave = await dashboardPage(root, Number(m[1]));
+  if ((m = hash.match(/^#\/runs\/(\d+)$/))) leave = await dashboardPage(root, Number(m[1]), me.role === "admin");
   else if ((m = hash.match(/^#\/label(?:\/(\d+))?$/))) leave = labelPage(root, m[1] ? Number(m[1]) : null);
   else leave = await runsPage(root, me.role === "admin");
 }

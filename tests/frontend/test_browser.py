@@ -120,6 +120,9 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         for name, seen in result["refused"].items():
             assert "not been invited" in seen["text"] and seen["requests_in_3s"] == 0, (name, seen)
         assert not result["nav_on_sign_in"]
+        # An admin invites a teacher from the run's page, copies the token, and revokes it.
+        revoked = "ana's invitation is revoked: their token is refused from now on."
+        assert result["invite"] == {"copied": True, "before": 200, "listed": 1, "after": 401, "note": revoked}
         # axe-core on every page: no critical or serious violation.
         assert set(result["axe"]) >= {"sign-in", "runs", "label", "dashboard", "refused-label", "refused-dashboard"}
         bad = {

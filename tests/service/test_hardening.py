@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 from backend.service.app import create_app
 from backend.settings import Settings
 from storage.db import transaction
-from storage.models import Run, RunStatus
+from storage.models import Run, RunAccess, RunStatus
 from tests.service.conftest import ADMIN
 
 HUGE = 99999999999999999999999  # beyond 64 bits
@@ -189,12 +189,22 @@ def test_a_revoked_token_is_refused_here_at_once_and_elsewhere_within_the_cache_
 
 
 def test_withdrawn_invitations_hide_the_run_at_once(api: Any) -> None:
-    rid = api.ids["run"]
+    rid, other = api.ids["run"], api.ids["other"]
     assert api.get(f"/api/runs/{rid}", "teacher").status_code == 200
-    invited = api.get(f"/api/runs/{rid}/invites").json()
-    (ada,) = [i for i in invited if i["name"] == "teacher"]
-    assert api.client.delete(f"/api/runs/{rid}/invites/{ada['user_id']}", headers=api.h("admin")).status_code == 204
-    assert api.get(f"/api/runs/{rid}", "teacher").status_code == 404
+    invited = {i["name"]: i for i in api.get(f"/api/runs/{rid}/invites").json()}
+    # teacher2 teaches a second run too: withdrawn from one, it keeps its token for the other.
+    t2 = invited["teacher2"]["user_id"]
+    assert api.post(f"/api/runs/{other}/invites", json={"name": "x"}).status_code == 201
+    with transaction(api.factory) as s:
+        s.add(RunAccess(user_id=t2, run_id=other))
+    assert api.client.delete(f"/api/runs/{rid}/invites/{t2}", headers=api.h("admin")).status_code == 204
+    assert api.get(f"/api/runs/{rid}", "teacher2").status_code == 404
+    assert api.get(f"/api/runs/{other}", "teacher2").status_code == 200
+    # An invitation to this run alone: withdrawn, its token is revoked and refused.
+    ada = invited["teacher"]["user_id"]
+    assert api.client.delete(f"/api/runs/{rid}/invites/{ada}", headers=api.h("admin")).status_code == 204
+    r = api.get("/api/me", "teacher")
+    assert r.status_code == 401 and "revoked" in r.json()["detail"]
 
 
 def test_control_characters_never_reach_the_database(api: Any, tmp_path: Path) -> None:

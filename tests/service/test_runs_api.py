@@ -92,3 +92,22 @@ def test_unknown_ids_are_404(api: Any) -> None:
         r = api.get(path)
         assert r.status_code == 404 and "9999" in r.json()["detail"]
     assert api.post("/api/runs/9999/pause").status_code == 404
+
+
+def test_the_invited_list_says_how_each_teacher_labels(api: Any) -> None:
+    rid = api.ids["run"]
+    for label, ms in (("left", 1000), ("skip", 3000), ("equal", 2000)):
+        q = api.get("/api/queries/next", "teacher", params={"run_id": rid}).json()["query"]
+        assert (
+            api.post(
+                f"/api/queries/{q['id']}/answer", "teacher", json={"label": label, "time_taken_ms": ms}
+            ).status_code
+            == 200
+        )
+    assert api.post("/api/queries/undo", "teacher", json={}).status_code == 200  # the "equal" is taken back
+    invited = {i["name"]: i for i in api.get(f"/api/runs/{rid}/invites").json()}
+    ada = invited["teacher"]
+    assert (ada["labels"], ada["median_seconds"], ada["skip_rate"], ada["equal_rate"]) == (2, 2.0, 0.5, 0.0)
+    quiet = invited["teacher2"]
+    assert (quiet["labels"], quiet["median_seconds"], quiet["skip_rate"]) == (0, None, None)
+    assert api.get(f"/api/runs/{rid}/invites", "teacher").status_code == 403

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from backend.compose import check_config
 from backend.envs.goals import goal_of
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
-from backend.service.auth import create_user
+from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
     AdminDep,
     Caller,
@@ -53,6 +53,7 @@ from storage.models import (
     RunStatus,
     User,
 )
+from storage.queue import TeacherStats, teacher_stats
 from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
 from storage.runs import seeds_in_use
 
@@ -259,7 +260,15 @@ def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[Invi
         select(User, RunAccess.created_at).join(RunAccess, RunAccess.user_id == User.id)
         .where(RunAccess.run_id == run.id).order_by(User.id)
     ).all()  # fmt: skip
-    return [InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at) for u, at in rows]
+    stats = teacher_stats(session, run.id)
+    none = TeacherStats(labels=0, median_ms=None, skip_rate=None, equal_rate=None)
+    out = []
+    for u, at in rows:
+        st = stats.get(u.id, none)
+        median = None if st.median_ms is None else round(st.median_ms / 1000, 2)
+        out.append(InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at, labels=st.labels,
+                              median_seconds=median, skip_rate=st.skip_rate, equal_rate=st.equal_rate))  # fmt: skip
+    return out
 
 
 @router.delete(
@@ -274,4 +283,8 @@ def withdraw_invite(run_id: int, user_id: int, request: Request, session: Sessio
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"user {user_id} is not invited to run {run.id}")
     session.delete(access)
     session.flush()
+    # An invitation is its own user: with no run left to teach, its token has no use, so it is
+    # revoked (refused from now on) rather than left working.
+    if session.scalar(select(func.count()).where(RunAccess.user_id == user_id)) == 0:
+        revoke_user_tokens(session, user_id)
     request.app.state.caller_cache.evict(user_id=user_id)

@@ -93,14 +93,72 @@ function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
     h("ul", {}, ...bad.map((d) => h("li", {}, `${d.name}: ${d.rejected_reason ?? "not usable"}`))));
 }
 
-export async function dashboardPage(root: HTMLElement, runId: number): Promise<() => void> {
+/** The run's teachers, for its admin: invite one (the token shown once, with a copy button),
+ * see how each labels, revoke an invitation (its token is refused from then on). */
+function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<void> } {
+  const list = h("div", { id: "teacher-list" });
+  const name = h("input", { type: "text", id: "invite-name", maxlength: 120, placeholder: "e.g. Ada", required: true });
+  const role = h("select", { id: "invite-role" }, h("option", { value: "teacher" }, "teacher (a person)"),
+    h("option", { value: "oracle" }, "oracle (a simulated teacher)"));
+  const shown = h("div", { id: "invite-result", role: "status", "aria-live": "polite" });
+  const pct = (x: number | null | undefined) => (x == null ? "–" : `${Math.round(x * 100)}%`);
+  const refresh = async () => {
+    const { data } = await api.GET("/api/runs/{run_id}/invites", { params: { path: { run_id: runId } } });
+    if (!data) return;
+    if (!data.length) {
+      list.replaceChildren(h("p", { class: "muted" }, "Nobody is invited yet."));
+      return;
+    }
+    list.replaceChildren(h("table", { class: "runs", id: "teachers" },
+      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", "Actions"].map((c) => h("th", {}, c)))),
+      h("tbody", {}, ...data.map((t) => h("tr", { "data-user": t.user_id },
+        h("td", {}, t.name), h("td", {}, t.role), h("td", { class: "num" }, String(t.labels)),
+        h("td", { class: "num" }, t.median_seconds == null ? "–" : `${t.median_seconds.toFixed(1)} s`),
+        h("td", { class: "num" }, pct(t.skip_rate)), h("td", { class: "num" }, pct(t.equal_rate)),
+        h("td", {}, h("button", { class: "small", "data-action": "revoke", onclick: async (e: Event) => {
+          const b = e.currentTarget as HTMLButtonElement;
+          b.disabled = true;
+          b.textContent = "Revoking…";
+          await api.DELETE("/api/runs/{run_id}/invites/{user_id}", { params: { path: { run_id: runId, user_id: t.user_id } } });
+          shown.textContent = `${t.name}'s invitation is revoked: their token is refused from now on.`;
+          await refresh();
+        } }, "Revoke")))))));
+  };
+  const invite = async (e: Event) => {
+    e.preventDefault();
+    const { data, error } = await api.POST("/api/runs/{run_id}/invites", {
+      params: { path: { run_id: runId } }, body: { name: name.value.trim(), role: role.value as "teacher" | "oracle" },
+    });
+    if (!data) {
+      shown.replaceChildren(h("span", { class: "error" }, errorText(error)));
+      return;
+    }
+    const token = h("code", { id: "invite-token" }, data.token);
+    const copy = h("button", { class: "small", type: "button", id: "invite-copy", onclick: async () => {
+      await navigator.clipboard.writeText(data.token);
+      copy.textContent = "Copied";
+    } }, "Copy");
+    shown.replaceChildren(`Token for ${data.name} (shown this once; they sign in with it): `, token, " ", copy);
+    name.value = "";
+    await refresh();
+  };
+  const box = h("section", { class: "card", id: "teachers-card" }, h("h2", {}, "Teachers"),
+    h("form", { class: "invite", onsubmit: (e: Event) => void invite(e) },
+      h("label", { class: "field" }, h("span", {}, "Name"), name), h("label", { class: "field" }, h("span", {}, "Role"), role),
+      h("button", { type: "submit", id: "invite" }, "Invite")),
+    shown, list);
+  return { box, refresh };
+}
+
+export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = false): Promise<() => void> {
   const head = h("div", { class: "card" });
   const demoList = h("div", {});
   const teleop = teleopBox(runId, demoList);
   const grid = h("div", { class: "charts" });
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
-  mount(root, head, teleop, h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
+  const teachers = isAdmin ? teachersBox(runId) : null;
+  mount(root, head, teleop, ...(teachers ? [teachers.box] : []), h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
     h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
   let clipId = -1;
   let refused = false;
@@ -134,6 +192,7 @@ export async function dashboardPage(root: HTMLElement, runId: number): Promise<(
   };
   await refresh();
   if (refused) return () => undefined;
+  await teachers?.refresh();
   const abort = new AbortController();
   let pending = false;
   void streamEvents(runId, () => {
