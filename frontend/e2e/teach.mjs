@@ -167,6 +167,7 @@ try {
   await page.goto(`${BASE}/#/runs/${result.run_id}`);
   await page.waitForFunction(() => document.querySelector("#dash-labels")?.textContent === "4", null, { timeout: 60_000 });
   result.dashboard_labels = await page.textContent("#dash-labels");
+  result.dashboard_demos = await page.textContent("#dash-demos");
   try {
     await page.waitForFunction(() => document.querySelector("#eval-note")?.textContent.startsWith("After"), null, { timeout: 90_000 });
     await page.waitForFunction(() => document.querySelector(".eval-clip").readyState >= 2, null, { timeout: 30_000 });

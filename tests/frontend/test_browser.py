@@ -94,6 +94,7 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         offered = {m: sorted(keys) for m, keys in result["form"].items()}
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
+        assert result["dashboard_demos"] == "1 (1 at start, 0 uploaded)"  # what feedback/demonstrations says
         assert result["total_after_reload"] == "4"  # the server's count, not the page's
         # Every page shows where the run stands: phase, steps done of planned (and time left).
         assert re.fullmatch(r"(pre-training|learning) [\d,]+ / [\d,]+ steps.*", result["progress_note"])

@@ -16,6 +16,10 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
     cfg = run["config"]
     assert cfg["ldre"]["alpha"] == 0.5 and cfg["feedback"]["prefs_per_round"] == 10 and cfg["demos"] == 2
     assert cfg["sac"]["hidden_sizes"] == [32, 32]
+    # The learner starts with the two generated demonstrations: counted apart from uploads.
+    assert (run["feedback"]["demonstrations_at_start"], run["feedback"]["demonstrations"]) == (2, 0)
+    pebble = api.post("/api/runs", json={"task": "button-press", "method": "pebble", "demos": 2, "config": TINY})
+    assert pebble.json()["feedback"]["demonstrations_at_start"] == 0  # PEBBLE reads no demonstrations
     rid = run["id"]
     assert rid in [x["id"] for x in api.get("/api/runs").json()]
     assert run["actions"] == ["pause", "stop"]

@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 
 from backend.compose import check_config
 from backend.envs.goals import goal_of
+from backend.learner.algorithms import method_info
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
 from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
@@ -106,7 +107,15 @@ def config_error_loc(exc: ConfigError) -> HTTPException:
     return config_error(exc, ("body", "config"))
 
 
-def feedback_counts(session: Session, run_id: int) -> FeedbackCounts:
+def demos_at_start(run: Run) -> int:
+    try:
+        cfg = from_dict(RunConfig, dict(run.config))
+    except Exception:  # settings that no longer load count none (and are no 500)
+        return 0
+    return cfg.demos if method_info(cfg.method).uses_demonstrations else 0
+
+
+def feedback_counts(session: Session, run_id: int, at_start: int = 0) -> FeedbackCounts:
     q = dict(
         session.execute(
             select(QueryRecord.status, func.count()).where(QueryRecord.run_id == run_id).group_by(QueryRecord.status)
@@ -138,6 +147,7 @@ def feedback_counts(session: Session, run_id: int) -> FeedbackCounts:
         labels_used=int(used or 0),
         demonstrations=int(demos.get(False, 0)),
         demonstrations_rejected=int(demos.get(True, 0)),
+        demonstrations_at_start=at_start,
     )
 
 
@@ -172,7 +182,7 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
         created_at=run.created_at,
         updated_at=run.updated_at,
         heartbeat_at=run.heartbeat_at,
-        feedback=feedback_counts(session, run.id),
+        feedback=feedback_counts(session, run.id, demos_at_start(run)),
         config=run.config if detail else None,
     )
 

@@ -26,6 +26,16 @@ function charts(series: SeriesMap): HTMLElement[] {
   });
 }
 
+/** The learner's count (what its feedback/demonstrations metric says): those it started with
+ * and the uploads it took; rejected uploads are named apart. */
+function demoCount(fb: Run["feedback"]): string {
+  const start = fb?.demonstrations_at_start ?? 0;
+  const uploaded = fb?.demonstrations ?? 0;
+  const parts = [`${start} at start`, `${uploaded} uploaded`];
+  if (fb?.demonstrations_rejected) parts.push(`${fb.demonstrations_rejected} rejected`);
+  return `${start + uploaded} (${parts.join(", ")})`;
+}
+
 function summary(run: Run): HTMLElement {
   const fb = run.feedback;
   const labels = Object.values(fb?.labels ?? {}).reduce((a, b) => a + b, 0);
@@ -40,7 +50,7 @@ function summary(run: Run): HTMLElement {
     cell("Used by the learner", String(fb?.labels_used ?? 0), "dash-used"),
     cell("Pairs ready", String(fb?.queries_ready ?? 0), "dash-ready"),
     cell("Last success", run.last_success == null ? "–" : `${Math.round(run.last_success * 100)}%`, "dash-success"),
-    cell("Demonstrations", `${fb?.demonstrations ?? 0}${fb?.demonstrations_rejected ? ` (${fb.demonstrations_rejected} rejected)` : ""}`, "dash-demos"),
+    cell("Demonstrations", demoCount(fb), "dash-demos"),
   );
 }
 
