@@ -212,6 +212,36 @@ try {
   await popup.close();
   step("teleop viewer");
 
+  // The pages at three sizes (docs/screenshots/), and the label page on a phone: it fits the
+  // width, and both clips and the answer buttons are in view without scrolling.
+  mkdirSync(join(OUT, "screens"), { recursive: true });
+  result.layout = {};
+  for (const [w, hgt] of [[1280, 800], [1920, 1080], [390, 844]]) {
+    await page.setViewportSize({ width: w, height: hgt });
+    const size = `${w}x${hgt}`;
+    await page.goto(`${BASE}/#/runs`);
+    await page.waitForSelector(`tr[data-run="${result.run_id}"]`);
+    await page.screenshot({ path: join(OUT, "screens", `runs-${size}.png`), fullPage: true });
+    await page.goto(`${BASE}/#/runs/${result.run_id}`);
+    await page.waitForSelector("#dash-status");
+    await page.waitForFunction(() => document.querySelectorAll(".chart svg path").length > 0, null, { timeout: 30_000 });
+    await page.screenshot({ path: join(OUT, "screens", `dashboard-${size}.png`), fullPage: true });
+    const fits = () => page.evaluate(() => document.documentElement.scrollWidth <= window.innerWidth);
+    const dashboardFits = await fits();
+    await page.goto(`${BASE}/#/label/${result.run_id}`);
+    await page.waitForFunction(() => window.__ailp && window.__ailp.shown !== null, null, { timeout: 90_000 });
+    await page.waitForTimeout(400);
+    await page.screenshot({ path: join(OUT, "screens", `label-${size}.png`) });
+    const inView = await page.evaluate(() => ["#clip-left", "#clip-right", "#ans-left", "#ans-equal", "#ans-skip", "#ans-right"]
+      .filter((sel) => {
+        const r = document.querySelector(sel).getBoundingClientRect();
+        return !(r.top >= 0 && r.left >= 0 && r.bottom <= window.innerHeight && r.right <= window.innerWidth && r.width > 0);
+      }));
+    result.layout[size] = { label_fits: await fits(), dashboard_fits: dashboardFits, out_of_view: inView };
+  }
+  await page.setViewportSize({ width: 1280, height: 800 });
+  step("layouts");
+
   // Pause from the runs list: the row shows the request at once, before the worker confirms.
   await page.goto(`${BASE}/#/runs`);
   await page.click(`tr[data-run="${result.run_id}"] button[data-action="pause"]`);

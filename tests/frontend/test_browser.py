@@ -121,6 +121,9 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         for name, seen in result["refused"].items():
             assert "not been invited" in seen["text"] and seen["requests_in_3s"] == 0, (name, seen)
         assert not result["nav_on_sign_in"]
+        # Every size fits its width; on a phone, both clips and the answers are in view at once.
+        for size, seen in result["layout"].items():
+            assert seen == {"label_fits": True, "dashboard_fits": True, "out_of_view": []}, (size, seen)
         # An admin invites a teacher from the run's page, copies the token, and revokes it.
         revoked = "ana's invitation is revoked: their token is refused from now on."
         assert result["invite"] == {"copied": True, "before": 200, "listed": 1, "after": 401, "note": revoked}

@@ -179,7 +179,7 @@ export async function runsPage(root: HTMLElement, isAdmin: boolean): Promise<() 
     const { data } = await api.GET("/api/runs");
     body.replaceChildren(...(data ?? []).map((r) => runRow(r, isAdmin, refresh)));
   };
-  const parts: Node[] = [h("section", { class: "card" }, h("h1", {}, "Runs"), table)];
+  const parts: Node[] = [h("section", { class: "card" }, h("h1", {}, "Runs"), h("div", { class: "table-scroll" }, table))];
   if (isAdmin) parts.unshift(await createForm(refresh));
   mount(root, ...parts);
   await refresh();
