@@ -175,8 +175,17 @@ try {
   } catch {
     result.evaluation_clip = false;
   }
-  // Drawn, not "visible": a flat line (success 0 throughout) has an empty bounding box.
-  await page.waitForFunction(() => document.querySelectorAll(".chart svg path").length > 0, null, { timeout: 60_000 });
+  await page.waitForSelector('.chart[data-chart="Evaluation success rate"] .uplot canvas', { timeout: 60_000 });
+  // Values on hover: the legend reads the success rate under the cursor.
+  const over = page.locator('.chart[data-chart="Evaluation success rate"] .u-over');
+  const box = await over.boundingBox();
+  const legendValue = '.chart[data-chart="Evaluation success rate"] .u-legend .u-series:nth-child(2) .u-value';
+  await over.hover({ position: { x: box.width / 2, y: box.height / 2 } }); // scrolls it into view
+  await over.hover({ position: { x: box.width - 3, y: box.height / 2 } });
+  await page.waitForFunction((sel) => /^[\d.]+$/.test(document.querySelector(sel).textContent), legendValue,
+    { timeout: 5_000 }).catch(() => undefined);
+  result.hover_value = await page.textContent(legendValue);
+  result.chart_axes = await page.$$eval('.chart[data-chart="Evaluation success rate"] .u-axis', (a) => a.length);
   result.dashboard_progress = await page.textContent("#dash-progress");
   await page.screenshot({ path: join(OUT, "dashboard.png"), fullPage: true });
   await axe(page, "dashboard");
@@ -224,7 +233,7 @@ try {
     await page.screenshot({ path: join(OUT, "screens", `runs-${size}.png`), fullPage: true });
     await page.goto(`${BASE}/#/runs/${result.run_id}`);
     await page.waitForSelector("#dash-status");
-    await page.waitForFunction(() => document.querySelectorAll(".chart svg path").length > 0, null, { timeout: 30_000 });
+    await page.waitForSelector(".chart .uplot canvas", { timeout: 30_000 });
     await page.screenshot({ path: join(OUT, "screens", `dashboard-${size}.png`), fullPage: true });
     const fits = () => page.evaluate(() => document.documentElement.scrollWidth <= window.innerWidth);
     const dashboardFits = await fits();

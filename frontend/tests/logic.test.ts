@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { renderChart, pathFor, extent, fmt } from "../src/logic/chart";
+import { CHARTS, align, fmt, showPoints } from "../src/logic/chart";
 import { SyncClock, type Media } from "../src/logic/clock";
 import { ANSWER_LABEL, actionForKey, isAnswer, keyDecision } from "../src/logic/keys";
 import { LabelRate, rateText, roundText, waitingMessage } from "../src/logic/stats";
@@ -120,16 +120,21 @@ describe("LabelRate", () => {
 });
 
 describe("charts", () => {
-  it("draws a path through the points within the frame", () => {
-    const d = pathFor([[0, 0], [10, 1]], [0, 10], [0, 1], 420, 180);
-    expect(d.startsWith("M44.0,156.0")).toBe(true);
-    expect(d.endsWith("L410.0,26.0")).toBe(true);
-    expect(extent([2, 2])).toEqual([1.5, 2.5]);
-    const svg = renderChart([{ name: "success", color: "#000", points: [[0, 0.1], [5, 0.4]] }], { width: 420, height: 180, title: "Success <rate>", yMin: 0, yMax: 1 });
-    expect(svg).toContain("<path");
-    expect(svg).toContain("Success &lt;rate&gt;");
-    expect(renderChart([], { width: 100, height: 50, title: "x" })).toContain("no data yet");
+  it("aligns lines on one x axis, with gaps where a line has no value", () => {
+    const [xs, a, b] = align([[{ step: 0, value: 1 }, { step: 10, value: 2 }], [{ step: 5, value: 7 }, { step: 10, value: NaN }]]);
+    expect(xs).toEqual([0, 5, 10]);
+    expect(a).toEqual([1, null, 2]);
+    expect(b).toEqual([null, 7, null]);
+    expect(align([[{ step: 3, value: 0.5 }]])).toEqual([[3], [0.5]]); // a single point is data too
+  });
+  it("marks points where lines alone would hide the data, and formats ticks", () => {
+    expect(showPoints(1) && showPoints(40) && !showPoints(500)).toBe(true);
     expect(fmt(12500)).toBe("12.5k");
+    expect(fmt(0.25)).toBe("0.25");
+    expect(fmt(null)).toBe("–");
+  });
+  it("gives every chart an axis label with its unit", () => {
+    expect(CHARTS.every((c) => c.yLabel.length > 0 && c.lines.length > 0)).toBe(true);
   });
 });
 

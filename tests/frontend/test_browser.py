@@ -94,6 +94,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         offered = {m: sorted(keys) for m, keys in result["form"].items()}
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
+        # The charts (uPlot): two axes, and the value under the cursor in the legend.
+        assert result["chart_axes"] == 2 and re.fullmatch(r"[\d.]+", result["hover_value"]), result["hover_value"]
         assert result["dashboard_demos"] == "1 (1 at start, 0 uploaded)"  # what feedback/demonstrations says
         assert result["total_after_reload"] == "4"  # the server's count, not the page's
         # Every page shows where the run stands: phase, steps done of planned (and time left).

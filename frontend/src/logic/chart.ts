@@ -1,73 +1,59 @@
-/** Small SVG line charts (no chart library: the figures are few and simple). */
+/** The dashboard's charts as data: which metrics each one draws, and the metrics' points
+ * aligned on one x axis (learning steps), as uPlot takes them. Drawing is uPlot's. */
 
-export interface Series {
-  name: string;
+export interface Line {
+  metric: string;
+  label: string;
   color: string;
-  points: Array<[number, number]>;
 }
 
-export interface ChartOptions {
-  width: number;
-  height: number;
-  yMin?: number;
-  yMax?: number;
+export interface ChartSpec {
   title: string;
+  /** The y axis: what is measured, with its unit. */
+  yLabel: string;
+  lines: Line[];
+  yRange?: [number, number];
+  /** Drawn instead while the chart's own metrics have no data (a task without an expert return). */
+  fallback?: { spec: Pick<ChartSpec, "yLabel" | "lines"> };
 }
 
-const PAD = { left: 44, right: 10, top: 26, bottom: 24 };
+export const CHARTS: ChartSpec[] = [
+  { title: "Evaluation success rate", yLabel: "success rate (0-1)", yRange: [0, 1],
+    lines: [{ metric: "eval/success", label: "success", color: "#1f6fd1" }] },
+  { title: "Normalised return", yLabel: "return / expert's", lines: [{ metric: "eval/normalized_return", label: "normalised return", color: "#2ca02c" }],
+    fallback: { spec: { yLabel: "return", lines: [{ metric: "eval/return", label: "return (no expert to normalise by)", color: "#5a6375" }] } } },
+  { title: "Feedback", yLabel: "count", lines: [
+    { metric: "feedback/labels", label: "labels held", color: "#d62728" },
+    { metric: "feedback/in_window", label: "in window", color: "#ff7f0e" },
+    { metric: "feedback/demonstrations", label: "demonstrations", color: "#9467bd" }] },
+  { title: "LDRE losses", yLabel: "loss", lines: [
+    { metric: "train/ldre_demo_loss", label: "demonstration BCE", color: "#8c564b" },
+    { metric: "train/ldre_pref_loss", label: "preference hinge", color: "#e377c2" }] },
+  { title: "Training speed", yLabel: "env steps/s", lines: [{ metric: "train/steps_per_second", label: "steps/s", color: "#17becf" }] },
+];
 
-export function extent(values: number[], lo?: number, hi?: number): [number, number] {
-  let a = lo ?? Math.min(...values);
-  let b = hi ?? Math.max(...values);
-  if (!Number.isFinite(a) || !Number.isFinite(b)) return [0, 1];
-  if (a === b) {
-    a -= 0.5;
-    b += 0.5;
-  }
-  return [a, b];
+export type Points = Array<{ step: number; value: number }>;
+
+/** [xs, ys per line]: the union of the lines' steps, sorted, and each line's value at each
+ * step (null where it has none, so uPlot leaves a gap rather than inventing a value). */
+export function align(lines: Points[]): [number[], ...Array<Array<number | null>>] {
+  const xs = [...new Set(lines.flatMap((l) => l.map((p) => p.step)))].sort((a, b) => a - b);
+  const at = new Map(xs.map((x, i) => [x, i]));
+  const ys = lines.map((l) => {
+    const y: Array<number | null> = new Array(xs.length).fill(null);
+    for (const p of l) y[at.get(p.step) as number] = Number.isFinite(p.value) ? p.value : null;
+    return y;
+  });
+  return [xs, ...ys];
 }
 
-export function pathFor(points: Array<[number, number]>, x: [number, number], y: [number, number], w: number, h: number): string {
-  const sx = (v: number) => PAD.left + ((v - x[0]) / (x[1] - x[0] || 1)) * (w - PAD.left - PAD.right);
-  const sy = (v: number) => h - PAD.bottom - ((v - y[0]) / (y[1] - y[0] || 1)) * (h - PAD.top - PAD.bottom);
-  return points.map(([a, b], i) => `${i ? "L" : "M"}${sx(a).toFixed(1)},${sy(b).toFixed(1)}`).join(" ");
+/** Points are drawn where lines alone would not show the data: a single point, or a few. */
+export function showPoints(n: number): boolean {
+  return n <= 40;
 }
 
-function esc(s: string): string {
-  return s.replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" })[c] as string);
-}
-
-export function renderChart(series: Series[], o: ChartOptions): string {
-  const all = series.flatMap((s) => s.points);
-  const head = `<svg viewBox="0 0 ${o.width} ${o.height}" width="100%" role="img" aria-label="${esc(o.title)}">`;
-  const title = `<text x="${PAD.left}" y="14" class="chart-title">${esc(o.title)}</text>`;
-  if (all.length === 0) {
-    return `${head}${title}<text x="${o.width / 2}" y="${o.height / 2}" text-anchor="middle" class="chart-empty">no data yet</text></svg>`;
-  }
-  const x = extent(all.map((p) => p[0]));
-  const y = extent(all.map((p) => p[1]), o.yMin, o.yMax);
-  const axes =
-    `<line x1="${PAD.left}" y1="${o.height - PAD.bottom}" x2="${o.width - PAD.right}" y2="${o.height - PAD.bottom}" class="axis"/>` +
-    `<text x="${PAD.left - 4}" y="${PAD.top + 4}" text-anchor="end" class="tick">${fmt(y[1])}</text>` +
-    `<text x="${PAD.left - 4}" y="${o.height - PAD.bottom}" text-anchor="end" class="tick">${fmt(y[0])}</text>` +
-    `<text x="${o.width - PAD.right}" y="${o.height - 6}" text-anchor="end" class="tick">${fmt(x[1])} steps</text>`;
-  const lines = series
-    .map((s) => `<path d="${pathFor(s.points, x, y, o.width, o.height)}" stroke="${s.color}" fill="none" stroke-width="2"><title>${esc(s.name)}</title></path>`)
-    .join("");
-  // One line of legend entries right of the title, so it never covers the lines.
-  let x0 = o.width - PAD.right;
-  const legend = [...series]
-    .reverse()
-    .map((s) => {
-      const t = `<text x="${x0}" y="14" text-anchor="end" fill="${s.color}" class="legend">${esc(s.name)}</text>`;
-      x0 -= 14 + 6.5 * s.name.length;
-      return t;
-    })
-    .join("");
-  return `${head}${title}${axes}${lines}${legend}</svg>`;
-}
-
-export function fmt(v: number): string {
+export function fmt(v: number | null | undefined): string {
+  if (v == null || !Number.isFinite(v)) return "–";
   const a = Math.abs(v);
   if (a >= 1e6) return `${(v / 1e6).toFixed(1)}M`;
   if (a >= 1e3) return `${(v / 1e3).toFixed(1)}k`;

@@ -1,30 +1,8 @@
 import { api, errorText, streamEvents, type Demonstration, type Run } from "../api";
-import { renderChart, type Series } from "../logic/chart";
+import { CHARTS, type Points } from "../logic/chart";
+import { LiveChart } from "./charts";
 import { phaseText } from "../logic/progress";
 import { h, mount } from "../dom";
-
-type SeriesMap = Record<string, Array<{ step: number; env_steps: number; value: number }>>;
-
-const CHARTS: Array<{ title: string; lines: Array<[string, string, string]>; yMin?: number; yMax?: number }> = [
-  { title: "Evaluation success rate", lines: [["eval/success", "success", "#1f6fd1"]], yMin: 0, yMax: 1 },
-  { title: "Normalised return", lines: [["eval/normalized_return", "normalised return", "#2ca02c"], ["eval/return", "return", "#999"]] },
-  { title: "Feedback", lines: [["feedback/labels", "labels", "#d62728"], ["feedback/in_window", "in window", "#ff7f0e"], ["feedback/demonstrations", "demonstrations", "#9467bd"]] },
-  { title: "LDRE losses", lines: [["train/ldre_demo_loss", "demonstration BCE", "#8c564b"], ["train/ldre_pref_loss", "preference hinge", "#e377c2"]] },
-  { title: "Training speed (env steps/s)", lines: [["train/steps_per_second", "steps/s", "#17becf"]] },
-];
-
-function charts(series: SeriesMap): HTMLElement[] {
-  return CHARTS.map((c) => {
-    const lines: Series[] = c.lines
-      .filter(([name]) => series[name]?.length)
-      .map(([name, label, color]) => ({ name: label, color, points: series[name].map((p) => [p.step, p.value] as [number, number]) }));
-    const box = h("div", { class: "chart", "data-chart": c.title });
-    box.innerHTML = renderChart(lines.length && c.title === "Normalised return" ? lines.slice(0, 1) : lines, {
-      width: 420, height: 180, title: c.title, yMin: c.yMin, yMax: c.yMax,
-    });
-    return box;
-  });
-}
 
 /** The learner's count (what its feedback/demonstrations metric says): those it started with
  * and the uploads it took; rejected uploads are named apart. */
@@ -164,7 +142,8 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
   const head = h("div", { class: "card" });
   const demoList = h("div", {});
   const teleop = teleopBox(runId, demoList);
-  const grid = h("div", { class: "charts" });
+  const live = CHARTS.map((c) => new LiveChart(c));
+  const grid = h("div", { class: "charts" }, ...live.map((c) => c.box));
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
   const teachers = isAdmin ? teachersBox(runId) : null;
@@ -193,7 +172,7 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
       ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
       h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")));
     if (demos.data) demoList.replaceChildren(demoTable(demos.data));
-    if (metrics.data) grid.replaceChildren(...charts(metrics.data.series as SeriesMap));
+    if (metrics.data) for (const c of live) c.update(metrics.data.series as Record<string, Points>);
     if (clip.data && clip.data.trajectory_id !== clipId) {
       clipId = clip.data.trajectory_id;
       video.src = clip.data.url;
@@ -211,5 +190,5 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
     window.setTimeout(() => { pending = false; void refresh(); }, 1500);
   }, abort.signal).catch(() => undefined);
   const timer = window.setInterval(refresh, 10_000);
-  return () => { abort.abort(); window.clearInterval(timer); };
+  return () => { abort.abort(); window.clearInterval(timer); for (const c of live) c.destroy(); };
 }
