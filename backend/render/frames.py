@@ -127,7 +127,17 @@ class PointReachFrameRenderer(FrameRenderer):
 MESH_CELL = 0.006
 """Vertex-clustering cell (metres) of the fast renderer's simplified meshes: below a pixel at
 the default clip size, and about a third of the faces (``simplify.py``)."""
-_METAWORLD_CAMERA = {"lookat": (0.0, 0.65, 0.15), "distance": 1.5, "azimuth": 135.0, "elevation": -25.0}
+_METAWORLD_CAMERA = {"lookat": (0.0, 0.72, 0.18), "distance": 1.15, "azimuth": 140.0, "elevation": -25.0}
+"""The gripper and the task's objects wherever a reset puts them, without the empty table around."""
+_TASK_CAMERAS: dict[str, dict[str, Any]] = {
+    # The button is small: closer, and from the side, so that a teacher sees its stem and how
+    # far it went into its housing (from the front the gripper hides it at the press).
+    "button-press": {"lookat": (0.0, 0.78, 0.12), "distance": 0.9, "azimuth": 180.0, "elevation": -20.0},
+}
+
+
+def metaworld_camera(task: str) -> dict[str, Any]:
+    return _TASK_CAMERAS.get(task, _METAWORLD_CAMERA)
 
 
 def make_frame_renderer(
@@ -168,7 +178,7 @@ def make_frame_renderer(
                 for name in ("body_pos", "body_quat", "site_pos", "site_quat"):
                     getattr(model, name)[:] = getattr(mw.model, name)
 
-        return MuJoCoFrameRenderer(model, data, width, height, _METAWORLD_CAMERA, fast, prepare)
+        return MuJoCoFrameRenderer(model, data, width, height, metaworld_camera(task), fast, prepare)
     unwrapped: Any = getattr(env, "unwrapped", None)
     model = getattr(unwrapped, "model", None)
     if model is None:

@@ -59,6 +59,36 @@ def test_meta_world_clip_decodes_to_the_expected_frames(tmp_path: Path) -> None:
     assert head.find(b"moov") != -1 and (head.find(b"mdat") == -1 or head.find(b"moov") < head.find(b"mdat"))
 
 
+def test_the_button_press_camera_frames_the_button_large_enough_to_judge() -> None:
+    import mujoco
+
+    from backend.render.frames import metaworld_camera
+
+    env = make_env("button-press", 2)
+    env.reset()
+    model, data = env.unwrapped.model, env.unwrapped.data  # type: ignore[attr-defined]
+    button = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "button")
+
+    def button_pixels(camera: dict[str, Any]) -> int:
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:], cam.distance, cam.azimuth, cam.elevation = (camera["lookat"], camera["distance"],
+                                                                   camera["azimuth"], camera["elevation"])  # fmt: skip
+        with mujoco.Renderer(model, 240, 320) as r:
+            r.enable_segmentation_rendering()
+            r.update_scene(data, cam)
+            seg = r.render()
+        geoms = seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]
+        return int(np.isin(geoms, np.flatnonzero(model.geom_bodyid == button)).sum())
+
+    whole_table = {"lookat": (0.0, 0.65, 0.15), "distance": 1.5, "azimuth": 135.0, "elevation": -25.0}
+    before, now = button_pixels(whole_table), button_pixels(metaworld_camera("button-press"))
+    env.close()
+    # The red button of a 320 x 240 clip: some 15 pixels across with the whole-table camera, now
+    # over twice the area.
+    assert now > 2 * before > 0, (before, now)
+
+
 def test_clips_follow_the_episode_layout(tmp_path: Path) -> None:
     # Two episodes of one task put the button in different places: the clip must show each
     # episode's own layout (restored from its context), not the renderer's.

@@ -36,7 +36,7 @@ def test_the_cli_has_a_flag_for_every_field_and_every_method() -> None:
 def test_the_api_schema_and_methods_endpoint_offer_the_registry(api: Any) -> None:
     schema = api.get("/openapi.json").json()["components"]["schemas"]
     body = schema["RunCreate"]["properties"]
-    assert set(body) == set(TOP_LEVEL_FIELDS) | {"name", "config"}
+    assert set(body) == set(TOP_LEVEL_FIELDS) | {"name", "instructions", "config"}
     method_schema = body["method"]
     enum = method_schema.get("enum") or schema[method_schema["$ref"].rsplit("/", 1)[1]]["enum"]
     assert sorted(enum) == METHODS
