@@ -78,9 +78,13 @@ class Settings(BaseSettings):
     prewarm_seeds: Annotated[int, Field(ge=0, le=16)] = 2
     """Seeds per task in use that an idle worker keeps pre-trained ahead of new runs, so that a
     new run without a fixed seed starts learning at once (0: none; ``backend/warm_start.py``)."""
-    train_niceness: Annotated[int, Field(ge=0, le=19)] = 10
-    """Niceness added to a worker's training loop; its clip renderer keeps normal priority, so
-    that on a busy machine teachers wait for clips as little as possible."""
+    train_niceness: Annotated[int, Field(ge=0, le=19)] = 0
+    """Niceness added to a worker's training loop (its clip renderer keeps normal priority). 0 by
+    default: the renderer is kept responsive by ``RENDER_YIELD_SHARE`` instead, so that training
+    competes fairly with the rest of the machine rather than starving beside any busy process."""
+    render_yield_share: Annotated[float, Field(ge=0.0, le=0.9)] = 0.5
+    """While a run's pairs wait for their clips, the share of its training loop's time that the
+    worker gives to its renderer (0: none)."""
     teleop_local: bool = True
     """The dashboard's "Record a demonstration" starts a tele-operation viewer on this machine
     (one-machine deployments); otherwise it shows the ``ailp teleop`` command to run."""

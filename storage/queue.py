@@ -281,3 +281,17 @@ def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
             equal_rate=sum(lab == "equal" for lab, _ in labels) / n,
         )
     return out
+
+
+def clips_waiting(session: Session, run_id: int) -> int:
+    """The run's open pairs whose clips are not rendered yet (teachers wait for them)."""
+    return int(
+        session.scalar(
+            select(func.count()).where(
+                QueryRecord.run_id == run_id,
+                QueryRecord.ready.is_(False),
+                QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED]),
+            )
+        )
+        or 0
+    )

@@ -119,6 +119,10 @@ class Trainer:
         Unlike a checkpoint between episodes, this one does not resume bit-identically."""
         self.checkpoint_requested = False
         """Set from any thread: checkpoint at the next episode end (time-based checkpoints)."""
+        self.yield_share = 0.0
+        """Set from any thread: the share of its time the loop gives away, by sleeping after each
+        environment step (a worker's clip renderer has pairs to render: it gets the CPU without
+        the training running at a lower priority than the rest of the machine)."""
         self._rate = RecentRate()
         self._pretrain_only = False
         self.algo: Algorithm = ALGORITHMS[cfg.method](self)
@@ -164,7 +168,11 @@ class Trainer:
                 if self._at_boundary(on_progress):
                     break
                 self._recorder = TrajectoryRecorder(self.env, self.env.reset())
+            t0 = time.perf_counter()
             self._env_step()
+            share = self.yield_share
+            if share > 0:
+                time.sleep((time.perf_counter() - t0) * share / (1 - share))
             if self.interrupt_requested:
                 self._interrupt(on_progress)
                 break

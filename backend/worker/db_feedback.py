@@ -10,7 +10,7 @@ a restored learner everything used or asked after the checkpoint it was restored
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from datetime import timedelta
 from typing import Any
 
@@ -68,6 +68,8 @@ class DatabaseFeedback:
         """Generation of the work being done now (since the last checkpoint)."""
         self.restored_gen = -1
         """Generation of the checkpoint the learner was restored from (-1: a fresh start)."""
+        self.on_queries: Callable[[], None] | None = None
+        """Called once new pairs are written (their clips are to be rendered now)."""
         self.round = 0
         self.traj_rows: dict[int, int] = {}
         """Learner trajectory-store id -> trajectories row, for trajectories already saved."""
@@ -96,6 +98,8 @@ class DatabaseFeedback:
                 )
             add_event(s, self.run_id, "queries", {"round": self.round, "count": len(queries)})
         self.round += 1
+        if self.on_queries is not None:
+            self.on_queries()
 
     def _trajectory_row(self, s: Session, traj: Trajectory) -> int:
         if traj.traj_id in self.traj_rows:

@@ -20,6 +20,7 @@ from backend.learner.trainer import Progress, Trainer
 from storage.db import transaction
 from storage.events import add_event
 from storage.models import RunStatus
+from storage.queue import clips_waiting
 from storage.runs import Claim, LostClaim, heartbeat
 
 log = logging.getLogger("ailp.worker")
@@ -46,6 +47,8 @@ class Heartbeat:
       training thread then raises :class:`LostClaim` from :meth:`check` before writing anything.
     - Every ``checkpoint_seconds`` it asks for a checkpoint at the next episode end, so that a
       slow machine never has much to redo after a crash.
+    - While the run's pairs wait for clips, the trainer gives ``render_yield_share`` of its time
+      to the worker's renderer (``Trainer.yield_share``); it takes it back once they are ready.
     """
 
     def __init__(
@@ -55,8 +58,11 @@ class Heartbeat:
         interval: float,
         checkpoint_seconds: float,
         should_stop: Callable[[], bool],
+        render_yield_share: float = 0.0,
     ) -> None:
         self.factory = factory
+        self.render_yield_share = render_yield_share
+        """Given by the trainer to the renderer while the run's pairs wait for clips."""
         self.claim = claim
         self.trainer: Trainer | None = None
         """Attached once built; until then beats only keep the claim (building can be slow)."""
@@ -97,6 +103,7 @@ class Heartbeat:
         try:
             with transaction(self.factory) as s:
                 status = heartbeat(s, self.claim.run_id, self.claim.epoch, values)
+                waiting = self.render_yield_share > 0 and clips_waiting(s, self.claim.run_id) > 0
                 if p is not None:
                     add_event(s, self.claim.run_id, "progress", {**values, "labels": p.labels, "pending": p.pending})
         except LostClaim as exc:
@@ -111,6 +118,7 @@ class Heartbeat:
         self.last_confirmed = time.monotonic()
         self.requested = status is not RunStatus.RUNNING
         if trainer is not None:
+            trainer.yield_share = self.render_yield_share if waiting else 0.0
             if self.requested or self.should_stop():
                 trainer.interrupt_requested = True
             if self.last_confirmed - self.last_checkpoint >= self.checkpoint_seconds:

@@ -126,7 +126,8 @@ class Worker:
     def execute(self, claim: Claim) -> None:
         log.info("run %s: claimed (epoch %s, was %s)", claim.run_id, claim.epoch, claim.resumed_from.value)
         st = self.settings
-        beats = Heartbeat(self.factory, claim, st.heartbeat_seconds, st.checkpoint_seconds, self._should_stop)
+        beats = Heartbeat(self.factory, claim, st.heartbeat_seconds, st.checkpoint_seconds, self._should_stop,
+                          st.render_yield_share)  # fmt: skip
         self._beats = beats
         try:
             with beats:
@@ -136,6 +137,9 @@ class Worker:
                 log.info("run %s: at env step %s; returned to the learner: %s", claim.run_id, trainer.env_steps,
                          recovered)  # fmt: skip
                 beats.trainer = trainer
+                if st.render_yield_share > 0:
+                    # New pairs: make room for their clips at once (the heartbeat takes it back).
+                    feedback.on_queries = lambda: setattr(trainer, "yield_share", st.render_yield_share)
                 trainer.train(lambda _p: beats.check())
         except LostClaim as exc:
             log.warning("run %s: %s; letting it go", claim.run_id, exc)

@@ -205,3 +205,20 @@ def test_the_speed_is_recent_not_the_average_since_the_start() -> None:
     for t in range(130, 251, 10):  # ...then 10 steps/s: the rate follows within a window
         r.observe(float(t), 12_000 + 10 * (t - 120))
     assert r.rate() == pytest.approx(10)
+
+
+def test_a_yielding_loop_sleeps_in_proportion_to_its_steps(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import backend.learner.trainer as trainer_module
+
+    slept: list[float] = []
+    real_sleep = trainer_module.time.sleep
+    monkeypatch.setattr(trainer_module.time, "sleep", lambda s: slept.append(s) or real_sleep(0))
+    cfg = replace(tiny_config(tmp_path), steps=1, demos=0, method=Method.SAC)
+    trainer = build_trainer(cfg, None)
+    try:
+        trainer.yield_share = 0.5
+        trainer.train(lambda p: p.env_steps < 60)
+    finally:
+        trainer.close()
+    # One sleep per environment step, each as long as the step took (half the time given away).
+    assert len(slept) >= 60 and all(s > 0 for s in slept)

@@ -14,7 +14,7 @@ from backend.learner.config import FeedbackConfig, PretrainConfig, to_dict
 from backend.settings import Settings
 from backend.worker.worker import Worker
 from storage.db import transaction
-from storage.models import CheckpointRecord, EventRecord, Role, Run, RunStatus
+from storage.models import CheckpointRecord, EventRecord, QueryRecord, Role, Run, RunStatus
 from tests import factories as f
 from tests.conftest import tiny_config
 from tests.processes import wait_until
@@ -75,3 +75,44 @@ def test_a_worker_with_episodes_longer_than_the_stale_timeout_keeps_its_run(
     with factory() as s:
         claims = s.scalars(select(EventRecord).where(EventRecord.run_id == rid, EventRecord.kind == "status")).all()
     assert [e.payload.get("worker") for e in claims if e.payload.get("status") == "running"] == ["first"]
+
+
+def test_training_gives_the_renderer_its_time_while_pairs_wait_for_clips(db: Any, tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from backend.learner.trainer import Progress
+    from backend.worker.heartbeat import Heartbeat
+    from storage.artifacts import ArtifactStore
+    from storage.runs import claim_run
+
+    _, factory = db
+    artifacts = ArtifactStore(tmp_path / "art")
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        r = f.run(s, admin)
+        q = f.query(s, artifacts, r, 0)
+        q.ready = False  # its clips are being rendered
+        qid = r.id, q.id
+    with transaction(factory) as s:
+        claim = claim_run(s, "w", 60)
+    assert claim is not None and claim.run_id == qid[0]
+    progress = Progress(env_steps=1, learning_steps=0, steps_per_second=1.0, last_success=None, labels=0, pending=1,
+                        phase="pretrain")  # fmt: skip
+    trainer: Any = SimpleNamespace(progress=lambda: progress, yield_share=0.0, interrupt_requested=False,
+                                   checkpoint_requested=False)  # fmt: skip
+    beats = Heartbeat(factory, claim, 60, 3600, lambda: False, render_yield_share=0.5)
+    beats.trainer = trainer
+    beats.beat()
+    assert trainer.yield_share == 0.5
+    with transaction(factory) as s:
+        row = s.get(QueryRecord, qid[1])
+        assert row is not None
+        row.ready = True
+    beats.beat()
+    assert trainer.yield_share == 0.0  # the clips are ready: training takes its time back
+    none = Heartbeat(factory, claim, 60, 3600, lambda: False, render_yield_share=0.0)
+    none.trainer = trainer
+    with transaction(factory) as s:
+        f.query(s, artifacts, s.get(Run, qid[0]), 1).ready = False  # type: ignore[arg-type]
+    none.beat()
+    assert trainer.yield_share == 0.0  # RENDER_YIELD_SHARE=0: never
