@@ -295,3 +295,19 @@ def clips_waiting(session: Session, run_id: int) -> int:
         )
         or 0
     )
+
+
+def labels_given_over(
+    session: Session, run_id: int, anchors: Sequence[tuple[datetime, int, int]]
+) -> list[tuple[int, int, int]]:
+    """The run's live labels given up to each anchor (its time, learning step, env step), as
+    (step, env_steps, count): the teachers' side of the feedback chart, from the labels table
+    itself, so that it agrees with the run's label count whatever the learner's metrics say."""
+    from bisect import bisect_right
+
+    times = sorted(
+        session.scalars(
+            select(LabelRecord.created_at).where(LabelRecord.run_id == run_id, LabelRecord.retracted_at.is_(None))
+        )
+    )
+    return [(step, env, bisect_right(times, at)) for at, step, env in anchors]

@@ -137,7 +137,11 @@ def test_metrics_series_and_event_stream(api: Any) -> None:
     m = api.get(f"/api/runs/{rid}/metrics", "teacher", params={"name": ["eval/"]}).json()
     assert m["series"] == {"eval/success": [{"step": 0, "env_steps": 10, "value": 0.1},
                                             {"step": 5, "env_steps": 15, "value": 0.3}]}  # fmt: skip
-    assert set(api.get(f"/api/runs/{rid}/metrics").json()["series"]) == {"eval/success", "train/critic_loss"}
+    assert set(api.get(f"/api/runs/{rid}/metrics").json()["series"]) == {
+        "eval/success",
+        "train/critic_loss",
+        "feedback/labels_given",  # the server's own: 0 labels yet
+    }
     with api.client.stream(
         "GET", f"/api/runs/{rid}/events", headers=api.h("teacher"), params={"after": 0, "timeout": 1.0}
     ) as r:
@@ -148,3 +152,22 @@ def test_metrics_series_and_event_stream(api: Any) -> None:
     assert kinds.count("evaluation") == 2
     data = [json.loads(line[6:]) for blk in events for line in blk.splitlines() if line.startswith("data:")]
     assert data[-1]["eval/success"] == 0.3
+
+
+def test_the_labels_given_series_agrees_with_the_runs_count(api: Any) -> None:
+    rid = api.ids["run"]
+    sink = DatabaseMetrics(api.factory, rid)
+    sink.write({"step": 0, "env_steps": 100, "feedback/labels": 0})
+    for label in ("left", "skip"):
+        q = api.get("/api/queries/next", "teacher", params={"run_id": rid}).json()["query"]
+        assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": label}).status_code == 200
+    # The learner has taken none of them yet (a worker restarted, say): its series says 0.
+    sink.write({"step": 50, "env_steps": 150, "feedback/labels": 0})
+    series = api.get(f"/api/runs/{rid}/metrics", params={"name": ["feedback/"]}).json()["series"]
+    given = [p["value"] for p in series["feedback/labels_given"]]
+    assert given[0] == 0 and given[1] == 2 and given[-1] == 2
+    labels = api.get(f"/api/runs/{rid}").json()["feedback"]["labels"]
+    assert given[-1] == sum(labels.values())  # what the dashboard's header shows
+    assert (
+        "feedback/labels_given" not in api.get(f"/api/runs/{rid}/metrics", params={"name": ["eval/"]}).json()["series"]
+    )

@@ -17,9 +17,15 @@ from starlette.concurrency import run_in_threadpool
 from backend.service.deps import BoundedId, CallerDep, EnvStepsParam, SessionDep, SignerDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
-from storage.models import ClipStatus, EventRecord, MetricRecord, TrajectoryKind, TrajectoryRecord
+from storage.models import ClipStatus, EventRecord, MetricRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
+from storage.queue import labels_given_over
 
 router = APIRouter(prefix="/runs/{run_id:int}", tags=["metrics"], responses=ERROR_RESPONSES)
+
+LABELS_GIVEN = "feedback/labels_given"
+"""The series the server adds: labels the teachers have given (less those undone), counted from
+the labels table. ``feedback/labels`` is the learner's: those it holds (it takes a label once its
+undo window has passed, and keeps no skips)."""
 
 
 @router.get("/metrics", summary="Metric time series (eval/, train/, feedback/ names)")
@@ -41,6 +47,17 @@ def get_metrics(
         if name and not any(r.name == n or (n.endswith("/") and r.name.startswith(n)) for n in name):
             continue
         series.setdefault(r.name, []).append(MetricPoint(step=r.step, env_steps=r.env_steps, value=r.value))
+    given = LABELS_GIVEN
+    if not name or any(given == n or (n.endswith("/") and given.startswith(n)) for n in name):
+        # At the learner's own feedback records, and now: it ends at the run's label count.
+        run = session.get(Run, run_id)
+        assert run is not None
+        anchors = [(r.created_at, r.step, r.env_steps) for r in rows if r.name == "feedback/labels"]
+        anchors.append((utcnow(), run.learning_steps, run.env_steps))
+        points = [MetricPoint(step=st, env_steps=env, value=float(n)) for st, env, n in
+                  labels_given_over(session, run_id, anchors) if env > since_env_steps]  # fmt: skip
+        if points:
+            series[given] = points
     return MetricsOut(run_id=run_id, series=series)
 
 

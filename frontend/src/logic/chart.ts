@@ -23,7 +23,8 @@ export const CHARTS: ChartSpec[] = [
   { title: "Normalised return", yLabel: "return / expert's", lines: [{ metric: "eval/normalized_return", label: "normalised return", color: "#2ca02c" }],
     fallback: { spec: { yLabel: "return", lines: [{ metric: "eval/return", label: "return (no expert to normalise by)", color: "#5a6375" }] } } },
   { title: "Feedback", yLabel: "count", lines: [
-    { metric: "feedback/labels", label: "labels held", color: "#d62728" },
+    { metric: "feedback/labels_given", label: "labels given", color: "#d62728" },
+    { metric: "feedback/labels", label: "held by the learner", color: "#e7969c" },
     { metric: "feedback/in_window", label: "in window", color: "#ff7f0e" },
     { metric: "feedback/demonstrations", label: "demonstrations", color: "#9467bd" }] },
   { title: "LDRE losses", yLabel: "loss", lines: [
