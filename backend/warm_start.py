@@ -35,15 +35,12 @@ def choose_seed(cfg: RunConfig, taken: Iterable[int], horizon: int = SEED_HORIZO
     has taken; else the lowest ready one (a shared start beats a wait of minutes); else the
     lowest seed not taken (the next one idle workers warm)."""
     used = set(taken)
+    free = next(s for s in range(len(used) + 1) if s not in used)
     if not shares_pretraining(cfg):
-        return next(s for s in range(horizon + len(used) + 1) if s not in used)
+        return free
     ready = [s for s in range(horizon) if cache_ready(replace(cfg, seed=s))]
     fresh = [s for s in ready if s not in used]
-    if fresh:
-        return fresh[0]
-    if ready:
-        return ready[0]
-    return next(s for s in range(horizon + len(used) + 1) if s not in used)
+    return fresh[0] if fresh else ready[0] if ready else free
 
 
 def seeds_to_warm(cfg: RunConfig, taken: Iterable[int], ahead: int) -> list[int]:

@@ -25,10 +25,17 @@ class PhaseProgress:
     """Until the phase ends; None when nothing runs or the speed is unknown or stale."""
 
 
-def phase_progress(run: Run, now: datetime | None = None) -> PhaseProgress:
+def run_config_of(run: Run) -> RunConfig | None:
+    """The run's settings, parsed once per response; None where they no longer load (the run
+    then shows no estimate and no 500)."""
     try:
-        cfg = from_dict(RunConfig, dict(run.config))
-    except Exception:  # a run whose settings no longer load: no estimate, not a 500
+        return from_dict(RunConfig, dict(run.config))
+    except Exception:
+        return None
+
+
+def phase_progress(run: Run, cfg: RunConfig | None, now: datetime | None = None) -> PhaseProgress:
+    if cfg is None:
         return PhaseProgress(run.phase, run.learning_steps, int(run.config.get("steps", 1)), None)
     pre = pretrain_length(cfg)
     pretraining = run.phase in ("queued", "random", "pretrain") and run.learning_steps == 0

@@ -5,8 +5,13 @@ from __future__ import annotations
 from datetime import timedelta
 
 from backend.learner.config import PretrainConfig, RunConfig, to_dict
-from backend.service.run_progress import phase_progress
+from backend.service.run_progress import PhaseProgress, run_config_of
+from backend.service.run_progress import phase_progress as _phase_progress
 from storage.models import Run, RunStatus, utcnow
+
+
+def phase_progress(run: Run) -> PhaseProgress:
+    return _phase_progress(run, run_config_of(run))
 
 
 def _run(**kw: object) -> Run:

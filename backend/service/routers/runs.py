@@ -27,7 +27,7 @@ from backend.service.deps import (
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
-from backend.service.run_progress import phase_progress
+from backend.service.run_progress import phase_progress, run_config_of
 from backend.service.schemas import (
     NOT_IN_CONFIG,
     TEACHER_LABEL,
@@ -107,12 +107,8 @@ def config_error_loc(exc: ConfigError) -> HTTPException:
     return config_error(exc, ("body", "config"))
 
 
-def demos_at_start(run: Run) -> int:
-    try:
-        cfg = from_dict(RunConfig, dict(run.config))
-    except Exception:  # settings that no longer load count none (and are no 500)
-        return 0
-    return cfg.demos if method_info(cfg.method).uses_demonstrations else 0
+def demos_at_start(cfg: RunConfig | None) -> int:
+    return cfg.demos if cfg is not None and method_info(cfg.method).uses_demonstrations else 0
 
 
 def feedback_counts(session: Session, run_id: int, at_start: int = 0) -> FeedbackCounts:
@@ -158,7 +154,8 @@ def public_error(error: str | None) -> str | None:
 
 def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) -> RunOut:
     steps = int(run.config.get("steps", 1))
-    where = phase_progress(run)
+    cfg = run_config_of(run)
+    where = phase_progress(run, cfg)
     return RunOut(
         id=run.id,
         name=run.name,
@@ -182,7 +179,7 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
         created_at=run.created_at,
         updated_at=run.updated_at,
         heartbeat_at=run.heartbeat_at,
-        feedback=feedback_counts(session, run.id, demos_at_start(run)),
+        feedback=feedback_counts(session, run.id, demos_at_start(cfg)),
         config=run.config if detail else None,
     )
 

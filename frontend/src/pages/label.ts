@@ -264,8 +264,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
       done.add(q.id);
       rate.record(performance.now());
       confirmSaved(`Saved: ${ANSWER_LABEL[action]}`);
-      void refreshProgress();
-      await advance();
+      await advance(); // its /next (the pair's, or the prefetch's) brings the server's counts
     } finally {
       busy = false;
       updateStats();
