@@ -34,7 +34,10 @@ def test_schemathesis_finds_nothing(database_url: str, tmp_path: Path) -> None:
         st = Path(sys.executable).with_name("schemathesis")
         run = subprocess.run(
             [str(st), "run", f"http://127.0.0.1:{port}/openapi.json", "--max-time", str(MAX_SECONDS),
-             "--workers", "2", "--no-color"],
+             # One worker: with two, hypothesis parses lambdas in two threads at once, and
+             # CPython 3.11's AST state is shared between threads, so ast.parse can fail with
+             # "SystemError: AST constructor recursion depth mismatch" (cpython gh-106905).
+             "--workers", "1", "--no-color"],
             cwd=ROOT, env=env, capture_output=True, text=True, timeout=MAX_SECONDS + 240,
         )  # fmt: skip
     finally:
