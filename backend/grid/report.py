@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import zlib
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -44,6 +45,19 @@ def variant_label(variant: str) -> str:
         k, v = p.split("=", 1)
         words.append(_PRETTY.get(k, lambda v, k=k: f"{k} = {v}")(v))
     return ", ".join(words)
+
+
+class _Draws:
+    """Bootstrap generators keyed by what they estimate. An interval then depends only on its own
+    data and the report's seed, not on what else the report computed first: adding one variant's
+    cells leaves every other variant's intervals as they were, and a curve drawn in two figures
+    gets the same band in both."""
+
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+
+    def __call__(self, *key: object) -> np.random.Generator:
+        return np.random.default_rng([self.seed, zlib.crc32("\x1f".join(map(str, key)).encode())])
 
 
 def _copy_inputs(results: Path, out: Path) -> None:
@@ -104,7 +118,7 @@ def _compute_lines(data: GridData, results: Path) -> list[str]:
     return lines or ["- no finished cell yet"]
 
 
-def _table(data: GridData, rng: np.random.Generator, reps: int) -> tuple[list[str], dict[str, Any]]:
+def _table(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], dict[str, Any]]:
     lines = [
         "| variant | done cells | tasks | "
         + " | ".join(f"final IQM {METRIC_LABELS[m]} [95 % CI]" for m in METRICS)
@@ -120,7 +134,7 @@ def _table(data: GridData, rng: np.random.Generator, reps: int) -> tuple[list[st
         for m in METRICS:
             scores = data.finals(v, m)
             if scores:
-                e = iqm_estimate(scores, rng, reps)
+                e = iqm_estimate(scores, draws("final", v, m), reps)
                 cols.append(str(e))
                 entry[m] = [e.value, e.low, e.high]
             else:
@@ -131,7 +145,7 @@ def _table(data: GridData, rng: np.random.Generator, reps: int) -> tuple[list[st
     return lines, summary
 
 
-def _improvement(data: GridData, rng: np.random.Generator, reps: int) -> tuple[list[str], dict[str, Any]]:
+def _improvement(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], dict[str, Any]]:
     ref = data.record.get("reference")
     if not ref:
         return ["No reference variant is named in the grid file (`report.reference`)."], {}
@@ -154,7 +168,8 @@ def _improvement(data: GridData, rng: np.random.Generator, reps: int) -> tuple[l
             if not tasks:
                 cols.append("–")
                 continue
-            e = improvement_estimate(data.finals(ref, m, tasks), data.finals(v, m, tasks), rng, reps)
+            x, y = data.finals(ref, m, tasks), data.finals(v, m, tasks)
+            e = improvement_estimate(x, y, draws("improvement", ref, v, m), reps)
             cols.append(str(e))
             entry[m] = [e.value, e.low, e.high]
         lines.append(f"| {variant_label(v)} | {len(shared)} | " + " | ".join(cols) + " |")
@@ -162,7 +177,7 @@ def _improvement(data: GridData, rng: np.random.Generator, reps: int) -> tuple[l
     return lines, summary
 
 
-def _curves(data: GridData, variants: list[str], rng: np.random.Generator, reps: int) -> dict[str, list[Curve]]:
+def _curves(data: GridData, variants: list[str], draws: _Draws, reps: int) -> dict[str, list[Curve]]:
     axis = data.axis()
     out: dict[str, list[Curve]] = {}
     for m in METRICS:
@@ -174,7 +189,7 @@ def _curves(data: GridData, variants: list[str], rng: np.random.Generator, reps:
                 scores = data.scores_at(v, m, index)
                 if scores and len(scores) == len(data.tasks_with(v, m)):
                     xs.append(x)
-                    ests.append(iqm_estimate(scores, rng, reps))
+                    ests.append(iqm_estimate(scores, draws("curve", v, m, x), reps))
             if xs:
                 # Say what each curve stands on: a half-filled grid compares unequal sets.
                 runs, tasks = sum(1 for c in data.cells if c.variant == v and c.done), len(data.tasks_with(v, m))
@@ -183,7 +198,7 @@ def _curves(data: GridData, variants: list[str], rng: np.random.Generator, reps:
     return out
 
 
-def _per_task(data: GridData, rng: np.random.Generator, reps: int) -> dict[tuple[str, str], list[Curve]]:
+def _per_task(data: GridData, draws: _Draws, reps: int) -> dict[tuple[str, str], list[Curve]]:
     panels: dict[tuple[str, str], list[Curve]] = {}
     for m in METRICS:
         for t in data.tasks:
@@ -195,7 +210,7 @@ def _per_task(data: GridData, rng: np.random.Generator, reps: int) -> dict[tuple
                     vals = [x for c in cells if (x := c.points(m).get(k)) is not None]
                     if vals and len(vals) == len(cells):
                         # The mean over seeds (a single task's IQM of 3 runs trims none).
-                        e = iqm_estimate([np.array(vals)], rng, reps)
+                        e = iqm_estimate([np.array(vals)], draws("task", v, m, t, k), reps)
                         xs.append(float(k * iv))
                         ests.append(Estimate(float(np.mean(vals)), e.low, e.high))
                 if xs:
@@ -224,7 +239,7 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
     data = load_grid_results(results)
     out.mkdir(parents=True, exist_ok=True)
     _copy_inputs(results, out)
-    rng = np.random.default_rng(seed)
+    draws = _Draws(seed)
     fraction = not data.same_budgets()
     budgets = ", ".join(f"{t} {data.budget(t):,}" for t in data.tasks)
     seeds = len({c.seed for c in data.cells})
@@ -233,18 +248,18 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
     images = []
     for fig in figures:
         variants = fig["variants"] or data.variants
-        curves = _curves(data, variants, rng, reps)
+        curves = _curves(data, variants, draws, reps)
         if any(curves.values()):
             aggregate_figure(out / f"{fig['name']}.png", fig["title"], curves, fraction, subtitle)
             images.append((fig["title"], f"{fig['name']}.png"))
-    panels = _per_task(data, rng, reps)
+    panels = _per_task(data, draws, reps)
     metrics_drawn = [m for m in METRICS if any(k[0] == m for k in panels)]
     if panels:
         per_task_figure(out / "per_task.png", panels, data.tasks, metrics_drawn)
         images.append(("Per task", "per_task.png"))
 
-    table, final = _table(data, rng, reps)
-    poi, improvement = _improvement(data, rng, reps)
+    table, final = _table(data, draws, reps)
+    poi, improvement = _improvement(data, draws, reps)
     ref = data.record.get("reference")
     drawn = {
         variant_label(v): {m: Estimate(*vals) for m, vals in entry.items()} for v, entry in improvement.items() if entry

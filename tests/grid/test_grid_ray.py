@@ -176,3 +176,13 @@ def test_report_has_iqm_with_cis_figures_and_improvement(uninterrupted: Path, tm
                             "--reps", "500"], capture_output=True, text=True, timeout=300)  # fmt: skip
     assert again.returncode == 0, again.stderr[-3000:]
     assert json.loads((out / "summary.json").read_text()) == summary
+    # A variant's intervals do not move when another variant's cells come or go (a grid filled
+    # over several sittings reports its finished variants the same each time).
+    for cell in CELLS[:2]:
+        (out / "cells" / cell / RESULT_NAME).unlink()
+    fewer = subprocess.run([sys.executable, "-m", "backend.cli", "grid", "report", str(out), "--out", str(out),
+                            "--reps", "500"], capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert fewer.returncode == 0, fewer.stderr[-3000:]
+    partial = json.loads((out / "summary.json").read_text())
+    assert partial["done"] == 2 and "success" not in partial["final"]["ailp"]
+    assert partial["final"]["sac"] == summary["final"]["sac"]
