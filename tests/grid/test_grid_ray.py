@@ -11,6 +11,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -151,12 +152,18 @@ def test_killed_driver_resumes_each_cell_to_the_same_results(uninterrupted: Path
     assert _curves(results) == _curves(uninterrupted)
 
 
+def _report(results: Path, out: Path) -> dict[str, Any]:
+    """``ailp grid report RESULTS --out OUT``; returns the summary it wrote."""
+    proc = subprocess.run([sys.executable, "-m", "backend.cli", "grid", "report", str(results), "--out", str(out),
+                           "--reps", "500"], capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    return summary
+
+
 def test_report_has_iqm_with_cis_figures_and_improvement(uninterrupted: Path, tmp_path: Path) -> None:
     out = tmp_path / "report"
-    cmd = [sys.executable, "-m", "backend.cli", "grid", "report", str(uninterrupted), "--out", str(out)]
-    cmd += ["--reps", "500"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = _report(uninterrupted, out)
     md = (out / "report.md").read_text()
     assert "All 4 cells are done." in md
     row = next(line for line in md.splitlines() if line.startswith("| SAC (true reward) | 2/2 | 1/1 |"))
@@ -164,7 +171,6 @@ def test_report_has_iqm_with_cis_figures_and_improvement(uninterrupted: Path, tm
     value = float(row.split(" | ")[3].split(" [")[0])
     assert 0 <= low <= value <= high <= 1
     assert "| SAC (true reward) | 1 |" in md  # P(AILP > SAC) over the one task
-    summary = json.loads((out / "summary.json").read_text())
     assert set(summary["final"]) == {"ailp", "sac"}
     assert summary["improvement"]["sac"]["success"][1] <= summary["improvement"]["sac"]["success"][2]
     for png in ("all_variants.png", "per_task.png", "improvement.png"):
@@ -172,17 +178,11 @@ def test_report_has_iqm_with_cis_figures_and_improvement(uninterrupted: Path, tm
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, png
     # The report folder is self-contained: it rebuilds from its own copy of the results.
     assert (out / "cells" / CELLS[0] / RESULT_NAME).is_file()
-    again = subprocess.run([sys.executable, "-m", "backend.cli", "grid", "report", str(out), "--out", str(out),
-                            "--reps", "500"], capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert json.loads((out / "summary.json").read_text()) == summary
+    assert _report(out, out) == summary
     # A variant's intervals do not move when another variant's cells come or go (a grid filled
     # over several sittings reports its finished variants the same each time).
     for cell in CELLS[:2]:
         (out / "cells" / cell / RESULT_NAME).unlink()
-    fewer = subprocess.run([sys.executable, "-m", "backend.cli", "grid", "report", str(out), "--out", str(out),
-                            "--reps", "500"], capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert fewer.returncode == 0, fewer.stderr[-3000:]
-    partial = json.loads((out / "summary.json").read_text())
+    partial = _report(out, out)
     assert partial["done"] == 2 and "success" not in partial["final"]["ailp"]
     assert partial["final"]["sac"] == summary["final"]["sac"]
