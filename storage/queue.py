@@ -16,7 +16,16 @@ from sqlalchemy import ColumnElement, and_, case, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
-from storage.models import TERMINAL_STATUSES, DemonstrationRecord, LabelRecord, QueryRecord, QueryStatus, Run, utcnow
+from storage.models import (
+    TERMINAL_STATUSES,
+    DemonstrationRecord,
+    LabelRecord,
+    QueryRecord,
+    QueryStatus,
+    Run,
+    RunStatus,
+    utcnow,
+)
 
 MAX_LEASES_PER_TEACHER = 3
 """A teacher may hold the pair on screen and the prefetched ones."""
@@ -64,9 +73,29 @@ def _available(now: datetime) -> ColumnElement[bool]:
     )
 
 
-def _open_runs(run_ids: Sequence[int] | None) -> ColumnElement[bool]:
-    cond = Run.status.not_in(TERMINAL_STATUSES)
+LEASING_STATUSES = (RunStatus.QUEUED, RunStatus.RUNNING)
+"""Runs whose pairs are handed to teachers. A pausing, paused or stopping run hands out none
+(its leases were released when the admin asked), so nobody labels a run its admin has halted."""
+
+
+def _leasing_runs(run_ids: Sequence[int] | None) -> ColumnElement[bool]:
+    cond = Run.status.in_(LEASING_STATUSES)
     return and_(cond, Run.id.in_(run_ids)) if run_ids is not None else cond
+
+
+def _live_leases(session: Session, user_id: int, run_ids: Sequence[int], now: datetime) -> dict[int, int]:
+    """The teacher's unexpired leases per run: an expired lease is anybody's, so it never counts."""
+    rows = session.execute(
+        select(QueryRecord.run_id, func.count())
+        .where(
+            QueryRecord.leased_to == user_id,
+            QueryRecord.status == QueryStatus.LEASED,
+            QueryRecord.lease_expires_at >= now,
+            QueryRecord.run_id.in_(run_ids),
+        )
+        .group_by(QueryRecord.run_id)
+    ).all()
+    return {int(run_id): int(n) for run_id, n in rows}
 
 
 def lease_next(
@@ -77,31 +106,48 @@ def lease_next(
     exclude: Sequence[int] = (),
 ) -> QueryRecord | None:
     """The teacher's next pair: one they already hold (not in ``exclude``), else a new lease
-    on the highest-priority ready pair. ``run_ids`` None means every run (admin)."""
+    on the highest-priority ready pair. ``run_ids`` None means every run (admin).
+
+    A teacher holds at most ``MAX_LEASES_PER_TEACHER`` unexpired leases per run, so what they
+    left behind on one run (a page closed without a goodbye) never keeps them from another."""
     now = utcnow()
     expires = now + timedelta(seconds=lease_seconds)
-    all_held = session.scalars(
-        select(QueryRecord)
-        .where(QueryRecord.leased_to == user_id, QueryRecord.status == QueryStatus.LEASED)
-        .order_by(QueryRecord.id)
-    ).all()
-    if all_held:
-        open_ids = set(
-            session.scalars(select(Run.id).where(Run.id.in_({q.run_id for q in all_held}), _open_runs(run_ids)))
-        )
-        held = [q for q in all_held if q.run_id in open_ids and q.id not in exclude]
-        if held:
-            held[0].lease_expires_at = expires
-            return held[0]
-    if len(all_held) >= MAX_LEASES_PER_TEACHER:
+    runs = list(session.scalars(select(Run.id).where(_leasing_runs(run_ids))))
+    if not runs:
         return None
-    runs = list(session.scalars(select(Run.id).where(_open_runs(run_ids))))
+    held = session.scalars(
+        select(QueryRecord)
+        .where(
+            QueryRecord.leased_to == user_id,
+            QueryRecord.status == QueryStatus.LEASED,
+            QueryRecord.run_id.in_(runs),
+            QueryRecord.id.not_in(list(exclude)),
+        )
+        .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+    ).all()
+    for q in held:
+        renewed = session.execute(
+            update(QueryRecord)
+            .where(QueryRecord.id == q.id, QueryRecord.status == QueryStatus.LEASED, QueryRecord.leased_to == user_id)
+            .values(lease_expires_at=expires)
+            .execution_options(synchronize_session=False)
+        )
+        if renewed.rowcount == 1:  # type: ignore[attr-defined]
+            q.lease_expires_at = expires
+            return q
+    live = _live_leases(session, user_id, runs, now)
+    runs = [r for r in runs if live.get(r, 0) < MAX_LEASES_PER_TEACHER]
     if not runs:
         return None
     for _ in range(5):
         candidate = session.scalars(
             select(QueryRecord)
-            .where(QueryRecord.run_id.in_(runs), QueryRecord.ready.is_(True), _available(now))
+            .where(
+                QueryRecord.run_id.in_(runs),
+                QueryRecord.ready.is_(True),
+                _available(now),
+                QueryRecord.id.not_in(list(exclude)),
+            )
             .order_by(QueryRecord.priority.desc(), QueryRecord.id)
             .limit(1)
             .with_for_update(skip_locked=True)
@@ -124,6 +170,27 @@ def lease_next(
             candidate.shown_at = candidate.shown_at or now
             return candidate
     return None
+
+
+def release_leases(
+    session: Session, user_id: int | None, run_ids: Sequence[int] | None, query_ids: Sequence[int] | None = None
+) -> int:
+    """Hand leased pairs back to the queue: the teacher's (``user_id``; None: anybody's) in
+    ``run_ids`` (None: every run), only ``query_ids`` if given. Returns how many."""
+    cond = [QueryRecord.status == QueryStatus.LEASED]
+    if user_id is not None:
+        cond.append(QueryRecord.leased_to == user_id)
+    if run_ids is not None:
+        cond.append(QueryRecord.run_id.in_(run_ids))
+    if query_ids is not None:
+        cond.append(QueryRecord.id.in_(query_ids))
+    res = session.execute(
+        update(QueryRecord)
+        .where(*cond)
+        .values(status=QueryStatus.PENDING, leased_to=None, lease_expires_at=None)
+        .execution_options(synchronize_session=False)
+    )
+    return int(res.rowcount)  # type: ignore[attr-defined]
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 
 from storage.events import add_event
 from storage.models import TERMINAL_STATUSES, Run, RunStatus, utcnow
-from storage.queue import expire_open_queries, unused_feedback
+from storage.queue import LEASING_STATUSES, expire_open_queries, release_leases, unused_feedback
 
 
 class RunAction(enum.StrEnum):
@@ -106,6 +106,8 @@ def _move(session: Session, run: Run, new: RunStatus, extra: dict[str, Any] | No
     if new is not old:
         if new in TERMINAL_STATUSES:
             expire_open_queries(session, run.id)
+        elif new not in LEASING_STATUSES:
+            release_leases(session, None, [run.id])  # a halted run's pairs wait in the queue
         add_event(session, run.id, "status", {"status": new.value, "was": old.value, "error": values.get("error")})
     return True
 

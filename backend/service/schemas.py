@@ -307,6 +307,20 @@ class UndoIn(Body):
     run_id: Int | None = Field(None, description="Only this run's last answer")
 
 
+class ReleaseIn(Body):
+    """Pairs a teacher will not answer now (they left the label page): back to the queue."""
+
+    run_id: Int | None = Field(None, description="Only this run's pairs")
+    query_ids: list[Annotated[int, Field(ge=0, le=2**31 - 1), JSON_INTEGER]] | None = Field(
+        None, max_length=100, description="Only these pairs (default: every pair the caller holds)"
+    )
+
+
+class ReleasedOut(BaseModel):
+    released: int
+    """Leases handed back."""
+
+
 class DemonstrationOut(BaseModel):
     id: int
     run_id: int

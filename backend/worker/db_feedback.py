@@ -34,6 +34,7 @@ from storage.models import (
     TrajectoryRecord,
     utcnow,
 )
+from storage.readiness import settle_queries
 from storage.run_states import ACTIVE_STATUSES
 from storage.runs import LostClaim
 
@@ -96,6 +97,9 @@ class DatabaseFeedback:
                         priority=self.round * ROUND_PRIORITY - rank,
                     )
                 )
+            s.flush()
+            # A pair of trajectories rendered for an earlier round is ready now.
+            settle_queries(s, run_id=self.run_id)
             add_event(s, self.run_id, "queries", {"round": self.round, "count": len(queries)})
         self.round += 1
         if self.on_queries is not None:

@@ -2,7 +2,7 @@
 
 It runs in its own process beside the training loop (MuJoCo's GL context and the encoder
 would otherwise compete with training for the interpreter), takes trajectories in the order
-teachers will see their pairs, and marks a pair ready once both of its clips exist.
+teachers will see their pairs; ``storage.readiness`` decides when a pair is ready.
 """
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ from __future__ import annotations
 import logging
 import os
 import time
-from datetime import timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import or_, select, update
+from sqlalchemy import ColumnElement, or_, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.learner.trajectory import load_trajectories
@@ -23,7 +23,8 @@ from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, transaction
 from storage.events import add_event
-from storage.models import ClipStatus, QueryRecord, QueryStatus, Run, TrajectoryKind, TrajectoryRecord, utcnow
+from storage.models import ClipStatus, QueryRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
+from storage.readiness import CLIP, OPEN_QUERY_STATUSES, has_clip_to_render, settle_queries
 
 log = logging.getLogger("ailp.render")
 RECLAIM_AFTER = timedelta(minutes=2)
@@ -31,6 +32,14 @@ RECLAIM_AFTER = timedelta(minutes=2)
 
 def clip_settings(settings: Settings) -> ClipSettings:
     return ClipSettings(settings.clip_width, settings.clip_height, settings.clip_stride, settings.clip_fps)
+
+
+def _todo(t: Any, now: datetime) -> ColumnElement[bool]:
+    """A clip nobody is rendering: never taken, or taken by a renderer that went silent."""
+    return or_(
+        t.clip_status == ClipStatus.PENDING,
+        (t.clip_status == ClipStatus.RENDERING) & (t.clip_claimed_at < now - RECLAIM_AFTER),
+    )
 
 
 class ClipRenderer:
@@ -45,17 +54,15 @@ class ClipRenderer:
         """(trajectory id, run id, task) of the next clip to render, marked as rendering."""
         now = utcnow()
         with transaction(self.factory) as s:
-            todo = or_(
-                TrajectoryRecord.clip_status == ClipStatus.PENDING,
-                (TrajectoryRecord.clip_status == ClipStatus.RENDERING)
-                & (TrajectoryRecord.clip_claimed_at < now - RECLAIM_AFTER),
-            )
+            todo = _todo(TrajectoryRecord, now)
             rows = s.execute(
                 select(QueryRecord.first_id, QueryRecord.second_id, Run.id, Run.task)
                 .join(Run, Run.id == QueryRecord.run_id)
                 .where(
                     QueryRecord.ready.is_(False),
-                    QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED]),
+                    QueryRecord.status.in_(OPEN_QUERY_STATUSES),
+                    # Pairs whose clips are all done or being done elsewhere never fill the window.
+                    has_clip_to_render(_todo(CLIP, now)),
                 )
                 .order_by(QueryRecord.priority.desc(), QueryRecord.id)
                 .limit(50)
@@ -110,6 +117,7 @@ class ClipRenderer:
                     .where(TrajectoryRecord.id == tid)
                     .values(clip_status=ClipStatus.FAILED, clip_error=str(exc)[:2000])
                 )
+                settle_queries(s, trajectory_ids=[tid])
             return True
         with transaction(self.factory) as s:
             s.execute(
@@ -117,23 +125,9 @@ class ClipRenderer:
                 .where(TrajectoryRecord.id == tid)
                 .values(clip_status=ClipStatus.READY, clip_path=key, clip_error=None)
             )
-            self._mark_ready(s, tid)
+            settle_queries(s, trajectory_ids=[tid])
             add_event(s, run_id, "clip", {"trajectory_id": tid, "frames": frames, "seconds": round(seconds, 3)})
         return True
-
-    @staticmethod
-    def _mark_ready(s: Session, tid: int) -> None:
-        queries = s.scalars(
-            select(QueryRecord).where(
-                QueryRecord.ready.is_(False), or_(QueryRecord.first_id == tid, QueryRecord.second_id == tid)
-            )
-        ).all()
-        for q in queries:
-            statuses = s.scalars(
-                select(TrajectoryRecord.clip_status).where(TrajectoryRecord.id.in_([q.first_id, q.second_id]))
-            ).all()
-            if all(st == ClipStatus.READY for st in statuses):
-                q.ready = True
 
     def close(self) -> None:
         for r in self._renderers.values():

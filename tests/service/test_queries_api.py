@@ -81,3 +81,21 @@ def test_openapi_documents_every_resource(api: Any) -> None:
               "/api/queries/undo", "/api/clips/{trajectory_id}", "/api/runs/{run_id}/demonstrations",
               "/api/demonstrations/{demo_id}", "/api/runs/{run_id}/metrics", "/api/runs/{run_id}/events"):  # fmt: skip
         assert p in paths, p
+
+
+def test_leaving_the_label_page_releases_the_callers_pairs(api: Any) -> None:
+    run = api.ids["run"]
+    shown = api.get("/api/queries/next", "teacher", params={"run_id": run}).json()["query"]
+    prefetched = api.get("/api/queries/next", "teacher", params={"run_id": run, "exclude": [shown["id"]]}).json()
+    held = [shown["id"], prefetched["query"]["id"]]
+    other = api.get("/api/queries/next", "teacher2", params={"run_id": run}).json()["query"]
+    assert other["id"] not in held
+    # teacher2's pair is not the caller's to release, whatever ids the body names.
+    r = api.post("/api/queries/release", "teacher", json={"run_id": run, "query_ids": [*held, other["id"]]})
+    assert r.status_code == 200 and r.json() == {"released": 2}
+    again = api.get("/api/queries/next", "teacher2", params={"run_id": run, "exclude": [other["id"]]}).json()
+    assert again["query"]["id"] == max(held)  # the highest priority pair is back in the queue
+    assert api.post("/api/queries/release", "teacher", json={}).json() == {"released": 0}
+    bad = api.post("/api/queries/release", "teacher", json={"query_ids": ["x"]})
+    assert bad.status_code == 422 and "query_ids" in bad.text
+    assert api.post("/api/queries/release", "outsider", json={"run_id": run}).status_code == 404

@@ -9,8 +9,17 @@ from sqlalchemy import func, select, update
 
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
-from storage.models import LabelRecord, QueryRecord, QueryStatus, Role, Run, RunStatus
-from storage.queue import QueueConflict, answer, expire_open_queries, lease_next, teacher_progress, undo_last
+from storage.models import LabelRecord, QueryRecord, QueryStatus, Role, Run, RunStatus, User, utcnow
+from storage.queue import (
+    QueueConflict,
+    answer,
+    expire_open_queries,
+    lease_next,
+    release_leases,
+    teacher_progress,
+    undo_last,
+)
+from storage.run_states import RunAction, request
 from tests import factories as f
 
 
@@ -156,3 +165,79 @@ def test_concurrent_teachers_never_share_a_pair(setup: Any) -> None:
         t.join()
     assert not errors
     assert len(got) == 4 and len(set(got)) == 4  # four pairs, eight teachers: each pair once
+
+
+def _expire(factory: Any, query_ids: list[int]) -> None:
+    with transaction(factory) as s:
+        s.execute(
+            update(QueryRecord)
+            .where(QueryRecord.id.in_(query_ids))
+            .values(lease_expires_at=utcnow() - timedelta(seconds=1))
+        )
+
+
+def _second_run(factory: Any, ids: dict[str, Any], tmp_path: Any, n: int = 2) -> tuple[int, list[int]]:
+    with transaction(factory) as s:
+        owner = s.get(User, ids["admin"])
+        assert owner is not None
+        run = f.run(s, owner)
+        return run.id, [f.query(s, ArtifactStore(tmp_path / "art2"), run, 10 + i).id for i in range(n)]
+
+
+def test_leases_left_on_one_run_never_lock_the_teacher_out_of_another(setup: Any, tmp_path: Any) -> None:
+    factory, ids = setup
+    other, other_queries = _second_run(factory, ids, tmp_path)
+    with transaction(factory) as s:
+        held: list[int] = []
+        for _ in range(3):  # a page shown, its prefetch, an undo: then the page was left
+            q = lease_next(s, ids["admin"], [ids["run"]], 60, exclude=held)
+            assert q is not None
+            held.append(q.id)
+        # The limit is per run: the admin's three live leases on the first run leave the other free.
+        q = lease_next(s, ids["admin"], [other], 60)
+        assert q is not None and q.id in other_queries
+        # All runs in scope (the admin's #/label): the held pair first, then the other run's.
+        assert lease_next(s, ids["admin"], None, 60).id == held[0]
+        assert lease_next(s, ids["admin"], None, 60, exclude=[*held, q.id]).id in other_queries
+        # On the first run itself the limit holds while the leases are live ...
+        assert lease_next(s, ids["admin"], [ids["run"]], 60, exclude=held) is None
+    _expire(factory, held)
+    with transaction(factory) as s:
+        # ... and expired leases never count.
+        q = lease_next(s, ids["admin"], [ids["run"]], 60, exclude=held)
+        assert q is not None and q.id == ids["queries"][0]
+
+
+def test_released_leases_go_back_to_the_queue(setup: Any) -> None:
+    factory, ids = setup
+    with transaction(factory) as s:
+        a = lease_next(s, ids["t1"], [ids["run"]], 60)
+        b = lease_next(s, ids["t1"], [ids["run"]], 60, exclude=[a.id] if a else [])
+        c = lease_next(s, ids["t2"], [ids["run"]], 60)
+        assert a is not None and b is not None and c is not None
+        assert release_leases(s, ids["t1"], [ids["run"]], [a.id, b.id, c.id]) == 2  # only the caller's
+    with transaction(factory) as s:
+        statuses = {q.id: (q.status, q.leased_to) for q in s.scalars(select(QueryRecord))}
+        assert statuses[a.id] == statuses[b.id] == (QueryStatus.PENDING, None)
+        assert statuses[c.id] == (QueryStatus.LEASED, ids["t2"])
+        assert lease_next(s, ids["t2"], [ids["run"]], 60, exclude=[c.id]).id == a.id  # highest first again
+        with pytest.raises(QueueConflict, match="do not hold"):
+            answer(s, s.get(QueryRecord, b.id), ids["t1"], "first", 5)
+
+
+@pytest.mark.parametrize("action", [RunAction.PAUSE, RunAction.STOP])
+def test_pausing_or_stopping_a_run_releases_its_leases(setup: Any, action: RunAction) -> None:
+    factory, ids = setup
+    with transaction(factory) as s:
+        s.get(Run, ids["run"]).status = RunStatus.RUNNING
+        assert lease_next(s, ids["t1"], [ids["run"]], 60) is not None
+    with transaction(factory) as s:
+        run = s.get(Run, ids["run"])
+        assert request(s, run, action) in (RunStatus.PAUSING, RunStatus.STOPPING)
+        leased = s.scalar(select(func.count()).where(QueryRecord.status == QueryStatus.LEASED))
+        assert leased == 0
+        assert lease_next(s, ids["t1"], [ids["run"]], 60) is None  # a halted run hands out no pairs
+    if action is RunAction.PAUSE:
+        with transaction(factory) as s:
+            request(s, s.get(Run, ids["run"]), RunAction.RESUME)
+            assert lease_next(s, ids["t1"], [ids["run"]], 60) is not None

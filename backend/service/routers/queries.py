@@ -36,10 +36,12 @@ from backend.service.schemas import (
     QueryOut,
     QueryRewards,
     QueueState,
+    ReleasedOut,
+    ReleaseIn,
     UndoIn,
 )
 from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, TrajectoryRecord
-from storage.queue import QueueConflict, answer, lease_next, teacher_progress, undo_last
+from storage.queue import QueueConflict, answer, lease_next, release_leases, teacher_progress, undo_last
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[IdText | None, Query(description="Only this run")]
@@ -230,6 +232,12 @@ def undo(request: Request, body: UndoIn, session: SessionDep, caller: CallerDep,
     except QueueConflict as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     return query_out(request, session, signer, q, caller)
+
+
+@router.post("/release", summary="Hand the pairs you hold back to the queue (you left the label page)")
+def release(body: ReleaseIn, session: SessionDep, caller: CallerDep) -> ReleasedOut:
+    allowed = _scope(session, caller, body.run_id)
+    return ReleasedOut(released=release_leases(session, caller.user.id, allowed, body.query_ids))
 
 
 @router.get("/{query_id:int}/rewards", summary="Per-step true rewards of both clips (oracle tokens only)")

@@ -1,0 +1,69 @@
+"""When a query may be shown: the one rule, whatever made its clips (this round's renderer, an
+earlier round's, another worker's).
+
+A query is ready once every one of its clips is rendered. A query with a clip that failed to
+render can never be shown, so it leaves the queue rather than wait as "rendering" for ever.
+Both are decided here, in SQL over the query's clips (``query_clip_ids`` and ``_clips_where``
+are the only places that know a query's clips are its first and second trajectory).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from sqlalchemy import ColumnElement, exists, or_, update
+from sqlalchemy.orm import Session, aliased
+
+from storage.events import add_event
+from storage.models import ClipStatus, QueryRecord, QueryStatus, TrajectoryRecord
+
+OPEN_QUERY_STATUSES = (QueryStatus.PENDING, QueryStatus.LEASED)
+"""A query that may still be answered."""
+
+CLIP = aliased(TrajectoryRecord, name="clip")
+"""One clip of the query under test, in the conditions below."""
+
+
+def query_clip_ids(q: QueryRecord) -> list[int]:
+    """The trajectories a query shows, left to right."""
+    return [q.first_id, q.second_id]
+
+
+def _clips_where(condition: ColumnElement[bool]) -> ColumnElement[bool]:
+    """Some clip of the (outer) query satisfies ``condition`` on the aliased trajectory."""
+    return exists().where(or_(CLIP.id == QueryRecord.first_id, CLIP.id == QueryRecord.second_id), condition)
+
+
+def has_clip_to_render(todo: ColumnElement[bool]) -> ColumnElement[bool]:
+    """The query has a clip that the renderer may take (``todo``, written over :data:`CLIP`)."""
+    return _clips_where(todo)
+
+
+def settle_queries(
+    session: Session, run_id: int | None = None, trajectory_ids: Sequence[int] | None = None
+) -> tuple[int, int]:
+    """Mark ready the open queries whose clips are all rendered, and expire those with a clip
+    that failed; only the run's (``run_id``) or those showing ``trajectory_ids`` if given.
+    Returns (made ready, expired)."""
+    scope: list[ColumnElement[bool]] = [QueryRecord.ready.is_(False), QueryRecord.status.in_(OPEN_QUERY_STATUSES)]
+    if run_id is not None:
+        scope.append(QueryRecord.run_id == run_id)
+    if trajectory_ids is not None:
+        ids = list(trajectory_ids)
+        scope.append(or_(QueryRecord.first_id.in_(ids), QueryRecord.second_id.in_(ids)))
+    failed = session.execute(
+        update(QueryRecord)
+        .where(*scope, _clips_where(CLIP.clip_status == ClipStatus.FAILED))
+        .values(status=QueryStatus.EXPIRED, leased_to=None, lease_expires_at=None)
+        .returning(QueryRecord.id, QueryRecord.run_id)
+        .execution_options(synchronize_session=False)
+    ).all()
+    for query_id, query_run in failed:
+        add_event(session, query_run, "query_dropped", {"query_id": query_id, "reason": "a clip failed to render"})
+    ready = session.execute(
+        update(QueryRecord)
+        .where(*scope, ~_clips_where(CLIP.clip_status != ClipStatus.READY))
+        .values(ready=True)
+        .execution_options(synchronize_session=False)
+    )
+    return int(ready.rowcount), len(failed)  # type: ignore[attr-defined]
