@@ -81,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_flags(w)
     w.add_argument("--seeds", help="seeds to warm: 0-4, 0,2,7 or 3 (default: --seed)")
     w.add_argument("--config", help="TOML or JSON file with any RunConfig fields (those of the runs to come)")
+    w.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     from backend.service_cli import add_parsers
 
@@ -191,6 +192,51 @@ def _progress_printer(total: int, quiet: bool) -> Any:
     return bar, update
 
 
+class _PretrainProgress:
+    """Progress of one seed's pre-training on stderr, with the time left: a tqdm bar on a
+    terminal, a line every 30 s in a log (where a bar's carriage returns would pile up)."""
+
+    def __init__(self, seed: int, total: int, quiet: bool) -> None:
+        import time
+
+        self.seed, self.total, self.quiet = seed, total, quiet
+        self.start, self.last = time.monotonic(), -float("inf")
+        self.bar = None
+        if not quiet and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="step", dynamic_ncols=True, desc=f"seed {seed}", smoothing=0.05)
+
+    def update(self, p: Any) -> None:
+        import time
+
+        done = min(p.env_steps, self.total)
+        if self.bar is not None:
+            self.bar.update(done - self.bar.n)
+            self.bar.set_postfix_str(p.phase)
+            return
+        now = time.monotonic()
+        if self.quiet or now - self.last < 30:
+            return
+        self.last = now
+        rate = p.steps_per_second
+        left = f"about {(self.total - done) / rate / 60:.0f} min left" if rate > 0 else "estimating the time left"
+        print(f"pretrain seed {self.seed}: {done:,} / {self.total:,} steps ({p.phase}), {rate:.1f} steps/s, "
+              f"{left}, {(now - self.start) / 60:.1f} min so far", file=sys.stderr, flush=True)  # fmt: skip
+
+    def close(self, finished: bool) -> None:
+        import time
+
+        if self.bar is not None:
+            if finished:
+                self.bar.update(self.total - self.bar.n)
+            self.bar.close()
+        elif not self.quiet:
+            minutes = (time.monotonic() - self.start) / 60
+            what = "done" if finished else "stopped"
+            print(f"pretrain seed {self.seed}: {what} in {minutes:.1f} min", file=sys.stderr, flush=True)
+
+
 def _fresh_run_dir(base: Path) -> Path:
     """``base``, or ``base-2``, ``base-3``... : never an existing run (so `make run` can repeat)."""
     candidate, n = base, 1
@@ -234,7 +280,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     import time
     from dataclasses import replace
 
-    from backend.learner.algorithms import shares_pretraining
+    from backend.learner.algorithms import pretrain_length, shares_pretraining
     from backend.learner.config import to_dict
     from backend.service_cli import _settings
     from backend.warm_start import cache_ready, parse_seeds, warm
@@ -251,7 +297,12 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
             print(json.dumps({"task": one.task, "seed": seed, "cache": "ready"}))
             continue
         t0 = time.perf_counter()
-        path = warm(one)
+        shown = _PretrainProgress(seed, pretrain_length(one), args.quiet)
+        path = None
+        try:
+            path = warm(one, on_progress=shown.update)
+        finally:
+            shown.close(path is not None)
         print(json.dumps({"task": one.task, "seed": seed, "cache": "warmed", "path": str(path),
                           "seconds": round(time.perf_counter() - t0, 1)}), flush=True)  # fmt: skip
     return 0

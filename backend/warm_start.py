@@ -14,13 +14,16 @@ caches ready for the runs teachers create:
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Callable, Iterable
 from dataclasses import replace
 from pathlib import Path
 
 from backend.compose import check_config, pretrain_cache_path
 from backend.learner.algorithms import shares_pretraining
+from backend.learner.checkpoint import CHECKPOINT_NAME
 from backend.learner.config import ConfigError, RunConfig
+from backend.learner.trainer import Progress
 
 SEED_HORIZON = 64
 """Seeds looked at when choosing one for a new run (a cache beyond it is not searched for)."""
@@ -71,18 +74,49 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(seeds)
 
 
-def warm(cfg: RunConfig, keep_going: Callable[[], bool] | None = None) -> Path | None:
+def partial_dir(cfg: RunConfig) -> Path:
+    """Where a pre-training that gave way keeps its checkpoint, to go on from there next time."""
+    cache = pretrain_cache_path(cfg)
+    return cache.with_name(f"{cache.stem}.partial")
+
+
+def warm(
+    cfg: RunConfig,
+    keep_going: Callable[[], bool] | None = None,
+    on_progress: Callable[[Progress], None] | None = None,
+) -> Path | None:
     """Pre-train ``cfg`` into its cache unless it is there. Returns the cache file, or None
-    where the method shares no pre-training or ``keep_going`` said stop (nothing is cached
-    then; the next warm starts again)."""
-    from backend.compose import build_trainer
+    where the method shares no pre-training or ``keep_going`` said stop. A pre-training that
+    stops short is checkpointed (at an episode end) and the next warm of the same settings goes
+    on from there, so an idle worker that gives way to runs again and again still finishes."""
+    from backend.compose import build_trainer, resume_trainer
 
     cfg = check_config(cfg)
     if not shares_pretraining(cfg):
         return None
-    trainer = build_trainer(cfg, None)
+    if cache_ready(cfg):
+        return pretrain_cache_path(cfg)
+    folder = partial_dir(cfg)
+    trainer = None
+    if (folder / CHECKPOINT_NAME).is_file():
+        try:
+            trainer = resume_trainer(folder, config=cfg)
+        except (ConfigError, OSError, KeyError, RuntimeError):  # an older or broken one: start afresh
+            trainer = None
+    if trainer is None:
+        shutil.rmtree(folder, ignore_errors=True)
+        trainer = build_trainer(cfg, folder)
+
+    def progress(p: Progress) -> bool:
+        if on_progress is not None:
+            on_progress(p)
+        return keep_going is None or keep_going()
+
     try:
-        trainer.pretrain(None if keep_going is None else (lambda _p: keep_going()))
+        trainer.pretrain(progress)
     finally:
         trainer.close()
-    return pretrain_cache_path(cfg) if cache_ready(cfg) else None
+    if not cache_ready(cfg):
+        return None
+    shutil.rmtree(folder, ignore_errors=True)
+    return pretrain_cache_path(cfg)

@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 BURN = "while True: pass"
 
 
-def child_train(task: str, seconds: float, share: float, out: str) -> None:
+def child_train(task: str, seconds: float, share: float, out: str, threads: int = 2) -> None:
     """Train ``task`` for ``seconds`` past its random steps; print env steps/s over that time."""
     import threading
     from dataclasses import replace
@@ -32,7 +32,7 @@ def child_train(task: str, seconds: float, share: float, out: str) -> None:
     from backend.learner.config import PretrainConfig, RunConfig
 
     pre = PretrainConfig(random_steps=300, entropy_steps=10**7, cache=False)
-    cfg = replace(RunConfig(task=task, demos=0, pretrain=pre, data_dir=out, threads=2), steps=10**7)
+    cfg = replace(RunConfig(task=task, demos=0, pretrain=pre, data_dir=out, threads=threads), steps=10**7)
     trainer = build_trainer(cfg, None)
     trainer.yield_share = share
     result: dict[str, float] = {}
@@ -55,9 +55,9 @@ def child_train(task: str, seconds: float, share: float, out: str) -> None:
     print(json.dumps(result), flush=True)
 
 
-def train(task: str, seconds: float, niceness: int, share: float, tmp: Path) -> subprocess.Popen[str]:
+def train(task: str, seconds: float, niceness: int, share: float, tmp: Path, threads: int = 2) -> subprocess.Popen[str]:
     cmd = [sys.executable, __file__, "--child-train", "--task", task, "--seconds", str(seconds),
-           "--share", str(share), "--out", str(tmp)]  # fmt: skip
+           "--share", str(share), "--out", str(tmp), "--threads", str(threads)]  # fmt: skip
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True,
                             preexec_fn=(lambda: os.nice(niceness)) if niceness else None)  # fmt: skip
 
@@ -94,10 +94,11 @@ def main() -> None:
     p.add_argument("--pairs", type=int, default=4)
     p.add_argument("--share", type=float, default=0.5, help="RENDER_YIELD_SHARE of the new coordination")
     p.add_argument("--child-train", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--threads", type=int, default=2, help=argparse.SUPPRESS)
     p.add_argument("--out", default=str(ROOT / "bench" / "results" / "fair_share.json"))
     args = p.parse_args()
     if args.child_train:
-        child_train(args.task, args.seconds, args.share, args.out)
+        child_train(args.task, args.seconds, args.share, args.out, args.threads)
         return
     from backend.machine import machine_info
     from backend.render.gl import choose_gl_backend

@@ -10,12 +10,16 @@ are the only places that know a query's clips are its first and second trajector
 from __future__ import annotations
 
 from collections.abc import Sequence
+from datetime import timedelta
 
 from sqlalchemy import ColumnElement, exists, or_, update
 from sqlalchemy.orm import Session, aliased
 
 from storage.events import add_event
 from storage.models import ClipStatus, QueryRecord, QueryStatus, TrajectoryRecord
+
+RECLAIM_AFTER = timedelta(minutes=2)
+"""A clip claimed this long ago by a renderer that has not finished it is taken again."""
 
 OPEN_QUERY_STATUSES = (QueryStatus.PENDING, QueryStatus.LEASED)
 """A query that may still be answered."""

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 from backend.cli import main
 from backend.compose import build_trainer, pretrain_cache_path
 from backend.learner.config import ConfigError, Method, PretrainConfig, RunConfig, SACConfig
-from backend.warm_start import cache_ready, choose_seed, parse_seeds, seeds_to_warm, warm
+from backend.warm_start import cache_ready, choose_seed, parse_seeds, partial_dir, seeds_to_warm, warm
 from tests.conftest import tiny_config
 
 
@@ -63,6 +64,32 @@ def test_a_warm_start_skips_pretraining_and_a_stopped_warm_caches_nothing(tmp_pa
         trainer.close()
 
 
+def test_a_warm_that_gave_way_goes_on_from_where_it_stopped(tmp_path: Path) -> None:
+    import torch
+
+    base = replace(tiny_config(tmp_path), pretrain=PretrainConfig(random_steps=40, entropy_steps=260))
+    cfg = replace(base, data_dir=str(tmp_path / "interrupted"), checkpoint_interval=10_000)
+    steps: list[int] = []
+
+    def give_way_at_100(p: Any) -> None:
+        steps.append(p.env_steps)
+
+    assert warm(cfg, lambda: not steps or steps[-1] < 100, give_way_at_100) is None
+    stopped_at = steps[-1]
+    assert 100 <= stopped_at < 300 and (partial_dir(cfg) / "checkpoint.pt").is_file()
+    steps.clear()
+    assert warm(cfg, on_progress=give_way_at_100) == pretrain_cache_path(cfg)
+    assert min(steps) == stopped_at  # from where it stopped, not from scratch
+    assert not partial_dir(cfg).exists()
+    # The same state as a pre-training that never stopped.
+    whole = replace(cfg, data_dir=str(tmp_path / "whole"))
+    assert warm(whole) is not None
+    a, b = (torch.load(pretrain_cache_path(c), weights_only=False) for c in (cfg, whole))
+    assert a["env_steps"] == b["env_steps"]
+    actor_a, actor_b = a["sac"]["actor"], b["sac"]["actor"]
+    assert actor_a.keys() == actor_b.keys() and all(torch.equal(actor_a[k], actor_b[k]) for k in actor_a)
+
+
 def test_ailp_pretrain_warms_the_services_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:  # type: ignore[no-untyped-def]
     monkeypatch.setenv("DATA_DIR", str(tmp_path / "data"))
     monkeypatch.setenv("WORKER_THREADS", "1")
@@ -70,7 +97,10 @@ def test_ailp_pretrain_warms_the_services_cache(tmp_path: Path, monkeypatch: pyt
              "--sac.hidden-sizes", "32", "32", "--sac.batch-size", "32"]  # fmt: skip
     assert main(["pretrain", *flags, "--seeds", "0-1"]) == 0
     assert main(["pretrain", *flags, "--seeds", "1,2"]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    out = capsys.readouterr()
+    lines = out.out.splitlines()
+    # Progress on stderr, with the time left (lines in a log; a bar on a terminal).
+    assert "pretrain seed 0: 0 / 80 steps (random)" in out.err and "pretrain seed 0: done in" in out.err
     assert [('"cache": "ready"' in line, '"seed": ' + s in line) for line, s in zip(lines, "0112", strict=True)] == [
         (False, True),
         (False, True),

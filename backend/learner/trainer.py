@@ -124,6 +124,7 @@ class Trainer:
         environment step (a worker's clip renderer has pairs to render: it gets the CPU without
         the training running at a lower priority than the rest of the machine)."""
         self._rate = RecentRate()
+        self._rate_phase = ""
         self._pretrain_only = False
         self.algo: Algorithm = ALGORITHMS[cfg.method](self)
         """The run's method (the only part that differs between methods)."""
@@ -159,7 +160,7 @@ class Trainer:
             self.started = True
         self._recorder = None
         self.stopped = False
-        self._rate = RecentRate()
+        self._rate, self._rate_phase = RecentRate(), self._phase()
         self._rate.observe(time.perf_counter(), self.env_steps)
         while True:
             if self._recorder is None:
@@ -299,7 +300,11 @@ class Trainer:
 
     def steps_per_second(self) -> float:
         """Environment steps per second over the last minute or so (what a time-left estimate
-        needs: the speed now, not the average since the start)."""
+        needs: the speed now, not the average since the start), measured afresh in each phase
+        (random steps run many times faster than SAC updates); 0 while it is being measured."""
+        phase = self._phase()
+        if phase != self._rate_phase:
+            self._rate, self._rate_phase = RecentRate(), phase
         self._rate.observe(time.perf_counter(), self.env_steps)
         return self._rate.rate()
 
@@ -397,10 +402,13 @@ class Trainer:
 
 
 class RecentRate:
-    """A count's rate over a sliding window of recent observations."""
+    """A count's rate over a sliding window of recent observations; 0 (unknown) until the
+    observations span ``min_span_seconds``, so that an estimate made from it does not leap
+    about on the first few seconds of a phase."""
 
-    def __init__(self, window_seconds: float = 60.0) -> None:
+    def __init__(self, window_seconds: float = 60.0, min_span_seconds: float = 15.0) -> None:
         self.window = window_seconds
+        self.min_span = min_span_seconds
         self.samples: deque[tuple[float, int]] = deque()
 
     def observe(self, t: float, count: int) -> None:
@@ -413,7 +421,7 @@ class RecentRate:
         if len(self.samples) < 2:
             return 0.0
         (t0, c0), (t1, c1) = self.samples[0], self.samples[-1]
-        return (c1 - c0) / (t1 - t0) if t1 > t0 else 0.0
+        return (c1 - c0) / (t1 - t0) if t1 - t0 >= self.min_span and t1 > t0 else 0.0
 
 
 class PretrainCache:

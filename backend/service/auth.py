@@ -110,7 +110,8 @@ class ClipSigner:
 def list_tokens(session: Session, include_revoked: bool = True) -> list[TokenOut]:
     rows = session.execute(select(Token, User).join(User, User.id == Token.user_id).order_by(Token.id)).all()
     access: dict[int, list[int]] = {}
-    for user_id, run_id in session.execute(select(RunAccess.user_id, RunAccess.run_id).order_by(RunAccess.run_id)):
+    live = select(RunAccess.user_id, RunAccess.run_id).where(RunAccess.revoked_at.is_(None))
+    for user_id, run_id in session.execute(live.order_by(RunAccess.run_id)):
         access.setdefault(int(user_id), []).append(int(run_id))
     return [
         TokenOut(

@@ -169,7 +169,11 @@ AdminDep = Annotated[Caller, Depends(require_admin)]
 def _run_ids(session: Session, caller: Caller) -> list[int] | None:
     if caller.is_admin:
         return None
-    return list(session.scalars(select(RunAccess.run_id).where(RunAccess.user_id == caller.user.id)))
+    return list(
+        session.scalars(
+            select(RunAccess.run_id).where(RunAccess.user_id == caller.user.id, RunAccess.revoked_at.is_(None))
+        )
+    )
 
 
 def visible_run_ids(session: Session, caller: Caller) -> list[int] | None:

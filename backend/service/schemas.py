@@ -256,7 +256,10 @@ class QueueState(BaseModel):
     ready: int
     """Pairs ready to label now (visible to this teacher)."""
     rendering: int
-    """Pairs asked by the learner whose clips are being rendered."""
+    """Pairs asked by the learner whose clips are not rendered yet."""
+    rendering_now: int
+    """Clips of those pairs that a renderer is making right now (0 with pairs waiting: no worker
+    is rendering them)."""
     estimate_seconds: float | None
     """When the next pair should be ready, if one is being rendered."""
 
@@ -276,6 +279,9 @@ class LabelProgress(BaseModel):
 
 class NextQuery(BaseModel):
     query: QueryOut | None
+    run_id: int | None
+    """The run this answer is about: the one asked for, else the pair's, else the caller's only
+    open run (None: several runs and no pair)."""
     queue: QueueState
     progress: LabelProgress
 
@@ -457,6 +463,8 @@ class InvitedOut(BaseModel):
     name: str
     role: Role
     invited_at: datetime
+    revoked_at: datetime | None
+    """When the invitation was withdrawn (they no longer see the run); null while it stands."""
     labels: int
     """Their labels on this run, less those undone."""
     median_seconds: float | None

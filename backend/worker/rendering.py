@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import time
-from datetime import datetime, timedelta
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import ColumnElement, or_, select, update
@@ -24,10 +24,9 @@ from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, transaction
 from storage.events import add_event
 from storage.models import ClipStatus, QueryRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
-from storage.readiness import CLIP, OPEN_QUERY_STATUSES, has_clip_to_render, settle_queries
+from storage.readiness import CLIP, OPEN_QUERY_STATUSES, RECLAIM_AFTER, has_clip_to_render, settle_queries
 
 log = logging.getLogger("ailp.render")
-RECLAIM_AFTER = timedelta(minutes=2)
 
 
 def clip_settings(settings: Settings) -> ClipSettings:

@@ -122,11 +122,13 @@ try {
   result.answered_after_enter = await count();
   // The keyboard traps: focus left on Speed, on the scrubber, on Loop; the shortcuts still act.
   result.traps = {};
-  await page.selectOption("#speed", "1.5");
-  await page.focus("#speed");
+  // Speed is a group of buttons: no list opens to swallow the keys (a <select> did, until Escape).
+  await page.click('[data-speed="1.5"]');
+  await page.focus('[data-speed="1.5"]');
+  await page.keyboard.press("Enter"); // a focused speed button does what it says, nothing more
   await page.keyboard.press("ArrowRight");
   await answered(2);
-  result.traps.speed = { value: await page.inputValue("#speed"), answered: await count() };
+  result.traps.speed = { value: await page.getAttribute("#speed", "data-value"), answered: await count() };
   await page.waitForTimeout(WATCH_MS);
   await page.click("#scrub");
   await page.focus("#scrub");
@@ -134,13 +136,16 @@ try {
   await answered(3);
   result.traps.scrubber = { answered: await count() };
   await page.waitForTimeout(WATCH_MS);
-  await page.click("#loop"); // unticks it: a click is the control's
-  await page.focus("#loop");
+  await page.click("#loop"); // unticks it: a click is the control's, and gives focus back
+  await page.waitForFunction(() => document.activeElement?.id !== "loop", null, { timeout: 5_000 });
   const before = { loop: await page.isChecked("#loop"), play: await page.textContent("#play") };
-  await page.keyboard.press(" ");
+  await page.keyboard.press(" "); // no control focused: Space plays or pauses
   await page.waitForFunction((t) => document.querySelector("#play").textContent !== t, before.play, { timeout: 5_000 });
-  result.traps.loop = { before, after: { loop: await page.isChecked("#loop"), play: await page.textContent("#play") },
-    answered: await count() };
+  const afterSpace = { loop: await page.isChecked("#loop"), play: await page.textContent("#play") };
+  await page.focus("#loop"); // reached with the keyboard: Space is the checkbox's
+  await page.keyboard.press(" ");
+  result.traps.loop = { before, afterSpace, focusedSpace: { loop: await page.isChecked("#loop"),
+    play: await page.textContent("#play") }, answered: await count() };
   await page.keyboard.press("ArrowDown");
   await answered(4);
   step("answered with the keyboard");
@@ -149,6 +154,68 @@ try {
   step("undid one");
   await page.keyboard.press("ArrowLeft");
   await page.waitForFunction(() => window.__ailp.answered >= 5, null, { timeout: 240_000 });
+
+  // Every control of the label page by keyboard alone: Tab reaches it, Enter or Space uses it,
+  // the answer keys answer whatever has focus, and Tab never lands on an answer button.
+  const tabTo = async (selector) => {
+    await page.evaluate(() => document.activeElement?.blur());
+    for (let i = 0; i < 60; i++) {
+      await page.keyboard.press("Tab");
+      if (await page.evaluate((sel) => document.activeElement?.matches(sel) ?? false, selector)) return true;
+    }
+    throw new Error(`Tab never reached ${selector}`);
+  };
+  result.keyboard = { order: [] };
+  const k = result.keyboard;
+  // Undo by its button, then answer again from the keyboard while the button keeps focus.
+  await tabTo("#undo");
+  await page.keyboard.press("Enter");
+  await page.waitForFunction(() => document.querySelector("#label-status").textContent.startsWith("Undone"), null,
+    { timeout: 30_000 }).catch(async (e) => {
+    throw new Error(`undo by Enter: ${JSON.stringify(await page.evaluate(() => ({
+      focus: document.activeElement?.id, status: document.querySelector("#label-status").textContent,
+      probe: window.__ailp, videos: [...document.querySelectorAll("video")].map((v) => [v.id, v.readyState, v.src.slice(-40)]),
+      error: document.querySelector("#label-error").textContent })))} ${e}`);
+  });
+  k.undo_by_enter = true;
+  await page.waitForFunction(() => window.__ailp.shown !== null);
+  await page.waitForTimeout(WATCH_MS);
+  await page.keyboard.press("ArrowLeft");
+  await page.waitForFunction(() => window.__ailp.answered >= 6, null, { timeout: 60_000 });
+  k.answered_with_undo_focused = await count();
+  await page.evaluate(() => document.activeElement?.blur());
+  for (let i = 0; i < 30; i++) {
+    await page.keyboard.press("Tab");
+    result.keyboard.order.push(await page.evaluate(() => {
+      const el = document.activeElement;
+      return el?.id || el?.getAttribute("href") || el?.textContent?.trim().slice(0, 20) || el?.tagName;
+    }));
+  }
+  await page.waitForFunction(() => window.__ailp.shown !== null && document.querySelector("#play").textContent === "Pause",
+    null, { timeout: 30_000 }).catch(() => undefined);
+  const playText = () => page.textContent("#play");
+  await tabTo("#play");
+  k.play_before = await playText();
+  await page.keyboard.press("Enter");
+  k.play_after_enter = await playText();
+  await page.keyboard.press(" ");
+  k.play_after_space = await playText();
+  await tabTo('[data-speed="2"]');
+  await page.keyboard.press(" ");
+  k.speed_after_space = await page.getAttribute("#speed", "data-value");
+  await tabTo('[data-speed="1"]');
+  await page.keyboard.press("Enter");
+  k.speed_after_enter = await page.getAttribute("#speed", "data-value");
+  await tabTo("#loop");
+  const loopWas = await page.isChecked("#loop");
+  await page.keyboard.press(" ");
+  k.loop_toggled = (await page.isChecked("#loop")) !== loopWas;
+  await tabTo(".shortcuts summary");
+  const openWas = await page.evaluate(() => document.querySelector(".shortcuts").open);
+  await page.keyboard.press("Enter");
+  k.shortcuts_toggled = (await page.evaluate(() => document.querySelector(".shortcuts").open)) !== openWas;
+  await page.keyboard.press("Enter");
+  step("label page by keyboard alone");
   await page.waitForFunction(() => document.querySelector("#stat-total").textContent === "4");
   result.page_total = await page.textContent("#stat-total");
   result.ready_ms = await page.evaluate(() => window.__ailp.readyTimes);
@@ -157,6 +224,7 @@ try {
   result.label_task = await page.textContent("#label-task");
   result.label_goal = await page.textContent("#label-goal");
   result.label_title = await page.textContent("#label-title");
+  result.label_phase = await page.textContent("#label-phase");
   step("counts on the label page");
   // The counts are the server's: a reload keeps them.
   await page.reload();
@@ -203,9 +271,11 @@ try {
   const anaRow = page.locator("#teachers tbody tr", { hasText: "ana" });
   result.invite.listed = await anaRow.count();
   await anaRow.locator('button[data-action="revoke"]').click();
-  await page.waitForFunction(() => ![...document.querySelectorAll("#teachers tbody tr td:first-child")]
+  await page.waitForFunction(() => [...document.querySelectorAll("#teachers tbody tr.revoked td:first-child")]
     .some((td) => td.textContent === "ana"), null, { timeout: 10_000 });
   result.invite.after = await me(anaToken);
+  result.invite.kept = { listed: await anaRow.count(), status: await anaRow.locator(".status.revoked").textContent(),
+    labels: await anaRow.locator('td[data-col="Labels"]').textContent() };
   result.invite.note = await page.textContent("#invite-result");
   step("invited and revoked a teacher");
 
@@ -231,12 +301,23 @@ try {
     await page.goto(`${BASE}/#/runs`);
     await page.waitForSelector(`tr[data-run="${result.run_id}"]`);
     await page.screenshot({ path: join(OUT, "screens", `runs-${size}.png`), fullPage: true });
+    const runsOut = await page.evaluate((id) => {
+      const row = document.querySelector(`tr[data-run="${id}"]`);
+      const cells = [...row.querySelectorAll("td")].map((td, i) => [td.dataset.col ?? `cell ${i}`, td]);
+      cells.push(["Label button", row.querySelector('a[href^="#/label/"]')]);
+      return cells.filter(([, el]) => { const r = el.getBoundingClientRect();
+        return r.width === 0 || r.left < 0 || r.right > window.innerWidth; }).map(([name]) => name);
+    }, result.run_id);
+    const runsFit = await page.evaluate(() => document.documentElement.scrollWidth <= window.innerWidth);
     await page.goto(`${BASE}/#/runs/${result.run_id}`);
     await page.waitForSelector("#dash-status");
     await page.waitForSelector(".chart .uplot canvas", { timeout: 30_000 });
     await page.screenshot({ path: join(OUT, "screens", `dashboard-${size}.png`), fullPage: true });
     const fits = () => page.evaluate(() => document.documentElement.scrollWidth <= window.innerWidth);
-    const dashboardFits = await fits();
+    const dashboardFits = await fits() && await page.evaluate(() => {
+      const t = document.querySelector("#teachers");
+      return !t || (t.getBoundingClientRect().right <= window.innerWidth && t.scrollWidth <= t.parentElement.clientWidth);
+    });
     await page.goto(`${BASE}/#/label/${result.run_id}`);
     await page.waitForFunction(() => window.__ailp && window.__ailp.shown !== null, null, { timeout: 90_000 });
     await page.waitForTimeout(400);
@@ -246,10 +327,40 @@ try {
         const r = document.querySelector(sel).getBoundingClientRect();
         return !(r.top >= 0 && r.left >= 0 && r.bottom <= window.innerHeight && r.right <= window.innerWidth && r.width > 0);
       }));
-    result.layout[size] = { label_fits: await fits(), dashboard_fits: dashboardFits, out_of_view: inView };
+    result.layout[size] = { label_fits: await fits(), dashboard_fits: dashboardFits, out_of_view: inView,
+      runs_fit: runsFit, runs_out_of_view: runsOut };
   }
   await page.setViewportSize({ width: 1280, height: 800 });
   step("layouts");
+
+  // The route race: the runs page waits 3 s for /api/methods, and the admin opens Label before it
+  // has drawn. The runs page must never draw over the label page, and once the admin has moved on
+  // to the dashboard, keys store nothing and the label page's pairs are back in the queue.
+  const runInfo = async () => (await (await fetch(`${BASE}/api/runs/${result.run_id}`,
+    { headers: { Authorization: `Bearer ${TOKEN}` } })).json()).feedback;
+  const labelsNow = async () => Object.values((await runInfo()).labels).reduce((a, b) => a + b, 0);
+  const slowMethods = async (route) => { await new Promise((r) => setTimeout(r, 3000)); await route.continue(); };
+  await page.route("**/api/methods", slowMethods);
+  const race = { labels_before: await labelsNow() };
+  await page.evaluate(() => { location.hash = "#/runs"; });
+  await page.click('#nav a[href="#/label"]'); // at once, before the runs page has drawn
+  await page.waitForFunction(() => window.__ailp && window.__ailp.shown !== null, null, { timeout: 90_000 });
+  await page.waitForTimeout(3_500); // the runs page's requests come back meanwhile
+  race.runs_page_drawn = await page.isVisible("#create-run");
+  race.label_page_shown = await page.isVisible("#label-title");
+  // #/label names the run whose pair is playing.
+  race.label_title = await page.textContent("#label-title");
+  race.label_task = await page.textContent("#label-task");
+  race.held_on_label = (await runInfo()).queries_leased;
+  await page.evaluate((id) => { location.hash = `#/runs/${id}`; }, result.run_id);
+  await page.waitForSelector("#dash-status");
+  for (const key of ["ArrowLeft", "ArrowDown", "ArrowUp", "ArrowRight"]) await page.keyboard.press(key);
+  await page.waitForTimeout(1_500);
+  race.labels_after = await labelsNow();
+  race.held_after_leaving = (await runInfo()).queries_leased;
+  await page.unroute("**/api/methods", slowMethods);
+  result.race = race;
+  step("route race");
 
   // Pause from the runs list: the row shows the request at once, before the worker confirms.
   await page.goto(`${BASE}/#/runs`);
@@ -294,6 +405,25 @@ try {
   await page.waitForSelector(".opblock", { timeout: 30_000 });
   result.docs_operations = await page.locator(".opblock").count();
   step("docs");
+
+  // The nav by keyboard: Runs and Label links on Enter, Sign out on Space.
+  await page.goto(`${BASE}/#/runs/${result.run_id}`);
+  await page.waitForSelector("#dash-status");
+  const nav = {};
+  await tabTo('#nav a[href="#/runs"]');
+  await page.keyboard.press("Enter");
+  await page.waitForSelector("#runs-body");
+  nav.runs = await page.evaluate(() => location.hash);
+  await tabTo('#nav a[href="#/label"]');
+  await page.keyboard.press("Enter");
+  await page.waitForSelector("#label-title");
+  nav.label = await page.evaluate(() => location.hash);
+  await tabTo("#sign-out");
+  await page.keyboard.press(" ");
+  await page.waitForSelector("#token");
+  nav.signed_out = await page.evaluate(() => location.hash);
+  result.keyboard_nav = nav;
+  step("nav by keyboard");
 } finally {
   writeFileSync(join(OUT, "result.json"), JSON.stringify(result, null, 2));
   await browser.close();

@@ -32,21 +32,35 @@ function renderNav(): void {
   nav.hidden = !me;
 }
 
+// Each navigation gets its own slot in the page and a number. A page that is still loading when
+// the teacher moves on mounts into its detached slot (nobody sees it) and is left the moment it
+// resolves, so it can never draw over the page that followed it or keep its keys.
+let navigation = 0;
+
 async function route(): Promise<void> {
+  const mine = ++navigation;
   leave?.();
   leave = undefined;
-  me = me ?? (await whoAmI());
+  const who = me ?? (await whoAmI());
+  if (mine !== navigation) return;
+  me = who;
   renderNav();
   const hash = location.hash || "#/";
+  const slot = h("div", { class: "page", "data-route": hash });
+  root.replaceChildren(slot);
+  const adopt = (left: () => void) => {
+    if (mine === navigation) leave = left;
+    else left();
+  };
   if (!me || hash === "#/login") {
     if (hash !== "#/login") location.hash = "#/login";
-    else loginPage(root, (h2) => { me = null; go(h2); });
+    else loginPage(slot, (h2) => { me = null; go(h2); });
     return;
   }
   let m: RegExpMatchArray | null;
-  if ((m = hash.match(/^#\/runs\/(\d+)$/))) leave = await dashboardPage(root, Number(m[1]), me.role === "admin");
-  else if ((m = hash.match(/^#\/label(?:\/(\d+))?$/))) leave = labelPage(root, m[1] ? Number(m[1]) : null);
-  else leave = await runsPage(root, me.role === "admin");
+  if ((m = hash.match(/^#\/runs\/(\d+)$/))) adopt(await dashboardPage(slot, Number(m[1]), me.role === "admin"));
+  else if ((m = hash.match(/^#\/label(?:\/(\d+))?$/))) adopt(labelPage(slot, m[1] ? Number(m[1]) : null));
+  else adopt(await runsPage(slot, me.role === "admin"));
 }
 
 window.addEventListener("hashchange", () => void route());

@@ -34,10 +34,17 @@ describe("keys", () => {
   it("lets shortcuts win over a focused control, and never lets Enter answer", () => {
     // A range, a select or a checkbox would take the arrows and Space: the shortcut wins.
     expect(keyDecision("ArrowLeft", false, "other")).toEqual({ action: "left", block: true });
-    expect(keyDecision(" ", false, "activatable")).toEqual({ action: "playpause", block: true });
-    // Enter on a clicked (focused) answer button does nothing at all.
-    expect(keyDecision("Enter", false, "activatable")).toEqual({ action: null, block: true });
+    expect(keyDecision("ArrowLeft", false, "activatable")).toEqual({ action: "left", block: true });
+    expect(keyDecision("z", false, "activatable")).toEqual({ action: "undo", block: true });
+    // A focused button, link or checkbox does what it says on Enter and Space ...
+    expect(keyDecision(" ", false, "activatable")).toEqual({ action: null, block: false });
+    expect(keyDecision("Enter", false, "activatable")).toEqual({ action: null, block: false });
+    // ... elsewhere Space plays or pauses ...
+    expect(keyDecision(" ", false, "other")).toEqual({ action: "playpause", block: true });
     expect(keyDecision("Enter", false, "other")).toEqual({ action: null, block: false });
+    // ... and Enter on an answer button does nothing at all.
+    expect(keyDecision("Enter", false, "answer")).toEqual({ action: null, block: true });
+    expect(keyDecision(" ", false, "answer")).toEqual({ action: "playpause", block: true });
     // Typing stays typing, and browser shortcuts stay the browser's.
     expect(keyDecision("z", false, "text")).toEqual({ action: null, block: false });
     expect(keyDecision("ArrowLeft", true, "other")).toEqual({ action: null, block: false });
@@ -114,8 +121,16 @@ describe("LabelRate", () => {
   });
 
   it("explains the wait", () => {
-    expect(waitingMessage(2.4, 3)).toContain("about 2 s");
-    expect(waitingMessage(null, 0)).toContain("next round");
+    const run = { id: 4, status: "running", pretraining: null };
+    expect(waitingMessage({ rendering: 3, rendering_now: 1, estimate_seconds: 2.4 }, run)).toContain("about 2 s");
+    expect(waitingMessage({ rendering: 0, rendering_now: 0 }, run)).toContain("next round");
+    // "Preparing" only while a clip is being made; otherwise the state as it is.
+    expect(waitingMessage({ rendering: 2, rendering_now: 0 }, run)).toBe(
+      "2 pairs wait for clips that no worker is making right now; they appear once a training worker runs.");
+    expect(waitingMessage({ rendering: 0, rendering_now: 0 }, { ...run, status: "paused" })).toContain("is paused");
+    expect(waitingMessage({ rendering: 0, rendering_now: 0 }, { ...run, status: "completed" })).toContain("ended");
+    expect(waitingMessage({ rendering: 0, rendering_now: 0 }, { ...run, pretraining: "explores" })).toBe("explores");
+    expect(waitingMessage({ rendering: 0, rendering_now: 0 }, null)).toContain("your runs");
   });
 });
 
@@ -190,6 +205,8 @@ describe("a run's wait", () => {
   it("says the phase, the steps and the time left", () => {
     expect(phaseText(pre)).toBe("pre-training 1,250 / 10,000 steps · about 29 min left");
     expect(phaseText({ ...pre, seconds_left: null })).toBe("pre-training 1,250 / 10,000 steps");
+    expect(phaseText({ ...pre, seconds_left: null, status: "running" })).toBe(
+      "pre-training 1,250 / 10,000 steps · estimating the time left");
     expect(phaseFraction(pre)).toBeCloseTo(0.125);
     expect(pretrainingWait(pre)).toContain("1,250 of 10,000 steps, about 29 min left");
     expect(pretrainingWait({ ...pre, phase_label: "learning" })).toBeNull();

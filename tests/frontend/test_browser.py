@@ -64,7 +64,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
     db_url = f"sqlite:///{tmp_path / 'ailp.db'}"
     env = {**os.environ, "DATABASE_URL": db_url, "ARTIFACT_DIR": str(tmp_path / "art"),
            "DATA_DIR": str(tmp_path / "data"), "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKER_THREADS": "1",
-           "HEARTBEAT_SECONDS": "0.5", "POLL_SECONDS": "0.3"}  # fmt: skip
+           "HEARTBEAT_SECONDS": "0.5", "POLL_SECONDS": "0.3",
+           "UNDO_WINDOW_SECONDS": "20"}  # fmt: skip
     # A warm pre-training cache, as `ailp pretrain` leaves it, for a seed no run holds: a new run
     # without a seed takes it (a cold choice would be seed 0) and starts learning at once.
     (tmp_path / "pretrain.json").write_text(json.dumps({k: CONFIG[k] for k in ("sac", "pretrain")}))
@@ -79,6 +80,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
     try:
         wait_healthy(base)
         assert httpx.get(base).status_code == 200 and "AILP Teach" in httpx.get(base).text  # the UI is served
+        icon = httpx.get(f"{base}/favicon.ico")
+        assert icon.status_code == 200 and icon.headers["content-type"].startswith("image/")
         if OUT.exists():
             shutil.rmtree(OUT)
         run = subprocess.run(
@@ -100,11 +103,14 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["total_after_reload"] == "4"  # the server's count, not the page's
         # Every page shows where the run stands: phase, steps done of planned (and time left).
         assert re.fullmatch(r"(pre-training|learning) [\d,]+ / [\d,]+ steps.*", result["progress_note"])
-        assert re.fullmatch(r"learning [\d,]+ / 100,000 steps( · about .+ left)?", result["dashboard_progress"])
+        assert re.fullmatch(
+            r"learning [\d,]+ / 100,000 steps( · about .+ left| · estimating the time left)?",
+            result["dashboard_progress"],
+        )
         # Time to the first pair of a new run with a warm cache (the issue's goal: under 30 s).
         assert result["seed"] == 3 and result["first_pair_seconds"] < 30, result["first_pair_seconds"]
         assert re.fullmatch(r"\d+ of \d+", result["round_text"]), result["round_text"]
-        assert "point-reach" in result["label_task"]
+        assert "point-reach" in result["label_task"] and result["label_phase"]
         # Named at creation, confirmed, and its teachers told what "better" means.
         assert result["created"].startswith(f'Created run #{result["run_id"]} "browser run" (seed 3)')
         assert "green ring" in result["instructions_placeholder"]  # the task's own sentence, by default
@@ -117,18 +123,41 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["traps"]["speed"] == {"value": "1.5", "answered": 2}
         assert result["traps"]["scrubber"] == {"answered": 3}
         loop = result["traps"]["loop"]
-        assert loop["after"]["loop"] == loop["before"]["loop"] and loop["after"]["play"] != loop["before"]["play"]
-        assert loop["answered"] == 3
+        # Space with nothing focused plays or pauses; on the focused checkbox it is the checkbox's.
+        assert (
+            loop["afterSpace"]["loop"] == loop["before"]["loop"]
+            and loop["afterSpace"]["play"] != loop["before"]["play"]
+        )
+        assert loop["focusedSpace"]["loop"] != loop["afterSpace"]["loop"]
+        assert loop["focusedSpace"]["play"] == loop["afterSpace"]["play"] and loop["answered"] == 3
+        # Every control by keyboard alone; Tab never lands on an answer button.
+        kb = result["keyboard"]
+        assert not [x for x in kb["order"] if str(x).startswith("ans-")], kb["order"]
+        assert kb["play_after_enter"] != kb["play_before"] and kb["play_after_space"] == kb["play_before"], kb
+        assert (kb["speed_after_space"], kb["speed_after_enter"]) == ("2", "1")
+        assert kb["loop_toggled"] and kb["shortcuts_toggled"] and kb["undo_by_enter"]
+        assert kb["answered_with_undo_focused"] == 6
+        assert result["keyboard_nav"] == {"runs": "#/runs", "label": "#/label", "signed_out": "#/login"}
+        # The route race: the late runs page never draws over the label page; once left, the
+        # label page answers no key and holds no pair.
+        race = result["race"]
+        assert not race["runs_page_drawn"] and race["label_page_shown"], race
+        assert race["labels_after"] == race["labels_before"] and race["held_on_label"] >= 1, race
+        assert race["held_after_leaving"] == 0, race
+        assert race["label_title"].startswith("browser run:") and "point-reach" in race["label_task"], race
         # A run the teacher cannot see: a message, and no polling.
         for name, seen in result["refused"].items():
             assert "not been invited" in seen["text"] and seen["requests_in_3s"] == 0, (name, seen)
         assert not result["nav_on_sign_in"]
         # Every size fits its width; on a phone, both clips and the answers are in view at once.
         for size, seen in result["layout"].items():
-            assert seen == {"label_fits": True, "dashboard_fits": True, "out_of_view": []}, (size, seen)
+            assert seen == {"label_fits": True, "dashboard_fits": True, "out_of_view": [], "runs_fit": True,
+                            "runs_out_of_view": []}, (size, seen)  # fmt: skip
         # An admin invites a teacher from the run's page, copies the token, and revokes it.
         revoked = "ana's invitation is revoked: their token is refused from now on."
+        kept = result["invite"].pop("kept")
         assert result["invite"] == {"copied": True, "before": 200, "listed": 1, "after": 401, "note": revoked}
+        assert kept == {"listed": 1, "status": "revoked", "labels": "0"}  # still listed, with its record
         # axe-core on every page: no critical or serious violation.
         assert set(result["axe"]) >= {"sign-in", "runs", "label", "dashboard", "refused-label", "refused-dashboard"}
         bad = {
@@ -157,6 +186,7 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
             ("second", False),
             ("equal", False),
             ("skip", True),
+            ("first", True),  # undone with the Undo button, by keyboard
             ("first", False),
         ]
         assert all(r[2] is not None and r[2] >= 0 for r in rows)

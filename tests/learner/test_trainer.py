@@ -199,6 +199,9 @@ def test_an_interrupt_checkpoints_mid_episode_and_the_run_resumes_from_there(tmp
 def test_the_speed_is_recent_not_the_average_since_the_start() -> None:
     r = RecentRate(window_seconds=60)
     assert r.rate() == 0.0
+    r.observe(0.0, 0)
+    r.observe(5.0, 5000)
+    assert r.rate() == 0.0  # five seconds are no basis for an estimate: "estimating"
     for t in range(0, 121, 10):  # 100 steps/s for two minutes...
         r.observe(float(t), 100 * t)
     assert r.rate() == pytest.approx(100)

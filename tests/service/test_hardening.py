@@ -205,6 +205,11 @@ def test_withdrawn_invitations_hide_the_run_at_once(api: Any) -> None:
     assert api.client.delete(f"/api/runs/{rid}/invites/{ada}", headers=api.h("admin")).status_code == 204
     r = api.get("/api/me", "teacher")
     assert r.status_code == 401 and "revoked" in r.json()["detail"]
+    # Both stay on the run's list, marked revoked, with their record.
+    listed = {i["name"]: i for i in api.get(f"/api/runs/{rid}/invites").json()}
+    assert listed["teacher"]["revoked_at"] and listed["teacher2"]["revoked_at"] and not listed["teacher"]["labels"]
+    assert listed["oracle"]["revoked_at"] is None
+    assert api.client.delete(f"/api/runs/{rid}/invites/{ada}", headers=api.h("admin")).status_code == 204
 
 
 def test_control_characters_never_reach_the_database(api: Any, tmp_path: Path) -> None:

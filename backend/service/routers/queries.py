@@ -40,8 +40,19 @@ from backend.service.schemas import (
     ReleaseIn,
     UndoIn,
 )
-from storage.models import ClipStatus, EventRecord, LabelRecord, QueryRecord, QueryStatus, TrajectoryRecord
+from storage.models import (
+    TERMINAL_STATUSES,
+    ClipStatus,
+    EventRecord,
+    LabelRecord,
+    QueryRecord,
+    QueryStatus,
+    Run,
+    TrajectoryRecord,
+    utcnow,
+)
 from storage.queue import QueueConflict, answer, lease_next, release_leases, teacher_progress, undo_last
+from storage.readiness import OPEN_QUERY_STATUSES, RECLAIM_AFTER, query_clip_ids
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[IdText | None, Query(description="Only this run")]
@@ -89,7 +100,7 @@ def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRe
 
 
 def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
-    open_ = QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED])
+    open_ = QueryRecord.status.in_(OPEN_QUERY_STATUSES)
     counts = select(
         func.count(case((and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)), 1))),
         func.count(case((and_(open_, QueryRecord.ready.is_(False)), 1))),
@@ -98,7 +109,15 @@ def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
         counts = counts.where(QueryRecord.run_id.in_(run_ids))
     row = session.execute(counts).one()
     ready, rendering = int(row[0]), int(row[1])
-    estimate = None
+    estimate, now_rendering = None, 0
+    if rendering:
+        busy = select(func.count()).where(
+            TrajectoryRecord.clip_status == ClipStatus.RENDERING,
+            TrajectoryRecord.clip_claimed_at >= utcnow() - RECLAIM_AFTER,
+        )
+        if run_ids is not None:
+            busy = busy.where(TrajectoryRecord.run_id.in_(run_ids))
+        now_rendering = int(session.scalar(busy) or 0)
     if rendering and not ready:
         # Recent clip times, and one or two clips to go for the next pair.
         q = select(EventRecord.payload).where(EventRecord.kind == "clip").order_by(EventRecord.id.desc()).limit(10)
@@ -118,14 +137,27 @@ def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
             todo = int(
                 session.scalar(
                     select(func.count()).where(
-                        TrajectoryRecord.id.in_([nxt.first_id, nxt.second_id]),
+                        TrajectoryRecord.id.in_(query_clip_ids(nxt)),
                         TrajectoryRecord.clip_status != ClipStatus.READY,
                     )
                 )
                 or 0
             )
         estimate = round(per_clip * max(todo, 1), 2)
-    return QueueState(ready=ready, rendering=rendering, estimate_seconds=estimate)
+    return QueueState(ready=ready, rendering=rendering, rendering_now=now_rendering, estimate_seconds=estimate)
+
+
+def _subject_run(session: Session, allowed: list[int] | None, run_id: int | None, q: QueryRecord | None) -> int | None:
+    """The run a label page is about (see NextQuery.run_id)."""
+    if run_id is not None:
+        return run_id
+    if q is not None:
+        return q.run_id
+    open_runs = select(Run.id).where(Run.status.not_in(TERMINAL_STATUSES)).limit(2)
+    if allowed is not None:
+        open_runs = open_runs.where(Run.id.in_(allowed))
+    ids = list(session.scalars(open_runs))
+    return ids[0] if len(ids) == 1 else None
 
 
 def _progress(session: Session, caller: Caller, allowed: list[int] | None, run_id: int | None) -> LabelProgress:
@@ -154,6 +186,7 @@ def next_query(
     q = lease_next(session, caller.user.id, allowed, settings.lease_seconds, exclude or ())
     return NextQuery(
         query=query_out(request, session, signer, q, caller) if q is not None else None,
+        run_id=_subject_run(session, allowed, run_id, q),
         queue=_queue_state(session, allowed),
         progress=_progress(session, caller, allowed, run_id if run_id is not None or q is None else q.run_id),
     )

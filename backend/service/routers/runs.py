@@ -53,8 +53,9 @@ from storage.models import (
     RunAccess,
     RunStatus,
     User,
+    utcnow,
 )
-from storage.queue import TeacherStats, teacher_stats
+from storage.queue import TeacherStats, release_leases, teacher_stats
 from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
 from storage.runs import seeds_in_use
 
@@ -264,17 +265,18 @@ def invite(run_id: int, body: InviteIn, session: SessionDep, admin: AdminDep) ->
 def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[InvitedOut]:
     run = get_run_for(session, admin, run_id)
     rows = session.execute(
-        select(User, RunAccess.created_at).join(RunAccess, RunAccess.user_id == User.id)
+        select(User, RunAccess.created_at, RunAccess.revoked_at).join(RunAccess, RunAccess.user_id == User.id)
         .where(RunAccess.run_id == run.id).order_by(User.id)
     ).all()  # fmt: skip
     stats = teacher_stats(session, run.id)
     none = TeacherStats(labels=0, median_ms=None, skip_rate=None, equal_rate=None)
     out = []
-    for u, at in rows:
+    for u, at, revoked in rows:
         st = stats.get(u.id, none)
         median = None if st.median_ms is None else round(st.median_ms / 1000, 2)
-        out.append(InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at, labels=st.labels,
-                              median_seconds=median, skip_rate=st.skip_rate, equal_rate=st.equal_rate))  # fmt: skip
+        out.append(InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at, revoked_at=revoked,
+                              labels=st.labels, median_seconds=median, skip_rate=st.skip_rate,
+                              equal_rate=st.equal_rate))  # fmt: skip
     return out
 
 
@@ -288,10 +290,13 @@ def withdraw_invite(run_id: int, user_id: int, request: Request, session: Sessio
     access = session.get(RunAccess, (user_id, run.id)) if valid_id(user_id) else None
     if access is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"user {user_id} is not invited to run {run.id}")
-    session.delete(access)
+    # Kept, marked revoked: the teacher's labels and statistics stay in the run's record.
+    access.revoked_at = access.revoked_at or utcnow()
+    release_leases(session, user_id, [run.id])
     session.flush()
     # An invitation is its own user: with no run left to teach, its token has no use, so it is
     # revoked (refused from now on) rather than left working.
-    if session.scalar(select(func.count()).where(RunAccess.user_id == user_id)) == 0:
+    live = select(func.count()).where(RunAccess.user_id == user_id, RunAccess.revoked_at.is_(None))
+    if session.scalar(live) == 0:
         revoke_user_tokens(session, user_id)
     request.app.state.caller_cache.evict(user_id=user_id)

@@ -43,15 +43,17 @@ export function isAnswer(a: Action): a is Answer {
   return a === "left" || a === "right" || a === "equal" || a === "skip";
 }
 
-/** What has focus when a key is pressed: a field one types into, an element that a key would
- * activate (a button, a checkbox, a summary), or anything else (a range, a select, the page). */
-export type Focus = "text" | "activatable" | "other";
+/** What has focus when a key is pressed: a field one types into, an answer button, an element
+ * that Enter or Space activates (a button, a link, a checkbox, a summary), or anything else (a
+ * range, a video, the page). */
+export type Focus = "text" | "answer" | "activatable" | "other";
 
 export function focusOf(el: Element | null): Focus {
   if (!el) return "other";
   if (el instanceof HTMLElement && el.isContentEditable) return "text";
   const tag = el.tagName;
-  if (tag === "TEXTAREA") return "text";
+  if (tag === "TEXTAREA" || tag === "SELECT") return "text";
+  if (el.classList.contains("answer")) return "answer";
   if (tag === "INPUT") {
     const type = (el as HTMLInputElement).type;
     if (type === "checkbox" || type === "radio" || type === "button" || type === "submit") return "activatable";
@@ -61,13 +63,17 @@ export function focusOf(el: Element | null): Focus {
   return "other";
 }
 
-/** What a key press does on the label page, whatever has focus. A shortcut wins over the
- * focused control (a range, a select or a checkbox would otherwise take the arrows and Space);
- * text fields keep their typing; Enter and Space never activate a focused button, so a
- * clicked answer button cannot answer the next pair too. */
+/** What a key press does on the label page. The answer keys (arrows, =) and Z are global: they
+ * win over whatever control has focus (a range or a checkbox would otherwise take them). A focused
+ * button, link, checkbox or summary does what it says on Enter and Space (WCAG 2.1.1); elsewhere
+ * Space plays or pauses. Enter never answers: on an answer button it does nothing, so a clicked
+ * (or tabbed-to) answer cannot answer the next pair too. Text fields keep their typing. */
 export function keyDecision(key: string, modifiers: boolean, focus: Focus): { action: Action | null; block: boolean } {
   if (modifiers || focus === "text") return { action: null, block: false };
   const action = actionForKey(key);
+  const enter = key === "Enter";
+  if (focus === "answer" && enter) return { action: null, block: true };
+  if (action === "playpause" && focus === "activatable") return { action: null, block: false };
   if (action) return { action, block: true };
-  return { action: null, block: key === "Enter" && focus === "activatable" };
+  return { action: null, block: false };
 }

@@ -6,6 +6,14 @@ export interface PhaseFigures {
   phase_done: number;
   phase_planned: number;
   seconds_left?: number | null;
+  /** The run's status: a running run with no time left yet is still measuring its speed. */
+  status?: string;
+}
+
+/** The time left, or "estimating" while a running run's speed is being measured. */
+function timeLeft(r: PhaseFigures, sep: string): string {
+  if (r.seconds_left != null) return `${sep}${duration(r.seconds_left)} left`;
+  return r.status === "running" ? `${sep}estimating the time left` : "";
 }
 
 export function duration(seconds: number): string {
@@ -20,7 +28,7 @@ export function duration(seconds: number): string {
 const n = (x: number) => x.toLocaleString("en-US");
 
 export function phaseText(r: PhaseFigures): string {
-  const left = r.seconds_left == null ? "" : ` · ${duration(r.seconds_left)} left`;
+  const left = timeLeft(r, " · ");
   return `${r.phase_label} ${n(r.phase_done)} / ${n(r.phase_planned)} steps${left}`;
 }
 
@@ -31,6 +39,6 @@ export function phaseFraction(r: PhaseFigures): number {
 /** The label page's wait while the run pre-trains: why there is nothing to judge, and how long. */
 export function pretrainingWait(r: PhaseFigures): string | null {
   if (r.phase_label !== "pre-training") return null;
-  const left = r.seconds_left == null ? "" : `, ${duration(r.seconds_left)} left`;
+  const left = timeLeft(r, ", ");
   return `The robot explores on its own before it asks you anything: ${n(r.phase_done)} of ${n(r.phase_planned)} steps${left}.`;
 }

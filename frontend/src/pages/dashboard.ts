@@ -97,20 +97,24 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
       list.replaceChildren(h("p", { class: "muted" }, "Nobody is invited yet."));
       return;
     }
-    list.replaceChildren(h("table", { class: "runs", id: "teachers" },
-      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", "Actions"].map((c) => h("th", {}, c)))),
-      h("tbody", {}, ...data.map((t) => h("tr", { "data-user": t.user_id },
-        h("td", {}, t.name), h("td", {}, t.role), h("td", { class: "num" }, String(t.labels)),
-        h("td", { class: "num" }, t.median_seconds == null ? "–" : `${t.median_seconds.toFixed(1)} s`),
-        h("td", { class: "num" }, pct(t.skip_rate)), h("td", { class: "num" }, pct(t.equal_rate)),
-        h("td", {}, h("button", { class: "small", "data-action": "revoke", onclick: async (e: Event) => {
-          const b = e.currentTarget as HTMLButtonElement;
-          b.disabled = true;
-          b.textContent = "Revoking…";
-          await api.DELETE("/api/runs/{run_id}/invites/{user_id}", { params: { path: { run_id: runId, user_id: t.user_id } } });
-          shown.textContent = `${t.name}'s invitation is revoked: their token is refused from now on.`;
-          await refresh();
-        } }, "Revoke")))))));
+    // A withdrawn invitation stays listed, as revoked, with the labels and figures it left.
+    list.replaceChildren(h("div", { class: "table-wrap" }, h("table", { class: "runs stack", id: "teachers" },
+      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", ""].map((c) => h("th", {}, c)))),
+      h("tbody", {}, ...data.map((t) => h("tr", { "data-user": t.user_id, class: t.revoked_at ? "revoked" : undefined },
+        h("td", { class: "wide" }, t.name), h("td", { "data-col": "Role" }, t.role),
+        h("td", { class: "num", "data-col": "Labels" }, String(t.labels)),
+        h("td", { class: "num", "data-col": "Median time" }, t.median_seconds == null ? "–" : `${t.median_seconds.toFixed(1)} s`),
+        h("td", { class: "num", "data-col": "Can't tell" }, pct(t.skip_rate)),
+        h("td", { class: "num", "data-col": "Equal" }, pct(t.equal_rate)),
+        h("td", { class: "wide" }, t.revoked_at ? h("span", { class: "status revoked", title: `since ${new Date(t.revoked_at).toLocaleString()}` }, "revoked")
+          : h("button", { class: "small", "data-action": "revoke", onclick: async (e: Event) => {
+            const b = e.currentTarget as HTMLButtonElement;
+            b.disabled = true;
+            b.textContent = "Revoking…";
+            await api.DELETE("/api/runs/{run_id}/invites/{user_id}", { params: { path: { run_id: runId, user_id: t.user_id } } });
+            shown.textContent = `${t.name}'s invitation is revoked: their token is refused from now on.`;
+            await refresh();
+          } }, "Revoke"))))))));
   };
   const invite = async (e: Event) => {
     e.preventDefault();

@@ -1,14 +1,14 @@
-import { api, errorText, type LabelProgress, type NextQuery, type QueryOut, type TeacherLabel } from "../api";
+import { api, errorText, getToken, type LabelProgress, type NextQuery, type QueryOut, type Run, type TeacherLabel } from "../api";
 import { SPEEDS, SyncClock } from "../logic/clock";
 import { ANSWER_LABEL, focusOf, isAnswer, keyDecision, SHORTCUTS, type Action } from "../logic/keys";
 import { LabelRate, rateText, roundText, waitingMessage } from "../logic/stats";
-import { pretrainingWait } from "../logic/progress";
+import { phaseText, pretrainingWait } from "../logic/progress";
 import { h, mount } from "../dom";
 
 declare global {
   interface Window {
     /** Read by the browser test: answers sent and the time from an answer to the next playable pair. */
-    __ailp?: { answered: number; readyTimes: number[]; shown: number | null };
+    __ailp?: { answered: number; readyTimes: number[]; shown: number | null; busy?: boolean };
   }
 }
 
@@ -26,7 +26,8 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const preload = [mk("pre-left"), mk("pre-right")];
   const clock = new SyncClock([left, right]);
   const rate = new LabelRate();
-  let current: QueryOut | null = null;
+  let current: QueryOut | null = null; // the pair being loaded or shown
+  let visible: QueryOut | null = null; // the pair whose clips are playing: the only one answers go to
   let next: QueryOut | null = null;
   let busy = false;
   let answeredAt: number | null = null;
@@ -59,40 +60,52 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const heading = h("h1", { id: "label-title" }, runId == null ? "Which attempt is better?" : `Run #${runId}: which attempt is better?`);
   const subject = h("p", { class: "muted", id: "label-task" });
   const goal = h("p", { class: "goal", id: "label-goal" });
+  const phase = h("p", { class: "muted", id: "label-phase" });
   const scrub = h("input", { type: "range", id: "scrub", min: 0, max: 1, step: 0.01, value: 0,
     "aria-label": "Position in both clips" });
   scrub.addEventListener("input", () => clock.seek(Number(scrub.value)));
   const playBtn = h("button", { id: "play", class: "small", onclick: () => clock.toggle() }, "Pause");
-  const speed = h("select", { id: "speed" }, ...SPEEDS.map((s) => h("option", { value: s, selected: s === 1 }, `${s}×`)));
-  speed.addEventListener("change", () => clock.setRate(Number(speed.value)));
+  // Speeds as buttons, not a <select>: an open list would swallow the answer keys until Escape.
+  const speedButtons = SPEEDS.map((v) => h("button", { class: "small speed", id: `speed-${v}`, "data-speed": v,
+    "aria-pressed": String(v === 1), onclick: () => setSpeed(v) }, `${v}×`));
+  const speed = h("span", { class: "speeds", id: "speed", role: "group", "aria-label": "Playback speed",
+    "data-value": "1" }, ...speedButtons);
+  const setSpeed = (v: number) => {
+    clock.setRate(v);
+    speed.dataset.value = String(v);
+    for (const b of speedButtons) b.setAttribute("aria-pressed", String(Number(b.dataset.speed) === v));
+  };
   const loop = h("input", { type: "checkbox", id: "loop", checked: true });
   loop.addEventListener("change", () => (clock.loop = loop.checked));
-  // The controls give focus back once used, so that the page's shortcuts reach the page.
-  for (const el of [scrub, speed, loop, playBtn]) {
-    el.addEventListener("change", () => el.blur());
+  // A control used with the mouse gives focus back, so that Space plays and pauses again; one
+  // reached with the keyboard keeps it (a keyboard user's place on the page).
+  for (const el of [scrub, loop, playBtn, ...speedButtons]) {
     el.addEventListener("pointerup", () => window.setTimeout(() => el.blur(), 0));
   }
 
-  // A click does not move focus onto an answer button: a focused button would take Enter.
+  // An answer button never takes focus (a click does not move it there, Tab skips it): its key,
+  // written on it, is its keyboard path, and Enter never answers.
+  const keyOf: Record<string, string> = { left: "ArrowLeft", right: "ArrowRight", equal: "ArrowUp", skip: "ArrowDown" };
   const button = (id: string, text: string, action: Action) =>
-    h("button", { id, class: "answer", onmousedown: (e: Event) => e.preventDefault(),
-      onclick: () => void act(action) }, text);
+    h("button", { id, class: "answer", tabindex: -1, "aria-keyshortcuts": keyOf[action],
+      onmousedown: (e: Event) => e.preventDefault(), onclick: () => void act(action) }, text);
   const stage = h("div", { class: "stage", id: "stage" },
     h("div", { class: "clip-box" }, left, h("span", { class: "tag" }, "Left")),
     h("div", { class: "clip-box" }, right, h("span", { class: "tag" }, "Right")),
     waiting);
 
-  mount(root,
-    h("section", { class: "card label-page" },
+  const page = h("section", { class: "card label-page" },
       h("div", { class: "label-head" },
-        h("div", {}, heading, goal, subject),
+        h("div", {}, heading, goal, subject, phase),
         h("div", { class: "stats" },
-          h("div", { class: "stat" }, h("span", {}, "This round"), progress.round),
-          h("div", { class: "stat" }, h("span", {}, "Pairs ready"), progress.queue),
-          h("div", { class: "stat" }, h("span", {}, "Labels / min"), progress.rate),
-          h("div", { class: "stat" }, h("span", {}, "Labels in total"), progress.total))),
+          h("div", { class: "stat", title: "Pairs of the learner's latest round answered, by every teacher" },
+            h("span", {}, "Run's round, all teachers"), progress.round),
+          h("div", { class: "stat", title: "Pairs waiting for a teacher" }, h("span", {}, "Pairs ready"), progress.queue),
+          h("div", { class: "stat" }, h("span", {}, "Your pace / min"), progress.rate),
+          h("div", { class: "stat" }, h("span", {}, runId == null ? "Your labels, all runs" : "Your labels"),
+            progress.total))),
       stage,
-      h("div", { class: "controls" }, playBtn, scrub, h("label", {}, "Speed ", speed), h("label", {}, loop, " Loop")),
+      h("div", { class: "controls" }, playBtn, scrub, h("span", { class: "speed-label", id: "speed-label" }, "Speed ", speed), h("label", {}, loop, " Loop")),
       h("div", { class: "answers" },
         button("ans-left", "← Left better", "left"),
         button("ans-equal", "↑ Equal", "equal"),
@@ -101,11 +114,16 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
         h("button", { id: "undo", class: "small", onclick: () => void act("undo") }, "Undo (Z)")),
       saved, status, error,
       h("details", { class: "shortcuts", open: true }, h("summary", {}, "Keyboard shortcuts"),
-        h("ul", {}, ...SHORTCUTS.map((s) => h("li", {}, h("kbd", {}, s.keys), ` ${s.label}`))))),
-    h("div", { class: "preload", "aria-hidden": "true" }, ...preload));
+        h("ul", {}, ...SHORTCUTS.map((s) => h("li", {}, h("kbd", {}, s.keys), ` ${s.label}`)),
+          h("li", {}, h("kbd", {}, "Tab"), " then ", h("kbd", {}, "Enter"), " or ", h("kbd", {}, "Space"),
+            " Use the focused button or link"))));
+  mount(root, page, h("div", { class: "preload", "aria-hidden": "true" }, ...preload));
+  /** This page is the one on screen: a page that was left never answers or handles a key. */
+  const onScreen = () => alive && page.isConnected;
 
   const showProgress = (p: LabelProgress) => {
-    progress.round.textContent = roundText(p.round_answered, p.round_size);
+    // On #/label a count over all runs has no single round: keep the playing pair's.
+    if (p.round != null || runId != null) progress.round.textContent = roundText(p.round_answered, p.round_size);
     progress.total.textContent = String(p.labels);
   };
   const updateStats = (queueReady?: number) => {
@@ -114,21 +132,47 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   const refreshProgress = async () => {
     const { data } = await api.GET("/api/queries/progress", {
-      params: { query: { run_id: runId ?? current?.run_id ?? undefined } },
+      params: { query: { run_id: runId ?? undefined } },
     });
     if (data && alive) showProgress(data);
   };
   const rateTimer = window.setInterval(() => updateStats(), 5000);
 
-  // Nothing to judge and nothing rendering: the run's own phase says how long (every 5 s).
-  let explainedAt = -Infinity;
-  let runWait: string | null = null;
-  const explainWait = async () => {
-    if (performance.now() - explainedAt < 5000) return;
-    explainedAt = performance.now();
-    const { data } = await api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId as number } } });
-    runWait = data ? pretrainingWait(data) : null;
-    if (runWait && current === null && alive) waiting.textContent = runWait;
+  // The run in view (the one asked for, the playing pair's, or the teacher's only run): its name,
+  // task and instructions in the heading, its phase beside them, and why there is nothing to judge.
+  let subjectId: number | null = runId;
+  let subjectRun: Run | null = null;
+  let subjectAt = -Infinity;
+  let lastQueue: NextQuery["queue"] | null = null;
+  const showSubject = (r: Run | null) => {
+    subjectRun = r;
+    if (!r) {
+      heading.textContent = "Which attempt is better?";
+      subject.textContent = goal.textContent = phase.textContent = "";
+      return;
+    }
+    heading.textContent = `${r.name || `Run #${r.id}`}: which attempt is better?`;
+    subject.textContent = `Run #${r.id} · task ${r.task}`;
+    goal.textContent = r.instructions;
+    phase.textContent = r.status === "running" || r.status === "queued" ? phaseText(r) : `Run ${r.status}`;
+  };
+  const loadSubject = async (id: number | null, force = false) => {
+    if (id === null) {
+      subjectId = null;
+      showSubject(null);
+      return;
+    }
+    if (!force && id === subjectId && performance.now() - subjectAt < 5000) return;
+    subjectId = id;
+    subjectAt = performance.now();
+    const { data } = await api.GET("/api/runs/{run_id}", { params: { path: { run_id: id } } });
+    if (!onScreen() || subjectId !== id) return;
+    showSubject(data ?? null);
+    if (current === null && lastQueue) waiting.textContent = waitText(lastQueue);
+  };
+  const waitText = (queue: NextQuery["queue"]) => {
+    const r = subjectRun;
+    return waitingMessage(queue, r ? { id: r.id, status: r.status, pretraining: pretrainingWait(r) } : null);
   };
 
   // A run this teacher cannot see (or that does not exist): say so once, and stop asking.
@@ -146,24 +190,27 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     for (const b of root.querySelectorAll<HTMLButtonElement>("button.answer")) b.disabled = isWaiting;
     scrub.disabled = isWaiting;
     if (isWaiting && nq) {
-      const idle = nq.queue.rendering === 0;
-      waiting.textContent = (idle && runWait) || waitingMessage(nq.queue.estimate_seconds, nq.queue.rendering);
-      if (idle && runId != null) void explainWait();
+      lastQueue = nq.queue;
+      waiting.textContent = waitText(nq.queue);
+      void loadSubject(nq.run_id ?? null);
     }
   };
 
   const show = async (q: QueryOut) => {
     window.clearTimeout(poll);
     current = q;
+    visible = null;
     setWaiting(null);
     clock.pause();
+    if (runId == null) void loadSubject(q.run_id);
     left.src = q.left.url;
     right.src = q.right.url;
     status.textContent = `Pair ${q.id} (round ${q.round})`;
     await Promise.all([whenPlayable(left), whenPlayable(right)]);
-    if (current !== q) return;
+    if (current !== q || !onScreen()) return;
     clock.seek(0);
     clock.play();
+    visible = q;
     shownAt = performance.now();
     rate.start(shownAt);
     probe.shown = q.id;
@@ -220,16 +267,17 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     if (nq?.query && !done.has(nq.query.id)) {
       await show(nq.query);
       void prefetch();
-    } else if (alive) {
+    } else if (onScreen()) {
       setWaiting(nq);
       poll = window.setTimeout(() => void advance(), 1000);
     }
   };
 
   const act = async (action: Action) => {
+    if (!onScreen()) return;
     if (action === "playpause") return clock.toggle();
     if (busy) return;
-    busy = true;
+    busy = probe.busy = true;
     error.textContent = "";
     try {
       if (action === "undo") {
@@ -247,8 +295,10 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
         status.textContent = `Undone: pair ${data.id} is back`;
         return;
       }
-      if (!isAnswer(action) || !current) return;
-      const q = current;
+      // Only the pair that is visibly playing can be answered: not one still loading, not one
+      // from a page that was left.
+      if (!isAnswer(action) || !visible || visible !== current) return;
+      const q = visible;
       answeredAt = performance.now();
       const { data, error: err } = await api.POST("/api/queries/{query_id}/answer", {
         params: { path: { query_id: q.id } },
@@ -266,7 +316,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
       confirmSaved(`Saved: ${ANSWER_LABEL[action]}`);
       await advance(); // its /next (the pair's, or the prefetch's) brings the server's counts
     } finally {
-      busy = false;
+      busy = probe.busy = false;
       updateStats();
     }
   };
@@ -274,6 +324,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   // In the capture phase, before the focused control sees the key.
   const modified = (e: KeyboardEvent) => e.ctrlKey || e.metaKey || e.altKey;
   const onKey = (e: KeyboardEvent) => {
+    if (!onScreen()) return;
     const d = keyDecision(e.key, modified(e), focusOf(document.activeElement));
     if (d.block) {
       e.preventDefault();
@@ -283,6 +334,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   // A button or a checkbox acts on Space's key-up: that half is the page's too.
   const onKeyUp = (e: KeyboardEvent) => {
+    if (!onScreen()) return;
     if (keyDecision(e.key, modified(e), focusOf(document.activeElement)).block) e.preventDefault();
   };
   document.addEventListener("keydown", onKey, { capture: true });
@@ -301,17 +353,27 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   raf = requestAnimationFrame(frame);
   void advance();
-  if (runId != null) {
-    void api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId } } }).then(({ data }) => {
-      if (!data || !alive) return;
-      heading.textContent = `${data.name || `Run #${data.id}`}: which attempt is better?`;
-      subject.textContent = `Run #${data.id} · task ${data.task}`;
-      goal.textContent = data.instructions;
-    });
-  }
+  if (runId != null) void loadSubject(runId, true);
+
+  // The pairs this page holds go back to the queue when it is left (or the tab is closed), so
+  // that they wait for nobody; keepalive lets the request outlive a closing page.
+  const releaseHeld = () => {
+    const ids = [...new Set([current?.id, visible?.id, next?.id].filter((x): x is number => x != null))];
+    if (!ids.length) return;
+    current = visible = next = null;
+    void fetch("/api/queries/release", {
+      method: "POST",
+      keepalive: true,
+      headers: { Authorization: `Bearer ${getToken() ?? ""}`, "Content-Type": "application/json" },
+      body: JSON.stringify({ query_ids: ids }),
+    }).catch(() => undefined);
+  };
+  window.addEventListener("pagehide", releaseHeld);
 
   return () => {
     alive = false;
+    releaseHeld();
+    window.removeEventListener("pagehide", releaseHeld);
     window.clearInterval(rateTimer);
     window.clearTimeout(savedTimer);
     document.removeEventListener("keydown", onKey, { capture: true });

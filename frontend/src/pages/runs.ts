@@ -28,14 +28,15 @@ function runRow(run: Run, isAdmin: boolean, refresh: () => void): HTMLElement {
         }, a),
       )
     : [];
+  // data-col names each cell where a phone shows the rows as cards (style.css, table.stack).
   return h("tr", { "data-run": run.id },
-    h("td", {}, h("a", { href: `#/runs/${run.id}` }, `#${run.id} ${run.name}`)),
-    h("td", {}, run.task),
-    h("td", {}, h("span", { class: `status ${run.status}` }, run.status)),
-    h("td", {}, progressBar(run)),
-    h("td", { class: "num", "data-labels": labels }, String(labels)),
-    h("td", { class: "num" }, run.last_success == null ? "–" : `${Math.round(run.last_success * 100)}%`),
-    h("td", {}, h("a", { href: `#/label/${run.id}`, class: "button small" }, "Label"), ...actions),
+    h("td", { class: "wide" }, h("a", { href: `#/runs/${run.id}` }, `#${run.id} ${run.name}`)),
+    h("td", { "data-col": "Task" }, run.task),
+    h("td", { "data-col": "Status" }, h("span", { class: `status ${run.status}` }, run.status)),
+    h("td", { class: "wide" }, progressBar(run)),
+    h("td", { class: "num", "data-col": "Labels", "data-labels": labels }, String(labels)),
+    h("td", { class: "num", "data-col": "Success" }, run.last_success == null ? "–" : `${Math.round(run.last_success * 100)}%`),
+    h("td", { class: "wide actions" }, h("a", { href: `#/label/${run.id}`, class: "button small" }, "Label"), ...actions),
   );
 }
 
@@ -172,7 +173,7 @@ async function createForm(onCreated: () => void): Promise<HTMLElement> {
 
 export async function runsPage(root: HTMLElement, isAdmin: boolean): Promise<() => void> {
   const body = h("tbody", { id: "runs-body" });
-  const table = h("table", { class: "runs" },
+  const table = h("table", { class: "runs stack", id: "runs-table" },
     h("thead", {}, h("tr", {}, ...["Run", "Task", "Status", "Progress", "Labels", "Success", "Actions"].map((c) => h("th", {}, c)))),
     body);
   const refresh = async () => {
