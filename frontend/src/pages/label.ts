@@ -30,6 +30,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   let visible: QueryOut | null = null; // the pair whose clips are playing: the only one answers go to
   let next: QueryOut | null = null;
   let busy = false;
+  let undoWanted = false;
   let answeredAt: number | null = null;
   let shownAt = 0;
   let poll: number | undefined;
@@ -136,7 +137,11 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     });
     if (data && alive) showProgress(data);
   };
-  const rateTimer = window.setInterval(() => updateStats(), 5000);
+  // Every 5 s: the pace, and the run in view (its phase and time left move while pairs play).
+  const rateTimer = window.setInterval(() => {
+    updateStats();
+    if (subjectId !== null) void loadSubject(subjectId);
+  }, 5000);
 
   // The run in view (the one asked for, the playing pair's, or the teacher's only run): its name,
   // task and instructions in the heading, its phase beside them, and why there is nothing to judge.
@@ -276,7 +281,12 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const act = async (action: Action) => {
     if (!onScreen()) return;
     if (action === "playpause") return clock.toggle();
-    if (busy) return;
+    if (busy) {
+      // An answer while one is being sent is dropped (it would answer a pair not yet seen);
+      // an undo is kept and done next: it is what a teacher presses right after a slip.
+      if (action === "undo") undoWanted = true;
+      return;
+    }
     busy = probe.busy = true;
     error.textContent = "";
     try {
@@ -318,6 +328,10 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     } finally {
       busy = probe.busy = false;
       updateStats();
+      if (undoWanted) {
+        undoWanted = false;
+        void act("undo");
+      }
     }
   };
 
