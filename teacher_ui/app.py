@@ -16,15 +16,34 @@ from typing import Any
 
 import numpy as np
 
+from backend.envs.goals import goal_of
 from backend.envs.metaworld_env import MetaWorldTaskEnv
 from teacher_ui.client import TeachClient, TeleopError
 from teacher_ui.scene import PoseInterpolator, PoseTracker, geom_mesh, visible_geoms
-from teacher_ui.session import MAX_RATE_HZ, TeleopSession
+from teacher_ui.session import MAX_RATE_HZ, Pace, TeleopSession
 
 DISPLAY_HZ = 60.0
 """Pose updates per second at most (only bodies that moved are sent)."""
 _CAMERA = {"position": (0.95, 0.05, 0.6), "look_at": (0.0, 0.62, 0.12)}
 """Frames the arm, the table and the objects in front of it."""
+CAMERA_PRESETS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "Front": ((0.0, -0.35, 0.45), (0.0, 0.65, 0.1)),
+    "Side": ((1.1, 0.65, 0.2), (0.0, 0.65, 0.1)),
+    "Top": ((0.0, 0.649, 1.3), (0.0, 0.65, 0.0)),
+}
+"""(position, look at) of the views for judging depth: from the robot's front, from its side
+(height and reach read directly), and from above (the table plane)."""
+TABLE_Z = 0.0
+"""The table top in Meta-World's frame: where the drop line from the gripper ends."""
+KEYS: dict[str, tuple[str, tuple[float, float, float]]] = {
+    "A": ("target -x (red)", (-1.0, 0.0, 0.0)),
+    "D": ("target +x (red)", (1.0, 0.0, 0.0)),
+    "W": ("target +y (green)", (0.0, 1.0, 0.0)),
+    "S": ("target -y (green)", (0.0, -1.0, 0.0)),
+    "E": ("target up (blue)", (0.0, 0.0, 1.0)),
+    "Q": ("target down (blue)", (0.0, 0.0, -1.0)),
+}
+"""Keyboard control of the target, along the gizmo's own coloured axes (one nudge a press)."""
 
 
 @dataclass
@@ -59,7 +78,7 @@ class TeleopApp:
         self.idle_timeout = idle_timeout
         self.stats = LoopStats()
         self.uploaded = 0
-        self.message = "Drag the gizmo to steer the gripper (the episode starts with the first move). Record: a take."
+        self.message = ""
         self._moved_at: float | None = None
         self._stop = threading.Event()
         self._replaying = threading.Event()
@@ -99,9 +118,15 @@ class TeleopApp:
                     f"{parent}/g{k}", verts, faces, color=_rgb(g.rgba), opacity=g.rgba[3] if g.rgba[3] < 1 else None,
                     position=g.pos, wxyz=g.quat, side="double",  # simplified meshes lose some windings
                 )  # fmt: skip
-            self._goal = scene.add_icosphere("/goal", radius=0.015, color=(40, 200, 70), opacity=0.7)
+            self._goal = scene.add_icosphere("/goal", radius=0.025, color=(40, 200, 70), opacity=0.8)
+            scene.add_label("/goal/label", "goal", position=(0.0, 0.0, 0.04))
             start = self.session.target
-            self.gizmo = scene.add_transform_controls("/target", scale=0.18, disable_rotations=True, position=start)
+            # Drawn over the arm (no depth test), so that the z handle never hides in the gripper.
+            self.gizmo = scene.add_transform_controls("/target", scale=0.18, disable_rotations=True, position=start,
+                                                      depth_test=False, line_width=3.5)  # fmt: skip
+            # Where the gripper is over the table: a drop line and its foot, for judging depth.
+            self._drop = scene.add_line_segments("/cue/drop", np.zeros((1, 2, 3)), (230, 120, 30), thickness=0.004)
+            self._foot = scene.add_icosphere("/cue/foot", radius=0.01, color=(230, 120, 30), opacity=0.8)
         else:
             scene.add_box("/floor", color=(235, 235, 235), dimensions=(2.4, 2.4, 0.01), position=(0, 0, -0.01))
             self._agent = scene.add_icosphere("/agent", radius=0.05, color=(30, 60, 200))
@@ -147,6 +172,11 @@ class TeleopApp:
                 goal = getattr(self._mw, "_target_pos", None)
                 if goal is not None and (force or changed):
                     self._goal.position = np.asarray(goal, dtype=float)
+                if force or changed:
+                    hand = np.asarray(obs[:3], dtype=float)
+                    foot = np.array([hand[0], hand[1], TABLE_Z])
+                    self._drop.points = np.stack([hand, foot])[None]
+                    self._foot.position = foot
                 n = len(changed)
             else:
                 self._agent.position = (float(obs[0]), float(obs[1]), 0.05)
@@ -157,20 +187,76 @@ class TeleopApp:
     # ----- GUI --------------------------------------------------------------------------------
     def _build_gui(self, title: str) -> None:
         gui = self.server.gui
+        # Docked at the side and narrow: the panel never covers the scene (960 px and up).
+        gui.configure_theme(control_layout="collapsible", control_width="small", show_share_button=False)
         gui.add_markdown(f"**{title}**")
+        gui.add_markdown(f"Goal: {goal_of(self.session.env.name)}")
         self._status = gui.add_markdown(self._status_text())
         rec = gui.add_button_group("Take", ("Record", "Stop", "Discard"))
         rec.on_click(lambda e: self._on_take(e.target.value))
         keep = gui.add_button_group("Saved", ("Save", "Replay", "Upload"))
         keep.on_click(lambda e: self._on_keep(e.target.value))
-        reset = gui.add_button("Reset to a new layout")
-        reset.on_click(lambda _e: self._act(self.session.reset, "A new episode: objects and goal re-drawn."))
+        episode = gui.add_button_group("Episode", ("Start over", "New layout"))
+        episode.on_click(lambda e: self._on_episode(e.target.value))
         if self.session.effector.gripper:
-            grip = gui.add_button_group("Gripper", ("Open", "Close"))
+            grip = gui.add_button_group("Gripper (Space)", ("Open", "Close"))
             grip.on_click(lambda e: self._act(lambda: self.session.set_grip(1.0 if e.target.value == "Close" else -1)))
+        if self._mujoco:
+            view = gui.add_button_group("View", tuple(CAMERA_PRESETS))
+            view.on_click(lambda e: self.set_view(e.target.value))
+        hold = gui.add_checkbox(
+            "Wait for me between moves",
+            True,
+            hint="The robot goes to each target you set, then waits; off: the episode runs on",
+        )
+
+        hold.on_update(lambda _e: self._act(lambda: self.session.set_pace(Pace.HOLD if hold.value else Pace.REAL_TIME)))
         rate = gui.add_slider("Steps per second", 1, MAX_RATE_HZ, 1, self.session.rate_hz,
-                              hint="Simulation speed; real time is 80 steps/s")  # fmt: skip
+                              hint="Simulation speed while the robot moves; real time is 80 steps/s")  # fmt: skip
         rate.on_update(lambda _e: self._act(lambda: self.session.set_rate(rate.value)))
+        keys = " · ".join(f"{k} {what}" for k, (what, _) in KEYS.items())
+        gui.add_markdown(f"Keys: {keys}" + (" · Space gripper" if self.session.effector.gripper else ""))
+        self._bind_keys()
+
+    def _bind_keys(self) -> None:
+        """W/A/S/D and Q/E nudge the target along the gizmo's axes; Space opens or closes the gripper."""
+        gui, size = self.server.gui, self.session.nudge_size
+        for key, (what, axis) in KEYS.items():
+            if self.session.effector.dims == 2 and axis[2] != 0:
+                continue
+            cmd = gui.add_command(f"Move {what}", hotkey=key)  # type: ignore[arg-type]
+            cmd.on_trigger(self._nudger(np.asarray(axis) * size))
+        if self.session.effector.gripper:
+            grip = gui.add_command("Open or close the gripper", hotkey="space")
+            grip.on_trigger(lambda _e: self.toggle_grip())
+
+    def _nudger(self, delta: np.ndarray) -> Any:
+        return lambda _event: self.nudge(delta)
+
+    def nudge(self, delta: Any) -> None:
+        """A key press: the target moves by ``delta``, and the gizmo with it."""
+        self.session.nudge(delta)
+        self._moved_at = time.perf_counter()
+        self._touch()
+        self._reset_gizmo()
+
+    def toggle_grip(self) -> None:
+        self._act(lambda: self.session.set_grip(-1.0 if self.session.grip > 0 else 1.0))
+
+    def set_view(self, name: str) -> None:
+        """Every viewer's camera to one of the presets."""
+        position, look_at = CAMERA_PRESETS[name]
+        for client in self.server.get_clients().values():
+            client.camera.position = position
+            client.camera.look_at = look_at
+        self._touch()
+
+    def _on_episode(self, which: str) -> None:
+        s = self.session
+        if which == "New layout":
+            self._act(s.reset, "A new layout: objects and goal re-drawn.")
+        else:
+            self._act(s.restart, "The episode from its start, same layout.")
 
     def _act(self, fn: Any, message: str | None = None) -> None:
         self._touch()
@@ -188,7 +274,7 @@ class TeleopApp:
     def _on_take(self, which: str) -> None:
         s = self.session
         if which == "Record":
-            self._act(s.record, "Recording from your first move; the take ends with the episode or with Stop.")
+            self._act(s.record, "Recording in this layout.")
         elif which == "Stop":
             self._act(s.stop, "Stopped: Save keeps the take, Replay shows it, Discard drops it.")
         else:
@@ -214,9 +300,40 @@ class TeleopApp:
             if take
             else "Take: none",
             f"Saved: {st['saved']} · uploaded: {self.uploaded}",
-            self.message,
         ]
-        return "\n\n".join(lines)
+        cue = self._alignment()
+        if cue:
+            lines.append(cue)
+        lines += [self._hint(st), self.message]
+        return "\n\n".join(line for line in lines if line)
+
+    def _hint(self, st: dict[str, Any]) -> str:
+        """What to do next, from the state the episode is in now."""
+        if self._replaying.is_set():
+            return "Replaying the take."
+        ended = st["steps"] >= st["max_steps"] or (st["steps"] > 0 and not st["running"] and not st["fresh"])
+        if ended:
+            if st["take"]:
+                return "The episode has ended: **Save** keeps the take, **Replay** shows it, **Discard** drops it."
+            return "The episode has ended: **Start over**, **New layout** or **Record** begins another."
+        if st["fresh"]:
+            if st["recording"]:
+                return "Recording: it starts with your first move (drag the gizmo, or W/A/S/D, Q/E)."
+            return "Practise here: drag the gizmo (or W/A/S/D, Q/E); **Record** starts a take in this layout."
+        if st["holding"]:
+            return "Waiting for your next move" + (" (recording)." if st["recording"] else ".")
+        return "Moving to the target" + (" (recording)." if st["recording"] else ".")
+
+    def _alignment(self) -> str:
+        """The target's offset from the goal, per axis, in cm (Meta-World tasks)."""
+        if not self._mujoco:
+            return ""
+        goal = getattr(self._mw, "_target_pos", None)
+        if goal is None:
+            return ""
+        d = (np.asarray(self.session.target[:3]) - np.asarray(goal, dtype=float)[:3]) * 100
+        return (f"Target to goal: **{float(np.linalg.norm(d)):.1f} cm** (x {d[0]:+.1f}, y {d[1]:+.1f}, "
+                f"z {d[2]:+.1f})")  # fmt: skip
 
     # ----- replay and upload -------------------------------------------------------------------
     def replay(self) -> None:
@@ -239,7 +356,7 @@ class TeleopApp:
                     time.sleep(1.0 / s.rate_hz)
             finally:
                 self._replaying.clear()
-                self.message = "Replayed. Reset or Record starts a new episode."
+                self.message = "Replayed. Record, Start over or New layout begins an episode."
                 self._status.content = self._status_text()
 
         threading.Thread(target=play, name="teleop-replay", daemon=True).start()

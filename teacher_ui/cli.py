@@ -3,17 +3,36 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from typing import Any
 
 from backend.learner.config import ConfigError
 
+TOKEN_ENV = "AILP_TOKEN"
+"""The environment variable a token may come in: unlike an argument, no other user sees it."""
+
+
+def _token(args: argparse.Namespace) -> str | None:
+    if args.token is not None:
+        return str(args.token)
+    if args.token_file is not None:
+        from pathlib import Path
+
+        try:
+            return Path(args.token_file).read_text().strip()
+        except OSError as exc:
+            raise ConfigError(f"--token-file: {exc}") from None
+    return os.environ.get(TOKEN_ENV) or None
+
 
 def add_parser(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
     t = sub.add_parser("teleop", help="drive the robot in a browser (viser) and upload demonstrations to a run")
     t.add_argument("--api", help="base URL of the service, e.g. http://127.0.0.1:8000 (with --token and --run)")
-    t.add_argument("--token", help="a token with access to the run (a teacher's or the admin's)")
+    t.add_argument("--token", help="a token with access to the run (a teacher's or the admin's); visible to "
+                   f"other users in ps: prefer {TOKEN_ENV} or --token-file")  # fmt: skip
+    t.add_argument("--token-file", help="a file holding the token (readable by you alone)")
     t.add_argument("--run", type=positive_int, help="the run to record for; its task is the scene")
     t.add_argument("--task", help="practise a task without a run (nothing is uploaded)")
     t.add_argument("--host", default="127.0.0.1", help="bind address of the viewer (default: 127.0.0.1)")
@@ -27,14 +46,17 @@ def cmd_teleop(args: argparse.Namespace) -> int:
     from teacher_ui.client import TeachClient, TeleopError
     from teacher_ui.session import TeleopSession
 
-    remote = [args.api, args.token, args.run]
+    token = _token(args)
+    remote = [args.api, token, args.run]
     if any(v is not None for v in remote) and not all(v is not None for v in remote):
-        raise ConfigError("--api, --token and --run go together (or give --task to practise without a run)")
+        raise ConfigError(f"--api, --token ({TOKEN_ENV} or --token-file) and --run go together "
+                          "(or give --task to practise without a run)")  # fmt: skip
     if args.idle_timeout is not None and args.idle_timeout <= 0:
         raise ConfigError("--idle-timeout: must be > 0 seconds")
     client = None
     if args.run is not None:
-        client = TeachClient(args.api, args.token, args.run)
+        assert token is not None
+        client = TeachClient(args.api, token, args.run)
         try:
             run = client.run()
         except TeleopError as exc:

@@ -7,6 +7,8 @@ handler is :meth:`TeleopSession.move_target`), and tests call the same methods.
 
 from __future__ import annotations
 
+import enum
+import math
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -21,9 +23,26 @@ from backend.learner.rollout import TrajectoryRecorder
 from backend.learner.trajectory import Trajectory
 
 DEFAULT_RATE_HZ = 20.0
-"""Simulation steps per second by default: a quarter of Meta-World's real time (80 Hz), so a
-person can finish a task within the 250-step episode (12.5 s)."""
+"""Simulation steps per second by default: a quarter of Meta-World's real time (80 Hz)."""
 MAX_RATE_HZ = 80.0
+SETTLE_STEPS = 4
+"""Steps a move is given beyond those the effector needs to cover its distance at full speed."""
+MAX_STEPS_PER_MOVE = 40
+GRIP_STEPS = 12
+"""Steps a gripper command is given (Meta-World's fingers close over about ten)."""
+NUDGE_METRES = 0.02
+"""One key press of the target (W/A/S/D, Q/E); point-reach's plane uses its own units."""
+
+
+class Pace(enum.StrEnum):
+    """When the episode's simulation steps."""
+
+    HOLD = "hold"
+    """Only while the effector goes to the target the teacher last set: each move is given the
+    steps it needs, then the episode holds. A slow browser (a mouse event every few seconds)
+    never runs the 250-step episode out while the teacher is still aiming."""
+    REAL_TIME = "real-time"
+    """Every tick from the first move to the episode's end, at the rate set."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +84,9 @@ class TeleopSession:
         self.effector = effector_of(self.env)
         self.lock = threading.RLock()
         self.rate_hz = DEFAULT_RATE_HZ
+        self.pace = Pace.HOLD
+        self.budget = 0
+        """Steps the episode may still take before it holds (Pace.HOLD)."""
         self.grip = -1.0  # open
         self.recorder: TrajectoryRecorder | None = None
         self.take: Trajectory | None = None
@@ -82,16 +104,28 @@ class TeleopSession:
     def reset(self) -> None:
         """A new episode with a new random layout (the task's own reset); no recording."""
         with self.lock:
-            self.recorder = None
-            self.obs = self.env.reset()
-            self.target = self.effector.position(self.obs).copy()
-            self.steps, self.success, self.running = 0, False, False
-            self._fresh = True
+            # The generator before the draw: restart() draws the same layout again from it.
+            self._layout_rng = self.env.get_rng_state()
+            self._start_episode()
+
+    def restart(self) -> None:
+        """The episode again from its start, in the same layout (what the teacher practised on)."""
+        with self.lock:
+            self.env.set_rng_state(self._layout_rng)
+            self._start_episode()
+
+    def _start_episode(self) -> None:
+        self.recorder = None
+        self.obs = self.env.reset()
+        self.target = self.effector.position(self.obs).copy()
+        self.steps, self.success, self.running, self.budget = 0, False, False, 0
+        self._fresh = True
 
     def record(self) -> None:
-        """Start a take at a fresh episode, so that a demonstration is a whole episode."""
+        """Start a take at the start of the episode, in the layout on screen, so that a
+        demonstration is a whole episode of the layout the teacher practised on."""
         with self.lock:
-            self.reset()
+            self.restart()
             self.take = None
             self.recorder = TrajectoryRecorder(self.env, self.obs)
 
@@ -102,12 +136,34 @@ class TeleopSession:
             self.target = np.clip(p, self.effector.low, self.effector.high)
             if self._fresh:  # the episode starts with the first move
                 self._fresh, self.running = False, True
+            gap = float(np.max(np.abs(self.target - self.effector.position(self.obs))))
+            need = math.ceil(gap / self.effector.scale) + SETTLE_STEPS
+            self.budget = min(max(self.budget, need), MAX_STEPS_PER_MOVE)
             return self.target.copy()
+
+    def nudge(self, delta: Any) -> np.ndarray:
+        """Move the target by ``delta`` (the keyboard's steps), from where it is now."""
+        with self.lock:
+            d = np.zeros(self.effector.dims)
+            given = np.asarray(delta, dtype=np.float64)[: self.effector.dims]
+            d[: len(given)] = given
+            return self.move_target(self.target + d)
+
+    @property
+    def nudge_size(self) -> float:
+        """One key press, in the task's units: 2 cm in Meta-World, 5 steps in point-reach."""
+        return NUDGE_METRES if self.effector.dims == 3 else 5 * self.effector.scale
+
+    def set_pace(self, pace: Pace) -> None:
+        with self.lock:
+            self.pace = Pace(pace)
 
     def set_grip(self, value: float) -> None:
         """-1 open, +1 closed (Meta-World's gripper effort)."""
         with self.lock:
             self.grip = float(np.clip(value, -1.0, 1.0))
+            if self.running:
+                self.budget = max(self.budget, GRIP_STEPS)
 
     def set_rate(self, hz: float) -> None:
         with self.lock:
@@ -140,6 +196,10 @@ class TeleopSession:
         with self.lock:
             if not self.running:
                 return False
+            if self.pace is Pace.HOLD:
+                if self.budget <= 0:
+                    return False  # held at the last target until the teacher moves again
+                self.budget -= 1
             action = self.effector.action(self.obs, self.target, self.grip)
             result = self.env.step(action)
             if self.recorder is not None:
@@ -170,6 +230,8 @@ class TeleopSession:
                 "take": None if self.take is None else {"steps": len(self.take), "success": self.take.success},
                 "saved": len(self.saved),
                 "running": self.running,
+                "holding": self.running and self.pace is Pace.HOLD and self.budget <= 0,
+                "fresh": self._fresh,
             }
 
     # ----- replay ----------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session
 from backend.service.auth import hash_token, issue_token, revoke_token
 from storage.db import transaction
 from storage.models import Token, User
+from teacher_ui.cli import TOKEN_ENV
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +45,9 @@ def _listening(port: int) -> bool:
 
 
 def teleop_command(api: str, token: str, run_id: int) -> str:
-    return f"ailp teleop --api {api} --token {token} --run {run_id}"
+    """What a teacher runs on their own machine: the token in the environment, where other users'
+    ``ps`` does not show it."""
+    return f"{TOKEN_ENV}={token} ailp teleop --api {api} --run {run_id}"
 
 
 @dataclass
@@ -105,12 +108,14 @@ class TeleopSessions:
         token, expires = self.issue(session, user_id, run_id)
         with self._lock:
             port = _free_port()
-            cmd = [sys.executable, "-m", "backend.cli", "teleop", "--api", api, "--token", token,
+            # The token goes in the environment: a command line is anybody's to read in ps.
+            cmd = [sys.executable, "-m", "backend.cli", "teleop", "--api", api,
                    "--run", str(run_id), "--host", "127.0.0.1", "--port", str(port),
                    "--idle-timeout", str(self.idle_seconds)]  # fmt: skip
             # A file, not a pipe: a chatty viewer never blocks (closed with its session object).
             errors = tempfile.TemporaryFile()  # noqa: SIM115
-            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=errors, start_new_session=True)
+            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=errors, start_new_session=True,
+                                    env={**os.environ, TOKEN_ENV: token})  # fmt: skip
             viewer = TeleopSession(run_id, user_id, port, token, hash_token(token), expires, proc, errors)
             self._sessions[(run_id, user_id)] = viewer
         threading.Thread(target=self._reap, args=(viewer,), name=f"teleop-{run_id}", daemon=True).start()

@@ -12,7 +12,8 @@ const browser = await chromium.launch({
 });
 const result = { external_requests: [], console_errors: [] };
 try {
-  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  const width = Number(process.env.WIDTH ?? 1280);
+  const page = await browser.newPage({ viewport: { width, height: 800 } });
   await page.route((url) => !url.href.startsWith(URL), (route) => {
     result.external_requests.push(route.request().url());
     return route.abort();
@@ -24,6 +25,25 @@ try {
   await page.getByText("Step", { exact: false }).first().waitFor({ timeout: 60000 });
   await page.waitForTimeout(Number(process.env.SETTLE_MS ?? 4000));
   await page.screenshot({ path: OUT });
+  // Where the control panel is against the scene's canvas: docked beside it, never over it.
+  result.layout = await page.evaluate(() => {
+    const canvas = [...document.querySelectorAll("canvas")].sort((a, b) =>
+      b.getBoundingClientRect().width * b.getBoundingClientRect().height
+      - a.getBoundingClientRect().width * a.getBoundingClientRect().height)[0].getBoundingClientRect();
+    let el = [...document.querySelectorAll("*")].find((e) => e.children.length === 0 && e.textContent.startsWith("Step"));
+    while (el && el.parentElement && el.getBoundingClientRect().height < 300) el = el.parentElement;
+    const panel = el.getBoundingClientRect();
+    const overlap = Math.max(0, Math.min(canvas.right, panel.right) - Math.max(canvas.left, panel.left))
+      * Math.max(0, Math.min(canvas.bottom, panel.bottom) - Math.max(canvas.top, panel.top));
+    return { canvas: [canvas.left, canvas.top, canvas.width, canvas.height],
+      panel: [panel.left, panel.top, panel.width, panel.height], overlap_share: overlap / (canvas.width * canvas.height) };
+  });
+  // Keys (KEYS, e.g. "EEW"): each is one press in the page, as a teacher types them.
+  for (const key of process.env.KEYS ?? "") {
+    await page.mouse.click(result.layout.canvas[0] + 20, result.layout.canvas[1] + 20);
+    await page.keyboard.press(key === " " ? "Space" : key);
+    await page.waitForTimeout(Number(process.env.KEY_MS ?? 300));
+  }
   result.ok = true;
 } catch (e) {
   result.error = String(e);

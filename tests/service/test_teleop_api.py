@@ -31,8 +31,9 @@ ADMIN = "ailp_teleop-api-admin"
 
 def _token_of(command: str) -> str:
     words = command.split()
-    assert words[:2] == ["ailp", "teleop"], command
-    return words[words.index("--token") + 1]
+    assert words[0].startswith("AILP_TOKEN=") and words[1:3] == ["ailp", "teleop"], command
+    assert "--token" not in words  # never on a command line, where ps shows it
+    return words[0].removeprefix("AILP_TOKEN=")
 
 
 def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_url: str, tmp_path: Path) -> None:
@@ -57,7 +58,8 @@ def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_u
         assert r.status_code == 201, r.text
         body = r.json()
         assert body["url"] is None and body["idle_timeout_seconds"] is None and body["expires_at"]
-        assert body["command"].startswith("ailp teleop --api https://teach.example --token ailp_")
+        assert body["command"].startswith("AILP_TOKEN=ailp_")
+        assert " ailp teleop --api https://teach.example --run" in body["command"]
         assert body["command"].endswith(f"--run {ids[0]}")
         session_token = _token_of(body["command"])
         # The session token sees its one run, as a teacher, even though its user sees two.
@@ -93,6 +95,13 @@ def test_an_expired_session_token_is_refused(database_url: str, tmp_path: Path) 
         assert r.status_code == 401 and "expired" in r.json()["detail"]
 
 
+def _cmdline(proc: Path) -> str:
+    try:
+        return (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
 def _listening(port: int) -> bool:
     with socket.socket() as s:
         return s.connect_ex(("127.0.0.1", port)) == 0
@@ -122,6 +131,10 @@ def test_a_started_viewer_stops_when_idle_and_its_token_with_it(tmp_path: Path) 
         assert page.status_code == 200 and "<html" in page.text.lower()  # viser's page, served locally
         token = _token_of(body["command"])
         assert httpx.get(f"{api}/api/runs/{rid}", headers={"Authorization": f"Bearer {token}"}).status_code == 200
+        # The viewer's own command line (what ps shows every user) does not hold its token.
+        viewers = [p for p in Path("/proc").glob("[0-9]*") if _cmdline(p).count("teleop") and f"{viewer_port}" in
+                   _cmdline(p)]  # fmt: skip
+        assert viewers and all(token not in _cmdline(p) for p in viewers)
         # Asking again while it runs gives the same viewer.
         assert http.post(f"/api/runs/{rid}/teleop", **as_teacher).json()["url"] == body["url"]
 

@@ -9,7 +9,7 @@ import pytest
 
 from backend.envs import METAWORLD_TASKS, make_env
 from backend.learner.trajectory import Trajectory
-from teacher_ui.session import TeleopSession, effector_of
+from teacher_ui.session import GRIP_STEPS, NUDGE_METRES, SETTLE_STEPS, Pace, TeleopSession, effector_of
 from tests.teacher_ui.driving import press_button, reach_goal
 
 
@@ -135,4 +135,55 @@ def test_every_metaworld_task_can_be_driven_and_drawn(task: str) -> None:
     for g in shapes:
         v, f = geom_mesh(g)
         assert len(v) and len(f) and int(f.max()) < len(v)
+    s.close()
+
+
+def test_the_episode_holds_between_moves_so_a_slow_browser_never_loses_a_take() -> None:
+    s = TeleopSession("button-press", seed=2)
+    assert s.pace is Pace.HOLD
+    s.record()
+    hand = s.effector.position(s.obs)
+    s.move_target(hand + np.array([0.05, 0.0, 0.0]))  # 5 cm: five full-speed steps and a settle
+    stepped = 0
+    while s.tick():
+        stepped += 1
+    assert stepped == 5 + SETTLE_STEPS and s.status()["holding"]
+    # The teacher takes a long time over the next move: the episode waits for them.
+    for _ in range(500):
+        assert not s.tick()
+    assert s.steps == stepped and s.running and s.recording
+    np.testing.assert_allclose(s.effector.position(s.obs)[0], hand[0] + 0.05, atol=0.01)
+    s.set_grip(1.0)  # a gripper command is given the steps its fingers need
+    assert sum(s.tick() for _ in range(100)) == GRIP_STEPS
+    s.set_pace(Pace.REAL_TIME)  # the old way: every tick steps
+    assert all(s.tick() for _ in range(20)) and s.steps == stepped + GRIP_STEPS + 20
+    s.close()
+
+
+def test_record_keeps_the_layout_practised_on_and_new_layout_draws_one() -> None:
+    for task in ("button-press", "point-reach"):
+        s = TeleopSession(task, seed=4)
+        s.reset()  # a new layout to practise on
+        layout, start = s.env.episode_context(), s.obs.copy()
+        s.nudge([s.nudge_size, 0.0, 0.0])
+        for _ in range(10):
+            s.tick()
+        assert s.steps > 0
+        s.record()  # the take starts over in that layout, not in a new one
+        np.testing.assert_allclose(s.obs, start)
+        if layout is not None:
+            np.testing.assert_allclose(s.env.episode_context(), layout)
+        assert s.steps == 0 and s.recording
+        s.reset()  # "New layout" is its own button
+        assert not np.allclose(s.obs, start)
+        s.close()
+
+
+def test_keys_nudge_the_target_from_where_it_is() -> None:
+    s = TeleopSession("button-press", seed=0)
+    t0 = s.target.copy()
+    s.nudge([0.0, 0.0, s.nudge_size])  # E: up
+    s.nudge([-s.nudge_size, 0.0])  # A: left (a shorter delta moves the first axes)
+    np.testing.assert_allclose(s.target, t0 + np.array([-NUDGE_METRES, 0.0, NUDGE_METRES]))
+    assert s.running  # a key press starts the episode as a drag does
     s.close()

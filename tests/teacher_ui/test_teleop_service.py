@@ -19,7 +19,7 @@ from storage.artifacts import ArtifactStore
 from storage.models import DemonstrationRecord
 from teacher_ui.app import TeleopApp
 from teacher_ui.client import TeachClient
-from teacher_ui.session import TeleopSession
+from teacher_ui.session import Pace, TeleopSession
 from tests.processes import free_port, wait_healthy, wait_until
 from tests.teacher_ui.driving import press_button
 from tests.teacher_ui.test_session import replayed_hand_path
@@ -90,6 +90,7 @@ def test_a_teleoperated_demonstration_reaches_the_learner(tmp_path: Path) -> Non
         # A take that does not succeed is accepted too, and marked so (imperfect demonstrations
         # are part of the method).
         session.record()
+        session.set_pace(Pace.REAL_TIME)  # the episode runs on without waiting for moves
         app.on_gizmo(session.target + np.array([0.0, 0.0, 0.05]))
         for _ in range(40):
             session.tick()
