@@ -38,12 +38,20 @@ try {
     return { canvas: [canvas.left, canvas.top, canvas.width, canvas.height],
       panel: [panel.left, panel.top, panel.width, panel.height], overlap_share: overlap / (canvas.width * canvas.height) };
   });
-  // Keys (KEYS, e.g. "EEW"): each is one press in the page, as a teacher types them.
-  for (const key of process.env.KEYS ?? "") {
-    await page.mouse.click(result.layout.canvas[0] + 20, result.layout.canvas[1] + 20);
+  // A panel button first (CLICK, e.g. "Record"), then keys (KEYS, e.g. "EEW"): each one press
+  // in the page, KEY_MS apart, as a teacher types them; the time of each press is recorded.
+  if (process.env.CLICK) await page.getByRole("button", { name: process.env.CLICK, exact: true }).click();
+  result.key_times = [];
+  const keys = process.env.KEYS ?? "";
+  if (keys) await page.mouse.click(result.layout.canvas[0] + result.layout.canvas[2] / 2, result.layout.canvas[3] - 40);
+  for (const key of keys) {
+    result.key_times.push(Date.now() / 1000);
     await page.keyboard.press(key === " " ? "Space" : key);
     await page.waitForTimeout(Number(process.env.KEY_MS ?? 300));
   }
+  if (keys) await page.waitForTimeout(Number(process.env.AFTER_MS ?? 1500)); // the last press carried out
+  result.hint = await page.evaluate(() => [...document.querySelectorAll("*")].filter((e) => e.children.length === 0)
+    .map((e) => e.textContent).filter((t) => /^(Recording|Practise|Waiting|Moving|The episode)/.test(t ?? "")));
   result.ok = true;
 } catch (e) {
   result.error = String(e);

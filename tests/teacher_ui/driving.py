@@ -31,3 +31,15 @@ def reach_goal(session: TeleopSession, move: Callable[[Any], Any]) -> None:
         if not session.running and session.steps:
             return
         session.tick()
+
+
+def button_press_keys(session: TeleopSession) -> str:
+    """button-press-v3 by keyboard alone, planned from the layout on screen: line the target up
+    with the button (A/D across, Q/E in height), then push it in (W). With the episode waiting
+    between moves, each press is carried out in full before the next, so the plan needs no
+    feedback however slowly the keys arrive."""
+    o, step = session.obs, session.nudge_size
+    hand, button = o[0:3], o[4:7] + np.array([0.0, 0.0, -0.07])
+    dx, dz = round((button[0] - hand[0]) / step), round((button[2] - hand[2]) / step)
+    dy = round((button[1] + 0.12 - hand[1]) / step)
+    return ("D" * dx if dx > 0 else "A" * -dx) + ("E" * dz if dz > 0 else "Q" * -dz) + "W" * max(dy, 0)

@@ -9,8 +9,9 @@ import pytest
 
 from backend.envs import METAWORLD_TASKS, make_env
 from backend.learner.trajectory import Trajectory
+from teacher_ui.app import KEYS
 from teacher_ui.session import GRIP_STEPS, NUDGE_METRES, SETTLE_STEPS, Pace, TeleopSession, effector_of
-from tests.teacher_ui.driving import press_button, reach_goal
+from tests.teacher_ui.driving import button_press_keys, press_button, reach_goal
 
 
 def replayed_hand_path(task: str, traj: Trajectory) -> np.ndarray:
@@ -186,4 +187,16 @@ def test_keys_nudge_the_target_from_where_it_is() -> None:
     s.nudge([-s.nudge_size, 0.0])  # A: left (a shorter delta moves the first axes)
     np.testing.assert_allclose(s.target, t0 + np.array([-NUDGE_METRES, 0.0, NUDGE_METRES]))
     assert s.running  # a key press starts the episode as a drag does
+    s.close()
+
+
+def test_the_keyboard_plan_presses_the_button() -> None:
+    s = TeleopSession("button-press", seed=2)
+    keys = button_press_keys(s)
+    s.record()
+    for key in keys:  # what the viewer's hotkeys call, one press at a time
+        s.nudge(np.asarray(KEYS[key][1]) * s.nudge_size)
+        while s.tick():
+            pass
+    assert s.success and s.steps < s.max_steps
     s.close()
