@@ -45,7 +45,7 @@ services:
       ARTIFACT_DIR: /data/artifacts
       DATA_DIR: /data
       MUJOCO_GL: egl
-      WORKER_THREADS: "2"
+      WORKER_THREADS: "0"  # chosen from the load: 2 while the machine is otherwise idle, else 1
       HEARTBEAT_SECONDS: "2"
       STALE_AFTER_SECONDS: "60"
     volumes:

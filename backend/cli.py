@@ -290,7 +290,14 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     if not shares_pretraining(cfg):
         raise ConfigError(f"method: {cfg.method.value} does not pre-train on state entropy; nothing to warm")
     seeds = parse_seeds(args.seeds) if args.seeds is not None else [cfg.seed]
-    cfg = run_config_for_worker(to_dict(cfg), _settings(args))
+    settings = _settings(args)
+    cfg = run_config_for_worker(to_dict(cfg), settings)
+    if settings.worker_threads == 0:  # as a worker would: from what else keeps the machine busy
+        from backend.machine import OtherLoad, choose_threads
+
+        load = OtherLoad()
+        time.sleep(1.0)
+        cfg = replace(cfg, threads=choose_threads(load.cores_busy(), 1))
     for seed in seeds:
         one = replace(cfg, seed=seed)
         if cache_ready(one):

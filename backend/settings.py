@@ -66,8 +66,10 @@ class Settings(BaseSettings):
     """Largest total size of an upload's arrays once decompressed, read from the zip directory
     and the .npy headers before anything is decompressed (a 250-step Meta-World episode holds
     about 0.3 MB, so the default admits some 200 of them)."""
-    worker_threads: Annotated[int, Field(ge=1)] = 2
-    """Torch threads of a training worker."""
+    worker_threads: Annotated[int, Field(ge=0)] = 0
+    """Torch threads of a training worker; 0 (default): chosen from the machine's load at every
+    heartbeat, 2 while nothing else keeps a core busy and 1 beside other work
+    (``backend.machine.choose_threads``, measured by ``bench/worker_threads.py``)."""
     worker_device: str = "cpu"
     """Torch device a worker trains on: cpu, cuda, cuda:1 (checked when the worker starts)."""
     public_docs: bool = False

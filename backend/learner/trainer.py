@@ -125,6 +125,10 @@ class Trainer:
         the training running at a lower priority than the rest of the machine)."""
         self._rate = RecentRate()
         self._rate_phase = ""
+        self.threads_wanted: int | None = None
+        """Torch threads to switch to, set from another thread (the worker's heartbeat chooses
+        them from the machine's load); applied between steps by the training loop."""
+        self._threads = cfg.threads
         self._pretrain_only = False
         self.algo: Algorithm = ALGORITHMS[cfg.method](self)
         """The run's method (the only part that differs between methods)."""
@@ -152,7 +156,8 @@ class Trainer:
     def train(self, on_progress: ProgressCallback | None = None) -> dict[str, Any]:
         """Train until ``cfg.steps`` learning steps, or until ``on_progress`` returns False (it is
         called at every episode end); either way the run is checkpointed before returning."""
-        torch.set_num_threads(self.cfg.threads)
+        self._threads = self.threads_wanted or self.cfg.threads
+        torch.set_num_threads(self._threads)
         if self.pretraining and self.env_steps == 0 and self.pretrain_cache is not None:
             self.pretrain_cache.load_into(self)
         if not self.started:
@@ -169,6 +174,10 @@ class Trainer:
                 if self._at_boundary(on_progress):
                     break
                 self._recorder = TrajectoryRecorder(self.env, self.env.reset())
+            wanted = self.threads_wanted
+            if wanted is not None and wanted != self._threads:
+                self._threads = wanted
+                torch.set_num_threads(wanted)
             t0 = time.perf_counter()
             self._env_step()
             share = self.yield_share

@@ -17,6 +17,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.learner.trainer import Progress, Trainer
+from backend.machine import OtherLoad, choose_threads
 from storage.db import transaction
 from storage.events import add_event
 from storage.models import RunStatus
@@ -49,6 +50,8 @@ class Heartbeat:
       slow machine never has much to redo after a crash.
     - While the run's pairs wait for clips, the trainer gives ``render_yield_share`` of its time
       to the worker's renderer (``Trainer.yield_share``); it takes it back once they are ready.
+    - With ``auto_threads``, it sets the trainer's torch threads from what other processes keep
+      busy (``backend.machine.choose_threads``): two on an idle machine, one beside other work.
     """
 
     def __init__(
@@ -59,8 +62,11 @@ class Heartbeat:
         checkpoint_seconds: float,
         should_stop: Callable[[], bool],
         render_yield_share: float = 0.0,
+        auto_threads: bool = False,
     ) -> None:
         self.factory = factory
+        self.load = OtherLoad() if auto_threads else None
+        """Samples the other processes' load, when the threads are chosen from it."""
         self.render_yield_share = render_yield_share
         """Given by the trainer to the renderer while the run's pairs wait for clips."""
         self.claim = claim
@@ -119,6 +125,8 @@ class Heartbeat:
         self.requested = status is not RunStatus.RUNNING
         if trainer is not None:
             trainer.yield_share = self.render_yield_share if waiting else 0.0
+            if self.load is not None:
+                trainer.threads_wanted = choose_threads(self.load.cores_busy(), trainer.threads_wanted or 1)
             if self.requested or self.should_stop():
                 trainer.interrupt_requested = True
             if self.last_confirmed - self.last_checkpoint >= self.checkpoint_seconds:

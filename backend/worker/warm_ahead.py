@@ -1,6 +1,7 @@
 """What an idle worker does: pre-train the seeds that the next runs of each task in use would
 take (``backend.warm_start``), so that a teacher's new run starts where a cache ends. It gives
-way at the next episode end to any queued run, and to a shutdown."""
+way at the next episode end to any queued run, and to a shutdown, keeping what it has done: the
+next idle spell goes on from there (``warm_start.warm``), so giving way often still finishes."""
 
 from __future__ import annotations
 
@@ -85,5 +86,6 @@ class WarmAhead:
             log.exception("pre-training %s seed %s ahead failed; not trying these settings again", cfg.task, cfg.seed)
             self.failed.add(str(pretrain_cache_path(replace(cfg, seed=0))))
             return True
-        log.info("idle: %s seed %s %s", cfg.task, cfg.seed, "ready" if done else "gave way to a queued run")
+        log.info("idle: %s seed %s %s", cfg.task, cfg.seed,
+                 "ready" if done else "gave way to a queued run (kept; it goes on from there next time)")  # fmt: skip
         return True

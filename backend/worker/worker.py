@@ -45,8 +45,10 @@ def default_worker_name() -> str:
 
 def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:
     cfg = from_dict(RunConfig, config)
-    # Where caches live, how many threads train and on which device are the machine's business.
-    return replace(cfg, data_dir=str(settings.data_dir), threads=settings.worker_threads, device=settings.worker_device)
+    # Where caches live, how many threads train and on which device are the machine's business;
+    # with WORKER_THREADS=0 the heartbeat chooses the threads as the machine's load changes.
+    threads = settings.worker_threads or 1
+    return replace(cfg, data_dir=str(settings.data_dir), threads=threads, device=settings.worker_device)
 
 
 class Worker:
@@ -127,7 +129,7 @@ class Worker:
         log.info("run %s: claimed (epoch %s, was %s)", claim.run_id, claim.epoch, claim.resumed_from.value)
         st = self.settings
         beats = Heartbeat(self.factory, claim, st.heartbeat_seconds, st.checkpoint_seconds, self._should_stop,
-                          st.render_yield_share)  # fmt: skip
+                          st.render_yield_share, auto_threads=st.worker_threads == 0)  # fmt: skip
         self._beats = beats
         try:
             with beats:

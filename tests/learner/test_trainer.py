@@ -3,6 +3,7 @@
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -225,3 +226,23 @@ def test_a_yielding_loop_sleeps_in_proportion_to_its_steps(tmp_path: Path, monke
         trainer.close()
     # One sleep per environment step, each as long as the step took (half the time given away).
     assert len(slept) >= 60 and all(s > 0 for s in slept)
+
+
+def test_threads_asked_for_from_another_thread_are_taken_between_steps(tmp_path: Path) -> None:
+    import torch
+
+    cfg = replace(tiny_config(tmp_path), steps=1, demos=0, method=Method.SAC, threads=1)
+    trainer = build_trainer(cfg, None)
+    try:
+        seen: list[int] = []
+
+        def at_episode_end(p: Any) -> bool:
+            seen.append(torch.get_num_threads())
+            trainer.threads_wanted = 2  # what the worker's heartbeat sets, mid-run, on an idle machine
+            return p.env_steps < 120
+
+        trainer.train(at_episode_end)
+        assert seen[0] == 1 and seen[-1] == 2
+    finally:
+        trainer.close()
+        torch.set_num_threads(1)

@@ -116,3 +116,41 @@ def test_training_gives_the_renderer_its_time_while_pairs_wait_for_clips(db: Any
         f.query(s, artifacts, s.get(Run, qid[0]), 1).ready = False  # type: ignore[arg-type]
     none.beat()
     assert trainer.yield_share == 0.0  # RENDER_YIELD_SHARE=0: never
+
+
+def test_with_auto_threads_the_trainer_takes_one_thread_beside_busy_processes(db: Any, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    from types import SimpleNamespace
+
+    from backend.learner.trainer import Progress
+    from backend.worker.heartbeat import Heartbeat
+    from storage.runs import claim_run
+
+    _, factory = db
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        f.run(s, admin)
+    with transaction(factory) as s:
+        claim = claim_run(s, "w", 60)
+    assert claim is not None
+    progress = Progress(env_steps=1, learning_steps=0, steps_per_second=1.0, last_success=None, labels=0, pending=0,
+                        phase="pretrain")  # fmt: skip
+    trainer: Any = SimpleNamespace(progress=lambda: progress, yield_share=0.0, interrupt_requested=False,
+                                   checkpoint_requested=False, threads_wanted=2)  # fmt: skip
+    beats = Heartbeat(factory, claim, 60, 3600, lambda: False, auto_threads=True)
+    beats.trainer = trainer
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        time.sleep(1.5)
+        beats.beat()
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
+    assert trainer.threads_wanted == 1
+    fixed = Heartbeat(factory, claim, 60, 3600, lambda: False)  # WORKER_THREADS set: never changed
+    fixed.trainer = trainer
+    trainer.threads_wanted = None
+    fixed.beat()
+    assert trainer.threads_wanted is None

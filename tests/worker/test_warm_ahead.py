@@ -11,7 +11,7 @@ from typing import Any
 
 from backend.learner.config import PretrainConfig, to_dict
 from backend.settings import Settings
-from backend.warm_start import cache_ready
+from backend.warm_start import cache_ready, partial_dir
 from backend.worker.worker import Worker, run_config_for_worker
 from storage.db import transaction
 from storage.models import Role, Run, RunStatus
@@ -26,7 +26,9 @@ def test_an_idle_worker_warms_the_next_seeds_and_gives_way_to_a_queued_run(
     _, factory = db
     quick = replace(tiny_config(tmp_path), pretrain=PretrainConfig(random_steps=40, entropy_steps=40))
     # Far longer than the test waits: a warm-up that is still going when a run arrives.
-    slow = replace(quick, task="AilpTestSlowReach-v0", pretrain=PretrainConfig(random_steps=40, entropy_steps=50_000))
+    # (demos=0: the slow task has no scripted expert, and a config that does not load is skipped)
+    slow = replace(quick, task="AilpTestSlowReach-v0", demos=0,
+                   pretrain=PretrainConfig(random_steps=40, entropy_steps=50_000))  # fmt: skip
     settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
                         heartbeat_seconds=0.2, poll_seconds=0.1, worker_threads=1, prewarm_seeds=2)  # fmt: skip
     with transaction(factory) as s:
@@ -48,6 +50,8 @@ def test_an_idle_worker_warms_the_next_seeds_and_gives_way_to_a_queued_run(
         with transaction(factory) as s:
             other = f.run(s, admin, task=slow.task)
             other.config, other.status = to_dict(slow), RunStatus.COMPLETED
+        slow_seed = replace(run_config_for_worker(to_dict(slow), settings), seed=1)
+        wait_until(lambda: partial_dir(slow_seed).is_dir(), 60, "the slow task's warm-up to start")
         time.sleep(3 * slow_env.STEP_SECONDS * slow_env.EPISODE_STEPS)  # it is warming the slow task now
         with transaction(factory) as s:
             queued = f.run(s, admin)
@@ -64,9 +68,9 @@ def test_an_idle_worker_warms_the_next_seeds_and_gives_way_to_a_queued_run(
         waited = time.monotonic() - t0
         # At the warm-up's next episode end (2.4 s episodes), not after its 50,000 steps.
         assert waited < 15, waited
-        assert not cache_ready(
-            replace(run_config_for_worker(to_dict(slow), settings), seed=1)
-        )  # gave up, cached nothing
+        assert not cache_ready(slow_seed)  # gave way, cached nothing yet ...
+        wait_until(lambda: (partial_dir(slow_seed) / "checkpoint.pt").is_file(), 30, "the warm-up's checkpoint")
+        # ... and kept what it had done, to go on from there when idle again.
     finally:
         worker.stop_event.set()
         thread.join(60)

@@ -137,11 +137,6 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     });
     if (data && alive) showProgress(data);
   };
-  // Every 5 s: the pace, and the run in view (its phase and time left move while pairs play).
-  const rateTimer = window.setInterval(() => {
-    updateStats();
-    if (subjectId !== null) void loadSubject(subjectId);
-  }, 5000);
 
   // The run in view (the one asked for, the playing pair's, or the teacher's only run): its name,
   // task and instructions in the heading, its phase beside them, and why there is nothing to judge.
@@ -177,13 +172,21 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   };
   const waitText = (queue: NextQuery["queue"]) => {
     const r = subjectRun;
-    return waitingMessage(queue, r ? { id: r.id, status: r.status, pretraining: pretrainingWait(r) } : null);
+    if (r) return waitingMessage(queue, { id: r.id, status: r.status, pretraining: pretrainingWait(r) });
+    return waitingMessage(queue, runId == null ? null : { id: runId, status: "unknown", pretraining: null });
   };
+  // Every 5 s: the pace, and the run in view (its phase and time left move while pairs play).
+  const rateTimer = window.setInterval(() => {
+    if (!onScreen()) return;
+    updateStats();
+    if (subjectId !== null) void loadSubject(subjectId);
+  }, 5000);
 
   // A run this teacher cannot see (or that does not exist): say so once, and stop asking.
   const refuse = (message: string) => {
     alive = false;
     window.clearTimeout(poll);
+    window.clearInterval(rateTimer);
     mount(root, h("section", { class: "card", id: "label-refused" }, h("h1", {}, "Nothing to label here"),
       h("p", {}, message), h("p", {}, h("a", { href: "#/runs" }, "Back to the runs"))));
   };
