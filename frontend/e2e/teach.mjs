@@ -194,11 +194,16 @@ try {
   await page.waitForFunction(() => window.__ailp.shown !== null && document.querySelector("#play").textContent === "Pause",
     null, { timeout: 30_000 }).catch(() => undefined);
   const playText = () => page.textContent("#play");
+  // The button's text follows the clock at the next animation frame: wait for it (5 s at most).
+  const playTurns = (from) => page.waitForFunction((t) => document.querySelector("#play").textContent !== t, from,
+    { timeout: 5_000 }).catch(() => undefined);
   await tabTo("#play");
   k.play_before = await playText();
   await page.keyboard.press("Enter");
+  await playTurns(k.play_before);
   k.play_after_enter = await playText();
   await page.keyboard.press(" ");
+  await playTurns(k.play_after_enter);
   k.play_after_space = await playText();
   await tabTo('[data-speed="2"]');
   await page.keyboard.press(" ");
