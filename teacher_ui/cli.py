@@ -61,6 +61,9 @@ def cmd_teleop(args: argparse.Namespace) -> int:
             run = client.run()
         except TeleopError as exc:
             raise ConfigError(f"--run: {exc}") from None
+        if run.get("demonstrations_refused"):  # nothing recorded here would ever be read
+            client.close()
+            raise ConfigError(f"--run: {run['demonstrations_refused']} (practise with --task instead)")
         task, title = str(run["task"]), f"Run {args.run}: {run['task']}"
     elif args.task is not None:
         task, title = args.task, f"Practice: {args.task}"

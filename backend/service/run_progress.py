@@ -1,14 +1,15 @@
 """Where a run stands: its phase's steps done of steps planned, and the time left, from the
-worker's recent speed (``Trainer.steps_per_second``), so that every page can show a wait."""
+worker's recent speed (``Trainer.steps_per_second``), so that every page can show a wait; and
+whether a demonstration given to it now would ever be read (uploads, tele-operation, the UI)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import datetime
 
-from backend.learner.algorithms import pretrain_length
-from backend.learner.config import RunConfig, from_dict
-from storage.models import Run, RunStatus, utcnow
+from backend.learner.algorithms import demonstration_refusal, method_info, pretrain_length
+from backend.learner.config import Method, RunConfig, from_dict
+from storage.models import TERMINAL_STATUSES, Run, RunStatus, utcnow
 
 STALE_SPEED_SECONDS = 30.0
 """A speed reported longer ago than this is no basis for an estimate (the worker is gone)."""
@@ -50,3 +51,16 @@ def phase_progress(run: Run, cfg: RunConfig | None, now: datetime | None = None)
     if run.status is RunStatus.RUNNING and fresh and run.steps_per_second > 0:
         left = round(max(planned - done, 0) / run.steps_per_second, 1)
     return PhaseProgress(phase, done, planned, left)
+
+
+def demonstrations_refused(run: Run) -> str | None:
+    """Why the run's method would never read a demonstration given to it now (None: it would):
+    what uploads, tele-operation and the dashboard all go by. A worker's first claim starts it."""
+    if run.status in TERMINAL_STATUSES:
+        return f"run {run.id} is {run.status.value}"
+    try:
+        info = method_info(Method(run.method))
+    except ValueError:
+        return f"run {run.id} has an unknown method {run.method!r}"
+    reason = demonstration_refusal(info, started=run.epoch > 0)
+    return None if reason is None else f"run {run.id}: {reason}"

@@ -221,6 +221,9 @@ class RunOut(BaseModel):
     created_at: datetime
     updated_at: datetime
     heartbeat_at: datetime | None
+    demonstrations_refused: str | None = None
+    """Why a demonstration given now would never be read by this run's method (uploads and
+    tele-operation are then refused with 409); null while one would be."""
     feedback: FeedbackCounts | None = None
     config: dict[str, Any] | None = None
 

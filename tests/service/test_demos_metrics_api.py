@@ -6,9 +6,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from sqlalchemy import select
 
 from backend.learner.trajectory import save_trajectories
 from backend.worker.db_feedback import DatabaseMetrics
+from storage.db import transaction
 from tests import factories as f
 
 
@@ -171,3 +173,34 @@ def test_the_labels_given_series_agrees_with_the_runs_count(api: Any) -> None:
     assert (
         "feedback/labels_given" not in api.get(f"/api/runs/{rid}/metrics", params={"name": ["eval/"]}).json()["series"]
     )
+
+
+def test_a_demonstration_a_method_would_never_read_is_refused(api: Any, tmp_path: Path) -> None:
+    from storage.models import DemonstrationRecord, Run, User
+
+    with transaction(api.factory) as s:
+        from storage.models import Role
+
+        admin = s.scalars(select(User).where(User.role == Role.ADMIN)).one()
+        pebble, bc = f.run(s, admin), f.run(s, admin)
+        pebble.method, bc.method = "pebble", "bc-pebble"
+        ids = pebble.id, bc.id
+    # PEBBLE learns from preferences alone: 409 naming it, nothing stored, no viewer, and the run says why.
+    r = api.post(f"/api/runs/{ids[0]}/demonstrations", files={"file": ("d.npz", _npz(tmp_path))})
+    assert r.status_code == 409 and "PEBBLE does not learn from demonstrations" in r.json()["detail"], r.text
+    assert api.post(f"/api/runs/{ids[0]}/teleop").status_code == 409
+    assert "PEBBLE" in api.get(f"/api/runs/{ids[0]}").json()["demonstrations_refused"]
+    # BC+PEBBLE clones them before its first step: taken while no worker has started the run ...
+    assert api.get(f"/api/runs/{ids[1]}").json()["demonstrations_refused"] is None
+    assert api.post(f"/api/runs/{ids[1]}/demonstrations", files={"file": ("d.npz", _npz(tmp_path))}).status_code == 201
+    with transaction(api.factory) as s:
+        run = s.get(Run, ids[1])
+        assert run is not None
+        run.epoch = 1  # ... refused once one has
+    r = api.post(f"/api/runs/{ids[1]}/demonstrations", files={"file": ("d.npz", _npz(tmp_path))})
+    assert r.status_code == 409 and "only before its first step" in r.json()["detail"]
+    # AILP reads them at every update: taken whenever the run is open.
+    assert api.get(f"/api/runs/{api.ids['run']}").json()["demonstrations_refused"] is None
+    with api.factory() as s:
+        stored = s.scalars(select(DemonstrationRecord.run_id)).all()
+    assert ids[0] not in stored and stored.count(ids[1]) == 2

@@ -12,8 +12,10 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+import pytest
 from sqlalchemy import create_engine, select
 
+from backend.cli import main
 from backend.learner.trajectory import load_trajectories
 from storage.artifacts import ArtifactStore
 from storage.models import DemonstrationRecord
@@ -41,7 +43,7 @@ RUN = {
 }
 
 
-def test_a_teleoperated_demonstration_reaches_the_learner(tmp_path: Path) -> None:
+def test_a_teleoperated_demonstration_reaches_the_learner(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     port = free_port()
     db_url = f"sqlite:///{tmp_path / 'teach.db'}"
     env = {**os.environ, "DATABASE_URL": db_url, "ARTIFACT_DIR": str(tmp_path / "artifacts"),
@@ -65,6 +67,15 @@ def test_a_teleoperated_demonstration_reaches_the_learner(tmp_path: Path) -> Non
         rid = created.json()["id"]
         teacher = http.post(f"/api/runs/{rid}/invites", json={"name": "ana", "role": "teacher"}).json()["token"]
         start("worker", "--name", "w1", "--no-render", log="worker.log")
+        # A run whose method never reads demonstrations is offered no recording, here either.
+        pebble = http.post("/api/runs", json={"task": "button-press", "method": "pebble", "demos": 0}).json()["id"]
+        os.environ["AILP_TOKEN"] = ADMIN
+        try:
+            assert main(["teleop", "--api", api, "--run", str(pebble)]) == 2
+        finally:
+            del os.environ["AILP_TOKEN"]
+        assert "PEBBLE does not learn from demonstrations" in capsys.readouterr().err
+        http.post(f"/api/runs/{pebble}/stop")
 
         client = TeachClient(api, teacher, rid)
         assert client.run()["task"] == "button-press"

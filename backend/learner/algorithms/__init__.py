@@ -7,7 +7,7 @@ A new method is one class with its :class:`MethodInfo` added to ``ALGORITHMS``; 
 from __future__ import annotations
 
 from backend.learner.algorithms.ailp import AILP, AIRL
-from backend.learner.algorithms.base import Algorithm, MethodInfo
+from backend.learner.algorithms.base import Algorithm, DemoReading, MethodInfo, demonstration_refusal
 from backend.learner.algorithms.pebble import PEBBLE, BCPebble, DrexPebble
 from backend.learner.algorithms.reference import TrueRewardSAC
 from backend.learner.config import Method, RunConfig
@@ -35,4 +35,13 @@ def shares_pretraining(cfg: RunConfig) -> bool:
     return cfg.pretrain.cache and method_info(cfg.method).entropy_pretraining
 
 
-__all__ = ["ALGORITHMS", "Algorithm", "MethodInfo", "method_info", "pretrain_length", "shares_pretraining"]
+__all__ = [
+    "ALGORITHMS",
+    "Algorithm",
+    "DemoReading",
+    "MethodInfo",
+    "demonstration_refusal",
+    "method_info",
+    "pretrain_length",
+    "shares_pretraining",
+]

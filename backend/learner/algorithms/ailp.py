@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from backend.learner.algorithms.base import MethodInfo
+from backend.learner.algorithms.base import DemoReading, MethodInfo
 from backend.learner.algorithms.rounds import AsksPreferences
 from backend.learner.config import Method
 from backend.learner.ldre import LDRE
@@ -30,7 +30,7 @@ class AILP(AsksPreferences):
         "AILP",
         "Adversarial imitation learning with preferences: one reward from demonstrations and preferences.",
         sections=("ldre", "feedback"),
-        uses_demonstrations=True,
+        demonstrations=DemoReading.ALWAYS,
         uses_preferences=True,
         entropy_pretraining=True,
     )
@@ -85,7 +85,7 @@ class AIRL(AILP):
         "AIRL+SAC",
         "Adversarial imitation from demonstrations only (AILP without preferences).",
         sections=("ldre",),
-        uses_demonstrations=True,
+        demonstrations=DemoReading.ALWAYS,
         uses_preferences=False,
         entropy_pretraining=True,
     )

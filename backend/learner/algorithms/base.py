@@ -9,6 +9,7 @@ A method that is not off-policy RL by itself (behaviour cloning) plugs in at ``o
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -19,6 +20,29 @@ from backend.learner.replay import Transitions
 
 if TYPE_CHECKING:
     from backend.learner.trainer import Trainer
+
+
+class DemoReading(enum.StrEnum):
+    """When a method reads demonstrations: what decides whether an upload or a tele-operated
+    take can still help a run (the API refuses one that cannot, naming the method)."""
+
+    NEVER = "never"
+    """It learns from preferences or the true reward alone (PEBBLE, SAC)."""
+    AT_START = "at-start"
+    """Once, before its first step (behaviour cloning): what the run was created with, and what
+    was uploaded before a worker first took it."""
+    ALWAYS = "always"
+    """At every reward update (the density-ratio estimator's demonstrations: AILP, AIRL)."""
+
+
+def demonstration_refusal(info: MethodInfo, started: bool) -> str | None:
+    """Why a demonstration given to a run of this method now would never be read; None if it will."""
+    name = info.label
+    if info.demonstrations is DemoReading.NEVER:
+        return f"{name} does not learn from demonstrations; this run would never read it"
+    if info.demonstrations is DemoReading.AT_START and started:
+        return f"{name} reads demonstrations only before its first step, and this run has started"
+    return None
 
 
 @dataclass(frozen=True)
@@ -32,7 +56,8 @@ class MethodInfo:
     """One sentence for the UI and ``--help``."""
     sections: tuple[str, ...]
     """The RunConfig sections this method reads besides sac, eval and the common fields."""
-    uses_demonstrations: bool
+    demonstrations: DemoReading
+    """When it reads demonstrations (``cfg.demos`` at the start, uploads as they come)."""
     uses_preferences: bool
     entropy_pretraining: bool
     """Pre-trains on PEBBLE's state entropy after the random steps (and shares that cache)."""
@@ -42,6 +67,10 @@ class MethodInfo:
     ``pretrain.random_steps`` act uniformly at random. Either way SAC does not update during them."""
     reward_ensemble: bool = False
     """Learns an ensemble of reward networks (so disagreement query selection applies)."""
+
+    @property
+    def uses_demonstrations(self) -> bool:
+        return self.demonstrations is not DemoReading.NEVER
 
 
 class Algorithm:
@@ -55,7 +84,14 @@ class Algorithm:
     @property
     def takes_feedback(self) -> bool:
         """Reads labels or demonstrations that arrive during the run."""
-        return self.info.uses_preferences or self.info.uses_demonstrations
+        return self.info.uses_preferences or self.info.demonstrations is DemoReading.ALWAYS
+
+    def take_demonstrations(self) -> int:
+        """The one path by which demonstrations that teachers gave reach the learner: they join
+        what it trains on and are marked used. Returns how many arrived."""
+        demos = self.t.feedback.collect_demonstrations()
+        self.t.demos.add(demos)
+        return len(demos)
 
     def reward(self, batch: Transitions) -> torch.Tensor:
         """(B,) rewards of sampled transitions after pre-training."""

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from backend.learner.algorithms.base import MethodInfo
+from backend.learner.algorithms.base import DemoReading, MethodInfo
 from backend.learner.algorithms.bc import behaviour_clone
 from backend.learner.algorithms.drex import noisy_rollouts, rank_by_noise
 from backend.learner.algorithms.reward_ensemble import RewardEnsemble
@@ -36,7 +36,7 @@ class PEBBLE(AsksPreferences):
         "PEBBLE",
         "Preference-based RL: a reward ensemble learned from preferences alone, after state-entropy pre-training.",
         sections=("pebble", "feedback"),
-        uses_demonstrations=False,
+        demonstrations=DemoReading.NEVER,
         uses_preferences=True,
         entropy_pretraining=True,
         reward_ensemble=True,
@@ -99,7 +99,7 @@ class BCPebble(PEBBLE):
         "BC+PEBBLE",
         "PEBBLE whose policy starts as a behaviour clone of the demonstrations.",
         sections=("pebble", "bc", "feedback"),
-        uses_demonstrations=True,
+        demonstrations=DemoReading.AT_START,
         uses_preferences=True,
         entropy_pretraining=False,
         behaviour_cloning=True,
@@ -108,6 +108,7 @@ class BCPebble(PEBBLE):
 
     def on_start(self) -> None:
         t = self.t
+        self.take_demonstrations()  # uploaded before the run's first step: cloned with the rest
         losses = behaviour_clone(t.sac.actor, t.demos, t.cfg.bc, t.cfg.ldre.action_clip, t.rng)
         if losses:
             t.log.write({**t.base_record(), "pretrain/bc_loss_first": losses[0], "pretrain/bc_loss": losses[-1]})
@@ -124,7 +125,7 @@ class DrexPebble(BCPebble):
         "D-REX+PEBBLE",
         "PEBBLE whose reward starts from preferences ranked by noise injected into a behaviour clone.",
         sections=("pebble", "bc", "drex", "feedback"),
-        uses_demonstrations=True,
+        demonstrations=DemoReading.AT_START,
         uses_preferences=True,
         entropy_pretraining=False,
         behaviour_cloning=True,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from backend.learner.algorithms.base import Algorithm, MethodInfo
+from backend.learner.algorithms.base import Algorithm, DemoReading, MethodInfo
 from backend.learner.config import Method
 from backend.learner.replay import Transitions
 
@@ -15,7 +15,7 @@ class TrueRewardSAC(Algorithm):
         "SAC (true reward)",
         "Reference only: SAC on the environment's own reward; it takes no teaching.",
         sections=(),
-        uses_demonstrations=False,
+        demonstrations=DemoReading.NEVER,
         uses_preferences=False,
         entropy_pretraining=False,
     )

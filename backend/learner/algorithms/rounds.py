@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from backend.learner.algorithms.base import Algorithm
+from backend.learner.algorithms.base import Algorithm, DemoReading
 from backend.learner.feedback import Query
 from backend.learner.preferences import Preference, PreferenceBuffer
 from backend.learner.query import ScoreFn, UniformSelector
@@ -55,7 +55,8 @@ class PreferenceRounds:
         t.log.write({**t.base_record(), "feedback/queries_asked": float(len(queries)), **self.prefs.counts()})
 
     def pull(self) -> int:
-        """Take the labels and demonstrations that arrived; returns the number of new labels."""
+        """Take the labels (and, for its method, the demonstrations) that arrived; returns the
+        number of new labels."""
         t = self.t
         new = 0
         for ans in t.feedback.collect_answers():
@@ -68,7 +69,11 @@ class PreferenceRounds:
                 continue
             self.prefs.add(Preference(pair[0], pair[1], ans.label, ans.query_id))
             new += 1
-        t.demos.add(t.feedback.collect_demonstrations())
+        # Demonstrations come with the labels only for a method that reads them at every update
+        # (AILP, AIRL); behaviour cloning takes its own at the start, PEBBLE never: none is
+        # marked used without being trained on.
+        if t.algo.info.demonstrations is DemoReading.ALWAYS:
+            t.algo.take_demonstrations()
         self.fresh += new
         return new
 

@@ -22,8 +22,9 @@ from backend.service.deps import (
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
+from backend.service.run_progress import demonstrations_refused
 from backend.service.schemas import DemonstrationOut
-from storage.models import TERMINAL_STATUSES, DemonstrationRecord
+from storage.models import DemonstrationRecord
 from storage.queue import RunEnded, lock_open_run
 
 router = APIRouter(tags=["demonstrations"], responses=ERROR_RESPONSES)
@@ -74,8 +75,9 @@ def upload(
     artifacts: ArtifactsDep,
 ) -> list[DemonstrationOut]:
     run = get_run_for(session, caller, run_id)
-    if run.status in TERMINAL_STATUSES:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"run {run_id} is {run.status.value}")
+    refused = demonstrations_refused(run)
+    if refused:
+        raise HTTPException(status.HTTP_409_CONFLICT, refused)
     data = file.file.read(settings.max_upload_bytes + 1)
     if len(data) > settings.max_upload_bytes:
         raise HTTPException(
@@ -91,9 +93,15 @@ def upload(
             loc = ("body", "file") if array == "file" else ("body", "file", array)
             raise unprocessable(loc, problem or array) from None
     try:
-        lock_open_run(session, run_id)  # it may have ended while the file was checked
+        # It may have ended, or a worker may have started it, while the file was checked; the
+        # row lock orders this write against the worker's claim (behaviour cloning reads
+        # uploads only at its first step).
+        run = lock_open_run(session, run_id)
     except RunEnded as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
+    refused = demonstrations_refused(run)
+    if refused:
+        raise HTTPException(status.HTTP_409_CONFLICT, refused)
     out = []
     for i, d in enumerate(demos):
         rec = DemonstrationRecord(

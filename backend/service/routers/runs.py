@@ -27,7 +27,7 @@ from backend.service.deps import (
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
-from backend.service.run_progress import phase_progress, run_config_of
+from backend.service.run_progress import demonstrations_refused, phase_progress, run_config_of
 from backend.service.schemas import (
     NOT_IN_CONFIG,
     TEACHER_LABEL,
@@ -180,6 +180,7 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
         created_at=run.created_at,
         updated_at=run.updated_at,
         heartbeat_at=run.heartbeat_at,
+        demonstrations_refused=demonstrations_refused(run),
         feedback=feedback_counts(session, run.id, demos_at_start(cfg)),
         config=run.config if detail else None,
     )

@@ -6,9 +6,9 @@ from fastapi import APIRouter, HTTPException, Request, status
 
 from backend.service.deps import CallerDep, SessionDep, SettingsDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES, responses
+from backend.service.run_progress import demonstrations_refused
 from backend.service.schemas import TeleopOut
 from backend.service.teleop import TeleopSessions, teleop_command
-from storage.models import TERMINAL_STATUSES
 
 router = APIRouter(tags=["teleop"], responses=ERROR_RESPONSES)
 
@@ -23,8 +23,9 @@ def start_teleop(
     run_id: int, request: Request, session: SessionDep, caller: CallerDep, settings: SettingsDep
 ) -> TeleopOut:
     run = get_run_for(session, caller, run_id)
-    if run.status in TERMINAL_STATUSES:
-        raise HTTPException(status.HTTP_409_CONFLICT, f"run {run_id} is {run.status.value}")
+    refused = demonstrations_refused(run)
+    if refused:  # an ended run, or a method that would never read what the teacher records
+        raise HTTPException(status.HTTP_409_CONFLICT, refused)
     sessions: TeleopSessions = request.app.state.teleop
     public = settings.teleop_public_url or str(request.base_url).rstrip("/")
     if not settings.teleop_local:

@@ -34,9 +34,18 @@ function summary(run: Run): HTMLElement {
 
 /** "Record a demonstration": the service starts a tele-operation viewer for this run and the
  * UI opens it; where the service starts none, the ``ailp teleop`` command to run instead. */
-function teleopBox(runId: number, list: HTMLElement): HTMLElement {
+function teleopBox(runId: number, list: HTMLElement): { box: HTMLElement; show: (refused: string | null) => void } {
   const note = h("p", { class: "muted", id: "teleop-note" },
     "Drive the robot yourself: the demonstration you record is uploaded to this run.");
+  const button = h("button", { id: "teleop-start", type: "button", onclick: () => void start() }, "Record a demonstration");
+  const offer = h("p", {}, button);
+  const refusedNote = h("p", { class: "muted", id: "teleop-refused", hidden: true });
+  // A method that would never read a recording is offered none (the API refuses it too).
+  const show = (refused: string | null) => {
+    offer.hidden = note.hidden = refused !== null;
+    refusedNote.hidden = refused === null;
+    refusedNote.textContent = refused ? `No recording here: ${refused}.` : "";
+  };
   const start = async () => {
     // Opened now, while the click still counts as the user's: after the wait a browser would
     // block a new window as a pop-up.
@@ -58,8 +67,7 @@ function teleopBox(runId: number, list: HTMLElement): HTMLElement {
       note.replaceChildren("Run this on your machine (the token works for this run only): ", h("code", {}, data.command));
     }
   };
-  return h("section", { class: "card" }, h("h2", {}, "Demonstrations"),
-    h("p", {}, h("button", { id: "teleop-start", type: "button", onclick: () => void start() }, "Record a demonstration")), note, list);
+  return { box: h("section", { class: "card" }, h("h2", {}, "Demonstrations"), offer, note, refusedNote, list), show };
 }
 
 /** The run's uploaded demonstrations: whether each succeeded, and whether the learner has it. */
@@ -151,7 +159,7 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
   const teachers = isAdmin ? teachersBox(runId) : null;
-  mount(root, head, teleop, ...(teachers ? [teachers.box] : []), h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
+  mount(root, head, teleop.box, ...(teachers ? [teachers.box] : []), h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
     h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
   let clipId = -1;
   let refused = false;
@@ -176,6 +184,7 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
       ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
       h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")));
     if (demos.data) demoList.replaceChildren(demoTable(demos.data));
+    if (run.data) teleop.show(run.data.demonstrations_refused ?? null);
     if (metrics.data) for (const c of live) c.update(metrics.data.series as Record<string, Points>);
     if (clip.data && clip.data.trajectory_id !== clipId) {
       clipId = clip.data.trajectory_id;

@@ -86,3 +86,53 @@ def test_sampling_time_rewards_are_the_relabelled_buffer() -> None:
             relabelled[start:end] = ens.reward(buf.obs[start:end], buf.actions[start:end])
         t = buf.sample(64, rng)
         torch.testing.assert_close(ens.reward(t.obs, t.actions), relabelled.index_select(0, t.idx))
+
+
+def test_demonstrations_reach_a_method_only_when_it_reads_them(tmp_path: object) -> None:
+    """BC+PEBBLE takes those given before its first step into its clone; PEBBLE never takes any
+    (so none is marked used without being trained on); AILP takes them at its updates."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from backend.compose import build_trainer
+    from backend.learner.config import Method
+    from tests.conftest import tiny_config
+
+    class Uploads:
+        """A teacher's feedback source holding one uploaded demonstration."""
+
+        def __init__(self) -> None:
+            self.waiting = [f.point_reach_trajectory(50)]
+            self.taken = 0
+
+        def submit_queries(self, queries: object) -> None:
+            pass
+
+        def collect_answers(self) -> list[object]:
+            return []
+
+        def collect_demonstrations(self) -> list[object]:
+            out, self.waiting = self.waiting, []
+            self.taken += len(out)
+            return out
+
+        def state_dict(self) -> dict[str, object]:
+            return {}
+
+        def load_state_dict(self, state: object) -> None:
+            pass
+
+    taken = {}
+    for method in (Method.BC_PEBBLE, Method.PEBBLE, Method.AILP):
+        cfg = replace(tiny_config(Path(str(tmp_path)) / method.value), method=method, steps=200)
+        source = Uploads()
+        trainer = build_trainer(cfg, None, source)  # type: ignore[arg-type]
+        try:
+            start = len(trainer.demos)
+            trainer.train()
+            taken[method] = (source.taken, len(trainer.demos) - start)
+        finally:
+            trainer.close()
+    assert taken[Method.BC_PEBBLE] == (1, 1)
+    assert taken[Method.PEBBLE] == (0, 0)
+    assert taken[Method.AILP] == (1, 1)
