@@ -62,7 +62,7 @@ class OtherLoad:
         hz = float(os.sysconf("SC_CLK_TCK"))
         busy = (sum(ticks[:3]) + sum(ticks[5:8])) / hz  # user nice system, irq softirq steal
         own = os.times()
-        return busy, own.user + own.system, os.times().elapsed
+        return busy, own.user + own.system, own.elapsed
 
     def cores_busy(self) -> float | None:
         """Cores used by others since the last call (None where /proc/stat cannot be read)."""

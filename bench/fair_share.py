@@ -62,10 +62,14 @@ def train(task: str, seconds: float, niceness: int, share: float, tmp: Path, thr
                             preexec_fn=(lambda: os.nice(niceness)) if niceness else None)  # fmt: skip
 
 
-def speed_beside_busy(task: str, seconds: float, niceness: int, share: float, tmp: Path) -> float:
-    burners = [subprocess.Popen([sys.executable, "-c", BURN]) for _ in range(os.cpu_count() or 2)]
+def speed_beside_busy(
+    task: str, seconds: float, niceness: int, share: float, tmp: Path, threads: int = 2, busy: int | None = None
+) -> float:
+    """Training speed beside ``busy`` burning processes (default: one per core)."""
+    n = (os.cpu_count() or 2) if busy is None else busy
+    burners = [subprocess.Popen([sys.executable, "-c", BURN]) for _ in range(n)]
     try:
-        proc = train(task, seconds, niceness, share, tmp)
+        proc = train(task, seconds, niceness, share, tmp, threads)
         out, _ = proc.communicate(timeout=seconds * 20 + 600)
     finally:
         for b in burners:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -20,19 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from fair_share import BURN, train  # noqa: E402  (the same child process and measurement)
-
-
-def speed(task: str, seconds: float, threads: int, busy: int, tmp: Path) -> float:
-    burners = [subprocess.Popen([sys.executable, "-c", BURN]) for _ in range(busy)]
-    try:
-        proc = train(task, seconds, 0, 0.0, tmp, threads)
-        out, _ = proc.communicate(timeout=seconds * 20 + 600)
-    finally:
-        for b in burners:
-            b.kill()
-            b.wait()
-    return float(json.loads(out.strip().splitlines()[-1])["steps_per_second"])
+from fair_share import speed_beside_busy  # noqa: E402  (the same child process and measurement)
 
 
 def main() -> None:
@@ -52,7 +39,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         for _ in range(args.repeats):
             for t, b in conditions:
-                sps = speed(args.task, args.seconds, t, b, Path(d))
+                sps = speed_beside_busy(args.task, args.seconds, 0, 0.0, Path(d), threads=t, busy=b)
                 runs[f"{t} thread(s), {b} busy"].append(sps)
                 print(json.dumps({"threads": t, "busy": b, "steps_per_second": sps}), flush=True)
     results = [
