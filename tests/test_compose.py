@@ -5,7 +5,7 @@ import pytest
 
 from backend.compose import build_trainer, check_config, load_demos
 from backend.demos import generate_demos
-from backend.learner.config import ConfigError, DemoKind, Method
+from backend.learner.config import ConfigError, DemoKind, FeedbackKind, Method
 from backend.learner.trajectory import save_trajectories
 from tests.conftest import tiny_config
 
@@ -41,3 +41,11 @@ def test_check_config_canonicalises_and_rejects(tmp_path: Path) -> None:
         check_config(replace(cfg, teacher="nobody"))
     with pytest.raises(ConfigError, match="steps"):
         check_config(replace(cfg, steps=0))
+    with pytest.raises(ConfigError, match="^feedback.clips_per_query: a preference compares 2 clips"):
+        check_config(replace(cfg, feedback=replace(cfg.feedback, clips_per_query=3)))
+    with pytest.raises(ConfigError, match="^feedback.clips_per_query: at most feedback.pool_size"):
+        check_config(
+            replace(cfg, feedback=replace(cfg.feedback, kind=FeedbackKind.RANKING, clips_per_query=5, pool_size=4))
+        )
+    ok = replace(cfg.feedback, kind=FeedbackKind.RATING, clips_per_query=4)
+    assert check_config(replace(cfg, feedback=ok)).feedback.clips_per_query == 4

@@ -77,6 +77,17 @@ class QuerySelection(enum.StrEnum):
     """The largest spread of P(xi1 > xi2) across a reward ensemble (PEBBLE's methods only)."""
 
 
+class FeedbackKind(enum.StrEnum):
+    """What a teacher answers about one query (``learner/feedback.py`` holds the responses)."""
+
+    PREFERENCE = "preference"
+    """The better of two clips, equal, or can't tell (the paper's protocol)."""
+    RANKING = "ranking"
+    """An order of the query's clips from best to worst, ties allowed, or can't tell."""
+    RATING = "rating"
+    """A score on a fixed 1-5 scale for each of the query's clips, or can't tell."""
+
+
 class Method(enum.StrEnum):
     """The learning methods; each is a plug-in of ``backend/learner/algorithms`` (its registry
     says what each one uses)."""
@@ -210,7 +221,12 @@ class DrexConfig:
 @dataclass(frozen=True)
 class FeedbackConfig:
     prefs_per_round: int = bounded(20, ge=0, le=1000)
-    """Preference queries asked per round (section 5)."""
+    """Queries asked per round (section 5): each is one teacher answer, whatever its kind."""
+    kind: FeedbackKind = FeedbackKind.PREFERENCE
+    """What the teacher answers: a preference between two clips (the paper's), a ranking or a
+    rating of ``clips_per_query`` clips; every answer is expanded into pairwise comparisons."""
+    clips_per_query: int = bounded(2, ge=2, le=6)
+    """Clips shown in one query; 2 for a preference."""
     query_interval: int = bounded(5000, ge=1, le=1_000_000_000)
     """Environment steps between query rounds (section 5); the first round follows pre-training."""
     selection: QuerySelection = QuerySelection.ENTROPY
@@ -298,6 +314,8 @@ COMMON_FIELDS: dict[str, str] = {
     "feedback.prefs_per_round": "prefs_per_round",
     "feedback.query_interval": "query_interval",
     "feedback.selection": "query_selection",
+    "feedback.kind": "feedback_kind",
+    "feedback.clips_per_query": "clips_per_query",
     "ldre.alpha": "alpha",
     "ldre.pref_loss": "pref_loss",
     "ldre.use_log_pi": "log_pi",
@@ -442,6 +460,15 @@ def validate(cfg: RunConfig) -> None:
     _check_bounds(cfg)
     checks: list[tuple[bool, str]] = [
         (len(cfg.sac.betas) == 2, "sac.betas: must have 2 elements"),
+        (
+            cfg.feedback.kind is not FeedbackKind.PREFERENCE or cfg.feedback.clips_per_query == 2,
+            "feedback.clips_per_query: a preference compares 2 clips; "
+            f"set feedback.kind to ranking or rating to show {cfg.feedback.clips_per_query}",
+        ),
+        (
+            cfg.feedback.clips_per_query <= cfg.feedback.pool_size,
+            f"feedback.clips_per_query: at most feedback.pool_size ({cfg.feedback.pool_size})",
+        ),
     ]
     for ok, msg in checks:
         if not ok:

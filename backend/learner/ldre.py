@@ -17,8 +17,9 @@ import torch
 from torch.nn import functional as F
 
 from backend.learner.config import LDREConfig
+from backend.learner.expansion import Comparison
 from backend.learner.networks import SquashedGaussianActor, mlp
-from backend.learner.preferences import Preference, preference_loss
+from backend.learner.preferences import preference_loss
 from backend.learner.trajectory_store import TrajectoryStore
 
 
@@ -70,18 +71,18 @@ class LDRE:
         return sums / lengths
 
     def pref_loss(
-        self, prefs: Sequence[Preference], store: TrajectoryStore, actor: SquashedGaussianActor
+        self, prefs: Sequence[Comparison], store: TrajectoryStore, actor: SquashedGaussianActor
     ) -> torch.Tensor:
         ids = [i for p in prefs for i in (p.first, p.second)]
         obs, actions, segments, lengths = store.gather(ids)
         r = self.mean_returns(obs, actions, segments, lengths, actor if self.cfg.use_log_pi else None)
-        return preference_loss(r[0::2], r[1::2], [p.label for p in prefs], self.cfg.pref_loss, self.cfg.margin)
+        return preference_loss(r[0::2], r[1::2], [p.target for p in prefs], self.cfg.pref_loss, self.cfg.margin)
 
     def update(
         self,
         policy_batch: tuple[torch.Tensor, torch.Tensor] | None,
         demo_batch: tuple[torch.Tensor, torch.Tensor] | None,
-        prefs: Sequence[Preference],
+        prefs: Sequence[Comparison],
         store: TrajectoryStore,
         actor: SquashedGaussianActor,
     ) -> dict[str, float]:

@@ -6,16 +6,16 @@ would mean something different on every task length. We therefore use the per-st
 R(xi) / T in the loss, in query selection and in P(xi1 > xi2); the ordering of trajectories
 of equal length is unchanged. The hinge margin ``m`` (default 0.1) is on that scale.
 
-Labels:
-- FIRST / SECOND: hinge max(0, m - (R_pref - R_other)); sigmoid: -log sigmoid(R_pref - R_other).
-- EQUAL: hinge max(0, |R1 - R2| - m) (zero while the two are within the margin, pulling them
-  together beyond it); sigmoid: cross-entropy with target 1/2, as in B-Pref.
-- SKIP: stored, counted in ``feedback/skipped``, never in the loss, and does not take one of
-  the ``max_preferences`` slots.
+The loss reads comparisons (``expansion.py``), whatever the teacher answered:
+- target 1 or 0: hinge max(0, m - (R_better - R_worse)); sigmoid: -log sigmoid(R_better - R_worse).
+- target 1/2 (equal, tied): hinge max(0, |R1 - R2| - m) (zero while the two are within the
+  margin, pulling them together beyond it); sigmoid: cross-entropy with target 1/2, as in B-Pref.
+- can't tell makes no comparison: counted in ``feedback/skip``, and takes no window slot.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,28 +24,35 @@ import torch
 from torch.nn import functional as F
 
 from backend.learner.config import PrefLoss
-from backend.learner.feedback import Label
+from backend.learner.expansion import Comparison, expand
+from backend.learner.feedback import (
+    CantTell,
+    Choice,
+    PreferenceResponse,
+    RatingResponse,
+    Response,
+    response_from_json,
+    response_to_json,
+)
 
 
 @dataclass(frozen=True)
-class Preference:
-    first: int
-    """Trajectory id of the first trajectory."""
-    second: int
-    label: Label
+class TakenAnswer:
+    """A response the learner has taken, with the trajectory ids of its query."""
+
     query_id: int
+    ids: tuple[int, ...]
+    response: Response
+    round: int = -1
+    """The query round it answers; -1 (unknown: an adopted answer) is compared with no other."""
 
 
 def preference_loss(
-    r1: torch.Tensor, r2: torch.Tensor, labels: list[Label], kind: PrefLoss, margin: float
+    r1: torch.Tensor, r2: torch.Tensor, targets: Sequence[float], kind: PrefLoss, margin: float
 ) -> torch.Tensor:
-    """Mean loss over pairs, given the per-step mean returns R(xi1)/T and R(xi2)/T."""
-    if any(lab is Label.SKIP for lab in labels):
-        raise ValueError("skipped preferences never enter the loss")
-    target = torch.tensor(
-        [1.0 if lab is Label.FIRST else 0.0 if lab is Label.SECOND else 0.5 for lab in labels],
-        device=r1.device,
-    )
+    """Mean loss over comparisons, given the per-step mean returns R(xi1)/T and R(xi2)/T and
+    each comparison's target P(xi1 better)."""
+    target = torch.tensor(list(targets), dtype=r1.dtype, device=r1.device)
     diff = r1 - r2
     if kind is PrefLoss.SIGMOID:
         return F.binary_cross_entropy_with_logits(diff, target)
@@ -56,21 +63,40 @@ def preference_loss(
     return per_pair.mean()
 
 
+_LEGACY_LABELS: dict[str, Response] = {
+    "first": PreferenceResponse(Choice.FIRST),
+    "second": PreferenceResponse(Choice.SECOND),
+    "equal": PreferenceResponse(Choice.EQUAL),
+    "skip": CantTell(),
+}
+"""The labels of checkpoints written before responses were typed."""
+
+
 class PreferenceBuffer:
-    """All labels ever received (for counting and checkpoints) and the recent usable window."""
+    """Every response taken (for counting and checkpoints), the comparisons they expanded to,
+    and the window of the most recent ``max_preferences`` comparisons the losses read."""
 
     def __init__(self, max_preferences: int) -> None:
         self.max_preferences = max_preferences
-        self.all: list[Preference] = []
+        self.answers: list[TakenAnswer] = []
+        self.comparisons: list[Comparison] = []
+        self._rated: dict[int, list[tuple[int, int]]] = {}
+        """Per round, (trajectory id, score) of every clip rated so far."""
 
-    def add(self, pref: Preference) -> None:
-        self.all.append(pref)
+    def add(self, answer: TakenAnswer) -> list[Comparison]:
+        """Take one response; returns the comparisons it made."""
+        rated = self._rated.setdefault(answer.round, []) if answer.round >= 0 else []
+        made = expand(answer.response, answer.ids, rated)
+        if isinstance(answer.response, RatingResponse) and answer.round >= 0:
+            rated.extend(zip(answer.ids, answer.response.scores, strict=True))
+        self.answers.append(answer)
+        self.comparisons.extend(made)
+        return made
 
-    def window(self) -> list[Preference]:
-        usable = [p for p in self.all if p.label is not Label.SKIP]
-        return usable[-self.max_preferences :]
+    def window(self) -> list[Comparison]:
+        return self.comparisons[-self.max_preferences :]
 
-    def sample(self, n: int, rng: np.random.Generator) -> list[Preference]:
+    def sample(self, n: int, rng: np.random.Generator) -> list[Comparison]:
         win = self.window()
         if not win:
             return []
@@ -80,15 +106,33 @@ class PreferenceBuffer:
         return [win[i] for i in sorted(idx.tolist())]
 
     def counts(self) -> dict[str, int]:
-        out = {f"feedback/{lab.value}": 0 for lab in Label}
-        for p in self.all:
-            out[f"feedback/{p.label.value}"] += 1
-        out["feedback/labels"] = len(self.all)
-        out["feedback/in_window"] = len(self.window())
-        return out
+        """``feedback/answers`` (= ``feedback/labels``, the older name) counts responses,
+        ``feedback/skip`` those that could not tell; ``feedback/first``, ``second`` and ``equal``
+        count comparisons by target (for pairs: the labels, as before responses were typed)."""
+        skips = sum(isinstance(a.response, CantTell) for a in self.answers)
+        by_target = {1.0: 0, 0.0: 0, 0.5: 0}
+        for c in self.comparisons:
+            by_target[c.target] += 1
+        return {
+            "feedback/answers": len(self.answers),
+            "feedback/comparisons": len(self.comparisons),
+            "feedback/first": by_target[1.0],
+            "feedback/second": by_target[0.0],
+            "feedback/equal": by_target[0.5],
+            "feedback/skip": skips,
+            "feedback/labels": len(self.answers),
+            "feedback/in_window": len(self.window()),
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {"all": [(p.first, p.second, p.label.value, p.query_id) for p in self.all]}
+        # Comparisons are not stored: they are re-expanded, in the same order, on load.
+        return {"answers": [(a.query_id, list(a.ids), response_to_json(a.response), a.round) for a in self.answers]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.all = [Preference(a, b, Label(lab), q) for a, b, lab, q in state["all"]]
+        self.answers, self.comparisons, self._rated = [], [], {}
+        if "all" in state:  # a checkpoint of labelled pairs
+            for a, b, label, qid in state["all"]:
+                self.add(TakenAnswer(int(qid), (int(a), int(b)), _LEGACY_LABELS[label]))
+            return
+        for qid, ids, response, rnd in state["answers"]:
+            self.add(TakenAnswer(int(qid), tuple(int(i) for i in ids), response_from_json(response), int(rnd)))

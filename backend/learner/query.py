@@ -1,4 +1,10 @@
-"""Choosing which pairs of trajectories to ask the teacher about."""
+"""Choosing which trajectories to ask the teacher about: pairs, or queries of k clips.
+
+A query of k clips is worth the sum of its pairs' values (entropy or disagreement of
+P(xi_i > xi_j)); queries are built greedily: each starts from the most valuable pair not yet
+used and adds, one at a time, the clip that adds the most value. For k = 2 that is exactly the
+n most valuable pairs.
+"""
 
 from __future__ import annotations
 
@@ -20,14 +26,42 @@ class QuerySelector(Protocol):
         n: int,
         scores: ScoreFn,
         rng: np.random.Generator,
-        asked: set[tuple[int, int]],
-    ) -> list[tuple[int, int]]:
-        """Up to ``n`` distinct pairs of candidate ids, none of them in ``asked``."""
+        asked: set[tuple[int, ...]],
+        k: int = 2,
+    ) -> list[tuple[int, ...]]:
+        """Up to ``n`` distinct queries of ``k`` candidate ids, none of them (sorted) in ``asked``."""
 
 
-def _all_pairs(candidates: Sequence[int], asked: set[tuple[int, int]]) -> list[tuple[int, int]]:
+def _all_pairs(candidates: Sequence[int], asked: set[tuple[int, ...]]) -> list[tuple[int, int]]:
     ids = sorted(candidates)
     return [(a, b) for i, a in enumerate(ids) for b in ids[i + 1 :] if (a, b) not in asked]
+
+
+def _grow(
+    seeds: Sequence[tuple[int, int]],
+    value: dict[tuple[int, int], float],
+    ids: Sequence[int],
+    n: int,
+    k: int,
+    rng: np.random.Generator,
+    asked: set[tuple[int, ...]],
+) -> list[tuple[int, ...]]:
+    """Queries of ``k`` clips grown greedily from the seed pairs, in their order."""
+    out: list[tuple[int, ...]] = []
+    used = set(asked)
+    for a, b in seeds:
+        if len(out) >= n:
+            break
+        q = [a, b]
+        while len(q) < k:
+            rest = [c for c in ids if c not in q]
+            gain = np.array([sum(value[(min(c, x), max(c, x))] for x in q) for c in rest])
+            q.append(rest[int(np.lexsort((rng.random(len(rest)), -gain))[0])])
+        key = tuple(sorted(q))
+        if key not in used:
+            used.add(key)
+            out.append(tuple(q))
+    return out
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
@@ -66,15 +100,20 @@ class _ByPairValue:
         n: int,
         scores: ScoreFn,
         rng: np.random.Generator,
-        asked: set[tuple[int, int]],
-    ) -> list[tuple[int, int]]:
-        pairs = _all_pairs(candidates, asked)
-        if not pairs or n <= 0:
+        asked: set[tuple[int, ...]],
+        k: int = 2,
+    ) -> list[tuple[int, ...]]:
+        ids = sorted(set(candidates))
+        pairs = _all_pairs(ids, asked if k == 2 else set())
+        if not pairs or n <= 0 or len(ids) < k:
             return []
-        values = self.value(pair_probabilities(candidates, pairs, scores))
+        values = self.value(pair_probabilities(ids, pairs, scores))
         # Random tie-break so that equal-valued pairs are not always taken in id order.
         order = np.lexsort((rng.random(len(pairs)), -values))
-        return [pairs[k] for k in order[:n]]
+        if k == 2:
+            return [pairs[i] for i in order[:n]]
+        value = {p: float(v) for p, v in zip(pairs, values, strict=True)}
+        return _grow([pairs[i] for i in order], value, ids, n, k, rng, asked)
 
 
 class EntropySelector(_ByPairValue):
@@ -102,10 +141,31 @@ class UniformSelector:
         n: int,
         scores: ScoreFn,
         rng: np.random.Generator,
-        asked: set[tuple[int, int]],
-    ) -> list[tuple[int, int]]:
+        asked: set[tuple[int, ...]],
+        k: int = 2,
+    ) -> list[tuple[int, ...]]:
+        if k > 2:
+            return self._subsets(sorted(set(candidates)), n, k, rng, asked)
         pairs = _all_pairs(candidates, asked)
         if not pairs or n <= 0:
             return []
         idx = rng.choice(len(pairs), size=min(n, len(pairs)), replace=False)
-        return [pairs[k] for k in idx.tolist()]
+        return [pairs[i] for i in idx.tolist()]
+
+    @staticmethod
+    def _subsets(
+        ids: list[int], n: int, k: int, rng: np.random.Generator, asked: set[tuple[int, ...]]
+    ) -> list[tuple[int, ...]]:
+        """Up to ``n`` distinct random k-subsets (drawn, not enumerated: C(40, 6) is 3.8 million)."""
+        out: list[tuple[int, ...]] = []
+        if len(ids) < k:
+            return out
+        used = set(asked)
+        for _ in range(20 * n):
+            if len(out) >= n:
+                break
+            q = tuple(int(ids[i]) for i in rng.choice(len(ids), size=k, replace=False))
+            if tuple(sorted(q)) not in used:
+                used.add(tuple(sorted(q)))
+                out.append(q)
+        return out

@@ -13,9 +13,11 @@ from typing import Any
 import httpx
 import numpy as np
 
+from backend.learner.config import FeedbackKind
+from backend.learner.feedback import PreferenceResponse
 from backend.teachers.simulated import SimulatedTeacher
 
-LABEL_NAMES = {"first": "left", "second": "right", "equal": "equal", "skip": "skip"}
+LABEL_NAMES = {"first": "left", "second": "right", "equal": "equal"}
 
 
 class TeacherError(RuntimeError):
@@ -63,7 +65,8 @@ class HttpTeacher:
             rewards = self._get(f"/api/queries/{q['id']}/rewards")
             r1 = self.teacher.judged_rewards(np.asarray(rewards["left"]))
             r2 = self.teacher.judged_rewards(np.asarray(rewards["right"]))
-        label = LABEL_NAMES[self.teacher.label_returns(float(r1), float(r2)).value]
+        response = self.teacher.respond(FeedbackKind.PREFERENCE, [float(r1), float(r2)])
+        label = LABEL_NAMES[response.choice.value] if isinstance(response, PreferenceResponse) else "skip"
         r = self.client.post(f"/api/queries/{q['id']}/answer", json={"label": label, "time_taken_ms": 0})
         if r.status_code == 409:
             self.stats.conflicts += 1

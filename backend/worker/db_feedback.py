@@ -17,7 +17,8 @@ from typing import Any
 from sqlalchemy import ColumnElement, delete, exists, select, true, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.learner.feedback import Answer, Label, Query
+from backend.learner.feedback import Answer, Query
+from backend.learner.preferences import _LEGACY_LABELS
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
 from backend.learner.trajectory_check import TaskShape, check_file, shape_of_task
 from storage.artifacts import ArtifactStore
@@ -85,7 +86,7 @@ class DatabaseFeedback:
                 # under ids the new state uses for its own.
                 raise LostClaim(f"run {self.run_id} is no longer held at epoch {self.epoch}")
             for rank, q in enumerate(queries):
-                first, second = self._trajectory_row(s, q.first), self._trajectory_row(s, q.second)
+                first, second = (self._trajectory_row(s, traj) for traj in q.trajectories)
                 s.add(
                     QueryRecord(
                         run_id=self.run_id,
@@ -163,10 +164,10 @@ class DatabaseFeedback:
             for _, query_id, label in sorted(rows):
                 q = queries[query_id]
                 if q.learner_qid is not None:
-                    answers.append(Answer(q.learner_qid, Label(label)))
+                    answers.append(Answer(q.learner_qid, _LEGACY_LABELS[label]))
                 else:
                     pair = (self._load_trajectory(s, q.first_id), self._load_trajectory(s, q.second_id))
-                    answers.append(Answer(-1, Label(label), pair))
+                    answers.append(Answer(-1, _LEGACY_LABELS[label], pair))
         return answers
 
     def _load_trajectory(self, s: Session, row_id: int) -> Trajectory:

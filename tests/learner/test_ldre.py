@@ -55,8 +55,7 @@ def test_log_prob_matches_sampled_log_prob() -> None:
 
 def test_preference_loss_trains_phi_but_not_the_policy() -> None:
     """Gradients of L_pref flow into phi only: log pi_k is a constant."""
-    from backend.learner.feedback import Label
-    from backend.learner.preferences import Preference
+    from backend.learner.expansion import Comparison
     from backend.learner.trajectory import Trajectory
 
     torch.manual_seed(0)
@@ -79,7 +78,7 @@ def test_preference_loss_trains_phi_but_not_the_policy() -> None:
             )
         )
     actor_before = [p.detach().clone() for p in sac.actor.parameters()]
-    prefs = [Preference(0, 1, Label.FIRST, 0)]
+    prefs = [Comparison(0, 1, 1.0)]
     r_before = ldre.trajectory_scores([0, 1], store, sac.actor)
     for _ in range(50):
         ldre.update(None, None, prefs, store, sac.actor)

@@ -17,6 +17,7 @@ from backend.envs import make_env
 from backend.learner.config import (
     EvalConfig,
     FeedbackConfig,
+    FeedbackKind,
     LDREConfig,
     PretrainConfig,
     RunConfig,
@@ -58,6 +59,25 @@ def test_ailp_learns_point_reach(tmp_path: Path, demos: int) -> None:
     print(f"\n{demos} demo(s): {final['eval/success']=:.2f} {final['eval/return']=:.1f}; random: {random}")
     assert random["eval/success"] < 0.12
     assert trainer.algo.rounds.prefs.counts()["feedback/labels"] >= 900
+    assert final["eval/success"] >= 0.25, final
+    assert final["eval/return"] > random["eval/return"] + 15.0, (final, random)
+
+
+@pytest.mark.parametrize(
+    ("kind", "clips"), [(FeedbackKind.RANKING, 3), (FeedbackKind.RATING, 3)], ids=["ranking-of-3", "rating-of-3"]
+)
+def test_rankings_and_ratings_teach_as_preferences_do(tmp_path: Path, kind: FeedbackKind, clips: int) -> None:
+    """Preferences only, no demonstration: all the learner knows comes from the answers, as many
+    per round as the preference test gets, so the same thresholds (justified above) apply."""
+    cfg = _config(tmp_path, 0)
+    cfg = replace(cfg, feedback=replace(cfg.feedback, kind=kind, clips_per_query=clips))
+    trainer = build_trainer(cfg, tmp_path / "run")
+    final = trainer.train()
+    random = _random_baseline()
+    counts = trainer.algo.rounds.prefs.counts()
+    print(f"\n{kind.value} of {clips}: {final['eval/success']=:.2f} {final['eval/return']=:.1f}; {counts}")
+    assert counts["feedback/answers"] >= 900
+    assert counts["feedback/comparisons"] >= 3 * counts["feedback/answers"]  # 3 pairs in each answer
     assert final["eval/success"] >= 0.25, final
     assert final["eval/return"] > random["eval/return"] + 15.0, (final, random)
 

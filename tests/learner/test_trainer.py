@@ -11,7 +11,7 @@ import torch
 
 from backend.compose import build_trainer, pretrain_cache_path, resume_trainer
 from backend.envs import make_env
-from backend.learner.config import Method, PretrainConfig, RunConfig
+from backend.learner.config import FeedbackKind, Method, PretrainConfig, RunConfig
 from backend.learner.metrics import read_metrics
 from backend.learner.trainer import RecentRate, Trainer
 from backend.teachers.simulated import TEACHER_PRESETS, SimulatedTeacher
@@ -27,10 +27,8 @@ def _assert_same(a: Trainer, b: Trainer) -> None:
         torch.testing.assert_close(x, y, rtol=0, atol=0)
     assert a.env_steps == b.env_steps
 
-    def labels(t: Trainer) -> list[tuple[int, int, str]]:
-        return [(p.first, p.second, p.label) for p in t.algo.rounds.prefs.all]  # type: ignore[attr-defined]
-
-    assert labels(a) == labels(b)
+    prefs_a, prefs_b = a.algo.rounds.prefs, b.algo.rounds.prefs  # type: ignore[attr-defined]
+    assert prefs_a.answers == prefs_b.answers and prefs_a.comparisons == prefs_b.comparisons
 
 
 def test_same_seed_same_run_different_seed_different_run(tmp_path: Path) -> None:
@@ -44,11 +42,18 @@ def test_same_seed_same_run_different_seed_different_run(tmp_path: Path) -> None
     assert any(not torch.equal(x, y) for x, y in zip(_params(a), _params(c), strict=True))
 
 
-def test_resumed_run_continues_exactly(tmp_path: Path) -> None:
-    straight = build_trainer(tiny_config(tmp_path / "s"), tmp_path / "straight")
+@pytest.mark.parametrize(
+    ("kind", "clips"), [(FeedbackKind.PREFERENCE, 2), (FeedbackKind.RANKING, 3), (FeedbackKind.RATING, 3)]
+)
+def test_resumed_run_continues_exactly(tmp_path: Path, kind: FeedbackKind, clips: int) -> None:
+    feedback = replace(tiny_config(tmp_path).feedback, kind=kind, clips_per_query=clips)
+    straight = build_trainer(tiny_config(tmp_path / "s", feedback=feedback), tmp_path / "straight")
     straight.train()
+    assert (
+        straight.algo.rounds.prefs.counts()["feedback/comparisons"] >= straight.algo.labels() * clips * (clips - 1) // 2
+    )
 
-    cfg = tiny_config(tmp_path / "r", steps=200)
+    cfg = tiny_config(tmp_path / "r", steps=200, feedback=feedback)
     first = build_trainer(cfg, tmp_path / "resumed")
     first.train()
     assert first.learning_steps >= 200
@@ -157,7 +162,7 @@ def test_stale_pretraining_cache_is_replaced_not_half_loaded(tmp_path: Path) -> 
 def test_answers_to_queries_of_a_lost_state_are_adopted(tmp_path: Path) -> None:
     """A worker restored from an older checkpoint gets answers to pairs it never asked; they
     come with their trajectories and become preferences like any other."""
-    from backend.learner.feedback import Answer, Label
+    from backend.learner.feedback import Answer, Choice, PreferenceResponse
     from backend.learner.rollout import rollout
 
     class Source(SimulatedTeacher):
@@ -165,14 +170,14 @@ def test_answers_to_queries_of_a_lost_state_are_adopted(tmp_path: Path) -> None:
             env = make_env("point-reach", 5)
             a = rollout(env, lambda o: np.zeros(2))
             b = rollout(env, lambda o: np.ones(2))
-            return [Answer(-1, Label.SECOND, (a, b))]
+            return [Answer(-1, PreferenceResponse(Choice.SECOND), (a, b))]
 
     cfg = tiny_config(tmp_path, steps=40)
     trainer = build_trainer(cfg, None, feedback=Source(TEACHER_PRESETS["oracle"], 0))
     trainer.train()
-    adopted = [p for p in trainer.algo.rounds.prefs.all if p.query_id == -1]
-    assert adopted and all(p.label is Label.SECOND for p in adopted)
-    first = trainer.store[adopted[0].first]
+    adopted = [a for a in trainer.algo.rounds.prefs.answers if a.query_id == -1]
+    assert adopted and all(a.response == PreferenceResponse(Choice.SECOND) for a in adopted)
+    first = trainer.store[adopted[0].ids[0]]
     assert np.allclose(first.actions, 0.0) and len(first) == 40
 
 

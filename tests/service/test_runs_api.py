@@ -80,6 +80,9 @@ def test_a_run_without_a_seed_takes_one_whose_pretraining_is_ready(api: Any) -> 
         ({"task": "button-press", "seed": 3, "config": {"seed": 4}}, "config.seed"),
         ({"task": "button-press", "instructions": "x" * 501}, "instructions"),
         ({"task": "button-press", "instructions": "press\u0000it"}, "instructions"),
+        ({"task": "button-press", "feedback_kind": "ranking", "clips_per_query": 3}, "feedback_kind"),
+        ({"task": "button-press", "clips_per_query": 3}, "clips_per_query"),
+        ({"task": "button-press", "feedback_kind": "vote"}, "feedback_kind"),
     ],
 )
 def test_bad_run_requests_name_the_field(api: Any, body: dict[str, Any], field: str) -> None:

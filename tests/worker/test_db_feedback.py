@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 from sqlalchemy import select, update
 
-from backend.learner.feedback import Label, Query
+from backend.learner.feedback import Choice, PreferenceResponse, Query
 from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
@@ -42,7 +42,7 @@ def _queries(start: int, n: int) -> list[Query]:
     for i in range(start, start + n):
         a, b = f.point_reach_trajectory(2 * i), f.point_reach_trajectory(2 * i + 1)
         a.traj_id, b.traj_id = 2 * i, 2 * i + 1
-        out.append(Query(i, a, b))
+        out.append(Query(i, (a, b)))
     return out
 
 
@@ -65,7 +65,8 @@ def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
         assert all(artifacts.path(t.array_path).is_file() for t in trajs)
     _mark_ready(factory)
     _teach(factory, uid, run_id, 2)
-    assert [(a.query_id, a.label) for a in src.collect_answers()] == [(0, Label.FIRST), (1, Label.FIRST)]
+    first = PreferenceResponse(Choice.FIRST)
+    assert [(a.query_id, a.response) for a in src.collect_answers()] == [(0, first), (1, first)]
     assert src.collect_answers() == []  # each label once
     checkpoint = src.state_dict()  # the learner checkpoints here (generation 0)
 
@@ -92,9 +93,10 @@ def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
     answers = restored.collect_answers()
     # Query 2 was asked before the checkpoint: its id is known. Query 3 was asked by the lost
     # state: its answer carries the pair.
-    assert answers[0].query_id == 2 and answers[0].pair is None and answers[0].label is Label.SECOND
-    assert answers[1].query_id == -1 and answers[1].label is Label.EQUAL and answers[1].pair is not None
-    assert len(answers[1].pair[0]) == 40
+    assert answers[0].query_id == 2 and answers[0].trajectories is None
+    assert answers[0].response == PreferenceResponse(Choice.SECOND)
+    assert answers[1].query_id == -1 and answers[1].response == PreferenceResponse(Choice.EQUAL)
+    assert answers[1].trajectories is not None and len(answers[1].trajectories[0]) == 40
     assert len(restored.collect_demonstrations()) == 1
     assert restored.gen == checkpoint["gen"] + 1
 

@@ -48,11 +48,11 @@ def test_pairs_of_trajectories_rendered_in_an_earlier_round_become_ready(db: Any
     t = _trajectories(5)
     renderer = ClipRenderer(factory, artifacts, Settings(clip_width=64, clip_height=48))
     try:
-        src.submit_queries([Query(0, t[0], t[1]), Query(1, t[2], t[3])])
+        src.submit_queries([Query(0, (t[0], t[1])), Query(1, (t[2], t[3]))])
         assert _render_all(renderer) == 4
         # The next round pairs trajectories that were rendered for the first: nothing is left to
         # render for the first two pairs, and one clip for the third.
-        src.submit_queries([Query(2, t[0], t[2]), Query(3, t[1], t[3]), Query(4, t[3], t[4])])
+        src.submit_queries([Query(2, (t[0], t[2])), Query(3, (t[1], t[3])), Query(4, (t[3], t[4]))])
         with factory() as s:
             ready = {q.learner_qid: q.ready for q in s.scalars(select(QueryRecord))}
         assert ready == {0: True, 1: True, 2: True, 3: True, 4: False}

@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from backend.envs.base import TaskEnv
-from backend.learner.feedback import Label
+from backend.learner.expansion import Comparison, expand, ranking_by_grade
 from backend.learner.rollout import rollout
 from backend.learner.trajectory import Trajectory
 
@@ -34,12 +34,9 @@ def noisy_rollouts(
     return [(eps, rollout(env, noisy(eps))) for eps in levels for _ in range(per_level)]
 
 
-def rank_by_noise(levelled: list[tuple[float, int]]) -> list[tuple[int, int, Label]]:
-    """Every pair of rollouts (given as (noise level, trajectory id)) from different levels,
-    labelled: the one with less noise is better."""
-    out = []
-    for i, (ei, a) in enumerate(levelled):
-        for ej, b in levelled[i + 1 :]:
-            if ei != ej:
-                out.append((a, b, Label.FIRST if ei < ej else Label.SECOND))
-    return out
+def rank_by_noise(levelled: list[tuple[float, int]]) -> list[Comparison]:
+    """The comparisons of rollouts (given as (noise level, trajectory id)) ranked by their noise,
+    less noise better: a ranking, expanded as a teacher's is. Rollouts of one level are not
+    compared (D-REX orders levels, not the rollouts within one), so its ties are dropped."""
+    ranking = ranking_by_grade([-eps for eps, _ in levelled])
+    return [c for c in expand(ranking, [tid for _, tid in levelled]) if c.target != 0.5]

@@ -22,8 +22,7 @@ from backend.learner.algorithms.drex import noisy_rollouts, rank_by_noise
 from backend.learner.algorithms.reward_ensemble import RewardEnsemble
 from backend.learner.algorithms.rounds import AsksPreferences
 from backend.learner.config import Method
-from backend.learner.feedback import Label
-from backend.learner.preferences import Preference
+from backend.learner.expansion import Comparison
 from backend.learner.replay import Transitions
 
 if TYPE_CHECKING:
@@ -47,7 +46,7 @@ class PEBBLE(AsksPreferences):
         env = trainer.env
         seed = int(np.random.SeedSequence([trainer.cfg.seed, 2]).generate_state(1)[0])
         self.ensemble = RewardEnsemble(env.obs_dim, env.act_dim, trainer.cfg.pebble, trainer.device, seed)
-        self.automatic: list[Preference] = []
+        self.automatic: list[Comparison] = []
         """Preferences the method made itself (D-REX); never counted as a teacher's."""
 
     def reward(self, batch: Transitions) -> torch.Tensor:
@@ -81,12 +80,16 @@ class PEBBLE(AsksPreferences):
         return {**super().metrics(), "feedback/automatic_preferences": float(len(self.automatic))}
 
     def state_dict(self) -> dict[str, Any]:
-        auto = [(p.first, p.second, p.label.value) for p in self.automatic]
+        auto = [(p.first, p.second, p.target) for p in self.automatic]
         return {"reward_ensemble": self.ensemble.state_dict(), "automatic": auto, **super().state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.ensemble.load_state_dict(state["reward_ensemble"])
-        self.automatic = [Preference(int(a), int(b), Label(lab), -1) for a, b, lab in state["automatic"]]
+        # Checkpoints before responses were typed hold the label "first" or "second".
+        legacy = {"first": 1.0, "second": 0.0}
+        self.automatic = [
+            Comparison(int(a), int(b), legacy[t] if isinstance(t, str) else float(t)) for a, b, t in state["automatic"]
+        ]
         super().load_state_dict(state)
 
 
@@ -144,6 +147,6 @@ class DrexPebble(BCPebble):
 
         rollouts = noisy_rollouts(t.env, bc_policy, c.noise_levels, c.rollouts_per_level, t.rng)
         levelled = [(eps, t.store.add(traj)) for eps, traj in rollouts]
-        self.automatic = [Preference(a, b, lab, -1) for a, b, lab in rank_by_noise(levelled)]
+        self.automatic = rank_by_noise(levelled)
         t.log.write({**t.base_record(), "pretrain/drex_env_steps": float(sum(len(tr) for _, tr in rollouts))})
         self.train_reward()

@@ -13,8 +13,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from backend.learner.config import PebbleConfig
-from backend.learner.feedback import Label
-from backend.learner.preferences import Preference
+from backend.learner.expansion import Comparison
 from backend.learner.trajectory_store import TrajectoryStore
 
 
@@ -26,10 +25,6 @@ def _member(in_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
         d = h
     layers += [nn.Linear(d, 1), nn.Tanh()]
     return nn.Sequential(*layers)
-
-
-def _target(label: Label) -> float:
-    return 1.0 if label is Label.FIRST else 0.0 if label is Label.SECOND else 0.5
 
 
 class RewardEnsemble:
@@ -65,21 +60,21 @@ class RewardEnsemble:
         """(E, n) each member's summed return of the stored trajectories."""
         return self._returns(ids, store).cpu().numpy().astype(np.float64)
 
-    def loss(self, prefs: Sequence[Preference], store: TrajectoryStore) -> tuple[torch.Tensor, torch.Tensor]:
+    def loss(self, prefs: Sequence[Comparison], store: TrajectoryStore) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean cross-entropy over members and pairs, and each member's accuracy on strict labels."""
         r = self._returns([i for p in prefs for i in (p.first, p.second)], store)
         diff = r[:, 0::2] - r[:, 1::2]  # (E, pairs): logit of P(first > second)
-        target = torch.tensor([_target(p.label) for p in prefs], device=diff.device).expand_as(diff)
+        target = torch.tensor([p.target for p in prefs], device=diff.device).expand_as(diff)
         loss = F.binary_cross_entropy_with_logits(diff, target)
         strict = target != 0.5
         correct = ((diff > 0) == (target > 0.5)) & strict
         acc = correct.sum(1).float() / strict.sum(1).clamp(min=1).float()
         return loss, acc
 
-    def train(self, prefs: Sequence[Preference], store: TrajectoryStore, rng: np.random.Generator) -> dict[str, float]:
+    def train(self, prefs: Sequence[Comparison], store: TrajectoryStore, rng: np.random.Generator) -> dict[str, float]:
         """Up to ``max_epochs`` epochs over ``prefs`` in minibatches, stopping once the mean
         training accuracy exceeds ``accuracy_stop`` (B-Pref)."""
-        usable = [p for p in prefs if p.label is not Label.SKIP]
+        usable = list(prefs)
         if not usable:
             return {}
         bs = self.cfg.batch_size

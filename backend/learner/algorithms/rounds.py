@@ -1,8 +1,9 @@
-"""Query rounds and the labels they bring: shared by every method that asks for preferences.
+"""Query rounds and the responses they bring: shared by every method that asks a teacher.
 
-Pairs are asked every ``feedback.query_interval`` learning steps (the first right after
-pre-training) among the most recent ``feedback.pool_size`` trajectories, chosen by the run's
-selector from the method's return estimates.
+Queries of ``feedback.clips_per_query`` clips are asked every ``feedback.query_interval``
+learning steps (the first right after pre-training) among the most recent
+``feedback.pool_size`` trajectories, chosen by the run's selector from the method's return
+estimates; each response is expanded into comparisons (``expansion.py``) as it is taken.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from backend.learner.algorithms.base import Algorithm, DemoReading
 from backend.learner.feedback import Query
-from backend.learner.preferences import Preference, PreferenceBuffer
+from backend.learner.preferences import PreferenceBuffer, TakenAnswer
 from backend.learner.query import ScoreFn, UniformSelector
 
 if TYPE_CHECKING:
@@ -24,8 +25,12 @@ class PreferenceRounds:
         self.prefs = PreferenceBuffer(max_preferences)
         self.next_query_at = 0
         self.next_query_id = 0
-        self.pending: dict[int, tuple[int, int]] = {}
-        self.asked: set[tuple[int, int]] = set()
+        self.pending: dict[int, tuple[int, ...]] = {}
+        """Query id -> the trajectory ids of its clips, for queries not answered yet."""
+        self.round_of: dict[int, int] = {}
+        """Query id -> its round, for pending queries (ratings compare within a round)."""
+        self.rounds_asked = 0
+        self.asked: set[tuple[int, ...]] = set()
         self.fresh = 0
         """Labels taken since the method last asked (``take_fresh``): a round's own pull may
         bring some, so the count, not a pull's return value, says whether any arrived."""
@@ -37,37 +42,40 @@ class PreferenceRounds:
         """One query round; ``uniform`` overrides the selector (an untrained reward model)."""
         t = self.t
         self.next_query_at += t.cfg.feedback.query_interval
-        n = t.cfg.feedback.prefs_per_round
-        candidates = t.store.recent_ids(t.cfg.feedback.pool_size)
-        if n == 0 or len(candidates) < 2:
+        fb = t.cfg.feedback
+        candidates = t.store.recent_ids(fb.pool_size)
+        if fb.prefs_per_round == 0 or len(candidates) < fb.clips_per_query:
             return
         selector = UniformSelector() if uniform else t.selector
-        pairs = selector.select(candidates, n, scores, t.rng, self.asked)
+        chosen = selector.select(candidates, fb.prefs_per_round, scores, t.rng, self.asked, fb.clips_per_query)
         queries = []
-        for a, b in pairs:
+        for ids in chosen:
             qid = self.next_query_id
             self.next_query_id += 1
-            self.pending[qid] = (a, b)
-            self.asked.add((a, b))
-            queries.append(Query(qid, t.store[a], t.store[b]))
+            self.pending[qid] = ids
+            self.round_of[qid] = self.rounds_asked
+            self.asked.add(tuple(sorted(ids)))
+            queries.append(Query(qid, tuple(t.store[i] for i in ids), fb.kind))
+        self.rounds_asked += 1
         t.feedback.submit_queries(queries)
         self.pull()
         t.log.write({**t.base_record(), "feedback/queries_asked": float(len(queries)), **self.prefs.counts()})
 
     def pull(self) -> int:
-        """Take the labels (and, for its method, the demonstrations) that arrived; returns the
-        number of new labels."""
+        """Take the responses (and, for its method, the demonstrations) that arrived; returns the
+        number of new responses."""
         t = self.t
         new = 0
         for ans in t.feedback.collect_answers():
-            pair = self.pending.pop(ans.query_id, None)
-            if pair is None and ans.pair is not None:
-                pair = (t.store.add(ans.pair[0]), t.store.add(ans.pair[1]))
+            ids = self.pending.pop(ans.query_id, None)
+            rnd = self.round_of.pop(ans.query_id, -1)
+            if ids is None and ans.trajectories is not None:
+                ids = tuple(t.store.add(traj) for traj in ans.trajectories)
                 t.averager.add({"feedback/adopted_answers": 1.0})
-            if pair is None:
+            if ids is None:
                 t.averager.add({"feedback/unknown_answers": 1.0})
                 continue
-            self.prefs.add(Preference(pair[0], pair[1], ans.label, ans.query_id))
+            self.prefs.add(TakenAnswer(ans.query_id, ids, ans.response, rnd))
             new += 1
         # Demonstrations come with the labels only for a method that reads them at every update
         # (AILP, AIRL); behaviour cloning takes its own at the start, PEBBLE never: none is
@@ -78,7 +86,7 @@ class PreferenceRounds:
         return new
 
     def take_fresh(self) -> int:
-        """Labels taken since the last call."""
+        """Responses taken since the last call."""
         n, self.fresh = self.fresh, 0
         return n
 
@@ -91,7 +99,9 @@ class PreferenceRounds:
             "prefs": self.prefs.state_dict(),
             "next_query_at": self.next_query_at,
             "next_query_id": self.next_query_id,
-            "pending": dict(self.pending),
+            "pending": {q: list(ids) for q, ids in self.pending.items()},
+            "round_of": dict(self.round_of),
+            "rounds_asked": self.rounds_asked,
             "asked": sorted(self.asked),
             "fresh_labels": self.fresh,
         }
@@ -100,8 +110,10 @@ class PreferenceRounds:
         self.prefs.load_state_dict(s["prefs"])
         self.next_query_at = int(s["next_query_at"])
         self.next_query_id = int(s["next_query_id"])
-        self.pending = {int(k): (int(v[0]), int(v[1])) for k, v in s["pending"].items()}
-        self.asked = {(int(a), int(b)) for a, b in s["asked"]}
+        self.pending = {int(k): tuple(int(i) for i in v) for k, v in s["pending"].items()}
+        self.round_of = {int(k): int(v) for k, v in s.get("round_of", {}).items()}
+        self.rounds_asked = int(s.get("rounds_asked", 0))
+        self.asked = {tuple(int(i) for i in ids) for ids in s["asked"]}
         self.fresh = int(s.get("fresh_labels", 0))
 
 
@@ -119,7 +131,7 @@ class AsksPreferences(Algorithm):
         self.rounds.pull()
 
     def labels(self) -> int:
-        return len(self.rounds.prefs.all)
+        return len(self.rounds.prefs.answers)
 
     def pending(self) -> int:
         return len(self.rounds.pending)

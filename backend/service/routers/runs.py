@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 from backend.compose import check_config
 from backend.envs.goals import goal_of
 from backend.learner.algorithms import method_info
-from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
+from backend.learner.config import ConfigError, FeedbackKind, RunConfig, from_dict, to_dict
 from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
     AdminDep,
@@ -95,7 +95,15 @@ def build_config(body: RunCreate) -> RunConfig:
             continue
         section, leaf = _dig(data, TOP_LEVEL_FIELDS[attr])
         section[leaf] = value.value if isinstance(value, enum.Enum) else value
-    return check_config(from_dict(RunConfig, data))
+    cfg = check_config(from_dict(RunConfig, data))
+    if cfg.feedback.kind is not FeedbackKind.PREFERENCE:
+        # The learner and the simulated teachers answer every kind; the queue, its storage and
+        # the label page still hold pairs only.
+        raise ConfigError(
+            f"feedback.kind: the service asks for preferences only so far; {cfg.feedback.kind.value} "
+            "queries run with `ailp train` and `ailp grid run`"
+        )
+    return cfg
 
 
 def config_error_loc(exc: ConfigError) -> HTTPException:

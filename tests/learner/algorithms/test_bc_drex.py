@@ -12,7 +12,7 @@ from backend.learner.algorithms.bc import behaviour_clone
 from backend.learner.algorithms.drex import noisy_rollouts, rank_by_noise
 from backend.learner.config import BCConfig, DemoKind
 from backend.learner.demo_buffer import DemoBuffer
-from backend.learner.feedback import Label
+from backend.learner.expansion import Comparison
 from backend.learner.networks import SquashedGaussianActor
 
 CPU = torch.device("cpu")
@@ -37,10 +37,10 @@ def test_bc_loss_goes_down_and_the_clone_acts_like_the_expert() -> None:
 
 def test_rank_by_noise_prefers_less_noise_and_skips_equal_levels() -> None:
     pairs = rank_by_noise([(0.0, 10), (0.5, 11), (0.5, 12), (1.0, 13)])
-    assert (10, 11, Label.FIRST) in pairs and (11, 13, Label.FIRST) in pairs
-    assert not any({a, b} == {11, 12} for a, b, _ in pairs)  # same level: no preference
+    assert Comparison(10, 11, 1.0) in pairs and Comparison(11, 13, 1.0) in pairs
+    assert not any({c.first, c.second} == {11, 12} for c in pairs)  # same level: no preference
     assert len(pairs) == 5
-    assert rank_by_noise([(1.0, 1), (0.0, 2)]) == [(1, 2, Label.SECOND)]
+    assert rank_by_noise([(1.0, 1), (0.0, 2)]) == [Comparison(1, 2, 0.0)]
 
 
 def test_more_noise_gives_lower_returns_on_average() -> None:

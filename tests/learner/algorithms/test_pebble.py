@@ -8,8 +8,7 @@ import torch
 
 from backend.learner.algorithms.reward_ensemble import RewardEnsemble
 from backend.learner.config import PebbleConfig
-from backend.learner.feedback import Label
-from backend.learner.preferences import Preference
+from backend.learner.expansion import Comparison
 from backend.learner.query import DisagreementSelector, EntropySelector
 from backend.learner.replay import ReplayBuffer
 from backend.learner.trajectory_store import TrajectoryStore
@@ -35,8 +34,8 @@ def test_the_loss_is_cross_entropy_of_summed_rewards_with_equal_as_one_half() ->
     ens = _ensemble()
     r = torch.as_tensor(ens.returns([0, 1], store))  # (E, 2)
     diff = r[:, 0] - r[:, 1]
-    for label, target in ((Label.FIRST, 1.0), (Label.SECOND, 0.0), (Label.EQUAL, 0.5)):
-        loss, _ = ens.loss([Preference(0, 1, label, 0)], store)
+    for target in (1.0, 0.0, 0.5):
+        loss, _ = ens.loss([Comparison(0, 1, target)], store)
         expect = torch.nn.functional.binary_cross_entropy_with_logits(diff, torch.full_like(diff, target))
         torch.testing.assert_close(loss, expect.float(), rtol=1e-5, atol=1e-5)
 
@@ -45,8 +44,7 @@ def test_training_fits_the_labels_and_stops_at_the_accuracy_threshold() -> None:
     """Labels from the true returns: the ensemble learns to order the trajectories."""
     store = _store(12)
     true = [store[i].true_return for i in range(12)]
-    prefs = [Preference(a, b, Label.FIRST if true[a] > true[b] else Label.SECOND, k)
-             for k, (a, b) in enumerate((a, b) for a in range(12) for b in range(a + 1, 12))]  # fmt: skip
+    prefs = [Comparison(a, b, 1.0 if true[a] > true[b] else 0.0) for a in range(12) for b in range(a + 1, 12)]
     ens = _ensemble(max_epochs=200, lr=1e-3)
     _, acc_before = ens.loss(prefs, store)
     m = ens.train(prefs, store, np.random.default_rng(0))
@@ -79,7 +77,7 @@ def test_sampling_time_rewards_are_the_relabelled_buffer() -> None:
     ens = _ensemble()
     relabelled = torch.zeros(buf.capacity)
     for update in range(3):
-        prefs = [Preference(a, a + 1, Label.FIRST if (a + update) % 2 else Label.SECOND, a) for a in range(5)]
+        prefs = [Comparison(a, a + 1, 1.0 if (a + update) % 2 else 0.0) for a in range(5)]
         ens.train(prefs, store, rng)
         for start in range(0, buf.size, 128):  # B-Pref relabels in chunks
             end = min(buf.size, start + 128)
