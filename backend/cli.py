@@ -283,8 +283,8 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     from backend.learner.algorithms import pretrain_length, shares_pretraining
     from backend.learner.config import to_dict
     from backend.service_cli import _settings
+    from backend.settings import run_config_for_worker
     from backend.warm_start import cache_ready, parse_seeds, warm
-    from backend.worker.worker import run_config_for_worker
 
     cfg = _run_config(args)
     if not shares_pretraining(cfg):

@@ -16,7 +16,7 @@ import numpy as np
 
 from backend.demos import DemoError, expert_mean_return, generate_demos
 from backend.envs import TASKS_WITH_EXPERT, make_env, validate_task
-from backend.learner.algorithms import method_info, shares_pretraining
+from backend.learner.algorithms import ALGORITHMS, method_info, shares_pretraining
 from backend.learner.checkpoint import load_checkpoint, save_checkpoint
 from backend.learner.config import (
     ConfigError,
@@ -167,7 +167,8 @@ def build_trainer(
     # One cache for every method that pre-trains on state entropy (the paper shares it).
     cache = PretrainCache(pretrain_cache_path(cfg)) if shares_pretraining(cfg) else None
     log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None, metrics_sink)
-    return Trainer(cfg, env, eval_env, feedback, selector, demos, expert_return, log, checkpoint, cache)
+    algorithm = ALGORITHMS[cfg.method]
+    return Trainer(cfg, env, eval_env, feedback, selector, algorithm, demos, expert_return, log, checkpoint, cache)
 
 
 def config_of_run(run_dir: Path) -> RunConfig:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from backend.learner.config import RunConfig, from_dict
 
 
 class Settings(BaseSettings):
@@ -98,3 +101,13 @@ class Settings(BaseSettings):
     teleop_public_url: str | None = None
     """The API's URL as a teacher's machine reaches it, for the ``ailp teleop`` command the
     dashboard shows (default: the URL the browser used)."""
+
+
+def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:
+    """A run's stored config as this machine's worker trains it (the API asks too, to choose a
+    seed whose pre-training this machine has cached)."""
+    cfg = from_dict(RunConfig, config)
+    # Where caches live, how many threads train and on which device are the machine's business;
+    # with WORKER_THREADS=0 the heartbeat chooses the threads as the machine's load changes.
+    threads = settings.worker_threads or 1
+    return replace(cfg, data_dir=str(settings.data_dir), threads=threads, device=settings.worker_device)

@@ -41,9 +41,9 @@ def test_check_config_canonicalises_and_rejects(tmp_path: Path) -> None:
         check_config(replace(cfg, teacher="nobody"))
     with pytest.raises(ConfigError, match="steps"):
         check_config(replace(cfg, steps=0))
-    with pytest.raises(ConfigError, match="^feedback.clips_per_query: a preference compares 2 clips"):
+    with pytest.raises(ConfigError, match=r"^feedback\.clips_per_query: a preference compares 2 clips"):
         check_config(replace(cfg, feedback=replace(cfg.feedback, clips_per_query=3)))
-    with pytest.raises(ConfigError, match="^feedback.clips_per_query: at most feedback.pool_size"):
+    with pytest.raises(ConfigError, match=r"^feedback\.clips_per_query: at most feedback\.pool_size"):
         check_config(
             replace(cfg, feedback=replace(cfg.feedback, kind=FeedbackKind.RANKING, clips_per_query=5, pool_size=4))
         )

@@ -94,9 +94,9 @@ def reads_field(cfg: RunConfig, path: str) -> bool:
     """Whether the cell's method reads the setting ``path``."""
     info = method_info(cfg.method)
     section = path.split(".")[0] if "." in path else None
-    if path in ("demos", "demo_kind") or section == "bc":
+    if path in ("demos", "demo_kind"):
         return info.uses_demonstrations
-    if section in ("ldre", "pebble", "drex") and section not in info.sections:
+    if section in ("ldre", "pebble", "bc", "drex") and section not in info.sections:
         return False
     if path == "teacher" or section == "feedback" or path in _PREFERENCE_LOSS:
         return info.uses_preferences

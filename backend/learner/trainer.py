@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from backend.envs.base import TaskEnv
-from backend.learner.algorithms import ALGORITHMS, Algorithm, pretrain_length
+from backend.learner.algorithms.base import Algorithm
 from backend.learner.config import RunConfig
 from backend.learner.demo_buffer import DemoBuffer
 from backend.learner.evaluation import evaluate
@@ -69,6 +69,7 @@ class Trainer:
         eval_env: TaskEnv,
         feedback: FeedbackSource,
         selector: QuerySelector,
+        algorithm: Callable[[Trainer], Algorithm],
         demos: list[Trajectory],
         expert_return: float | None,
         log: MetricsLog,
@@ -130,8 +131,9 @@ class Trainer:
         them from the machine's load); applied between steps by the training loop."""
         self._threads = cfg.threads
         self._pretrain_only = False
-        self.algo: Algorithm = ALGORITHMS[cfg.method](self)
-        """The run's method (the only part that differs between methods)."""
+        self.algo: Algorithm = algorithm(self)
+        """The run's method (the only part that differs between methods), chosen by the
+        composition root: the loop imports no method."""
 
     # ----- phases -----------------------------------------------------------------------
     @property
@@ -215,7 +217,7 @@ class Trainer:
 
     def _at_boundary(self, on_progress: ProgressCallback | None) -> bool:
         """Work done between episodes. Returns True when the run is complete."""
-        if self.pretraining and self.env_steps >= pretrain_length(self.cfg):
+        if self.pretraining and self.env_steps >= self.algo.info.pretrain_steps(self.cfg.pretrain):
             if self._pretrain_only:
                 assert self.pretrain_cache is not None
                 self.pretrain_cache.save_from(self)

@@ -10,7 +10,6 @@ import multiprocessing as mp
 import os
 import socket
 import threading
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +17,9 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from backend.compose import build_trainer, check_config, check_device, resume_trainer
 from backend.learner.checkpoint import CHECKPOINT_NAME
-from backend.learner.config import ConfigError, RunConfig, from_dict
+from backend.learner.config import ConfigError
 from backend.learner.trainer import Trainer
-from backend.settings import Settings
+from backend.settings import Settings, run_config_for_worker
 from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
 from backend.worker.heartbeat import Heartbeat, progress_values
 from backend.worker.rendering import render_forever
@@ -41,14 +40,6 @@ rounds suffice; the bound keeps a flood of demonstration uploads from holding a 
 
 def default_worker_name() -> str:
     return f"{socket.gethostname()}-worker"
-
-
-def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:
-    cfg = from_dict(RunConfig, config)
-    # Where caches live, how many threads train and on which device are the machine's business;
-    # with WORKER_THREADS=0 the heartbeat chooses the threads as the machine's load changes.
-    threads = settings.worker_threads or 1
-    return replace(cfg, data_dir=str(settings.data_dir), threads=threads, device=settings.worker_device)
 
 
 class Worker:

@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from backend.learner.config import PretrainConfig, to_dict
-from backend.settings import Settings
+from backend.settings import Settings, run_config_for_worker
 from backend.warm_start import cache_ready, partial_dir
-from backend.worker.worker import Worker, run_config_for_worker
+from backend.worker.worker import Worker
 from storage.db import transaction
 from storage.models import Role, Run, RunStatus
 from tests import factories as f

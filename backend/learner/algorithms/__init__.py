@@ -23,10 +23,8 @@ def method_info(method: Method) -> MethodInfo:
 
 
 def pretrain_length(cfg: RunConfig) -> int:
-    """Environment steps of a run's pre-training: the random steps, then the state-entropy steps
-    for the methods that pre-train on state entropy."""
-    p = cfg.pretrain
-    return p.random_steps + (p.entropy_steps if method_info(cfg.method).entropy_pretraining else 0)
+    """Environment steps of a run's pre-training (``MethodInfo.pretrain_steps``)."""
+    return method_info(cfg.method).pretrain_steps(cfg.pretrain)
 
 
 def shares_pretraining(cfg: RunConfig) -> bool:

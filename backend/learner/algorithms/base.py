@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import torch
 
-from backend.learner.config import Method
+from backend.learner.config import Method, PretrainConfig
 from backend.learner.replay import Transitions
 
 if TYPE_CHECKING:
@@ -71,6 +71,11 @@ class MethodInfo:
     @property
     def uses_demonstrations(self) -> bool:
         return self.demonstrations is not DemoReading.NEVER
+
+    def pretrain_steps(self, p: PretrainConfig) -> int:
+        """Environment steps of its pre-training: the random steps, then the state-entropy steps
+        for a method that pre-trains on state entropy."""
+        return p.random_steps + (p.entropy_steps if self.entropy_pretraining else 0)
 
 
 class Algorithm:

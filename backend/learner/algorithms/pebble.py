@@ -112,7 +112,7 @@ class BCPebble(PEBBLE):
     def on_start(self) -> None:
         t = self.t
         self.take_demonstrations()  # uploaded before the run's first step: cloned with the rest
-        losses = behaviour_clone(t.sac.actor, t.demos, t.cfg.bc, t.cfg.ldre.action_clip, t.rng)
+        losses = behaviour_clone(t.sac.actor, t.demos, t.cfg.bc, t.rng)
         if losses:
             t.log.write({**t.base_record(), "pretrain/bc_loss_first": losses[0], "pretrain/bc_loss": losses[-1]})
 

@@ -40,8 +40,8 @@ from backend.service.schemas import (
     RunCreate,
     RunOut,
 )
+from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
-from backend.worker.worker import run_config_for_worker
 from storage.events import add_event
 from storage.models import (
     DemonstrationRecord,

@@ -26,7 +26,7 @@ def test_bc_loss_goes_down_and_the_clone_acts_like_the_expert() -> None:
     actor = SquashedGaussianActor(buf.obs.shape[1], buf.actions.shape[1], (64, 64), (-5.0, 2.0))
     with torch.no_grad():
         err_before = (actor.mean_action(buf.obs) - buf.actions).abs().mean()
-    losses = behaviour_clone(actor, buf, BCConfig(steps=400, lr=1e-3, batch_size=128), 1 - 1e-4,
+    losses = behaviour_clone(actor, buf, BCConfig(steps=400, lr=1e-3, batch_size=128),
                              np.random.default_rng(0))  # fmt: skip
     assert len(losses) == 400
     assert np.mean(losses[-20:]) < 0.3 * np.mean(losses[:20])
