@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from storage.artifacts import ArtifactStore  # noqa: E402
 from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
-from storage.models import QueryRecord, Role, RunAccess  # noqa: E402
+from storage.models import QueryItem, QueryRecord, Role, RunAccess  # noqa: E402
 from tests import factories as f  # noqa: E402
 from tests.processes import free_port, wait_healthy  # noqa: E402
 
@@ -47,7 +47,12 @@ def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int) -> 
         run = f.run(s, admin)
         base = f.query(s, artifacts, run, 0)
         s.add_all(
-            QueryRecord(run_id=run.id, first_id=base.first_id, second_id=base.second_id, ready=True, priority=-i)
+            QueryRecord(
+                run_id=run.id,
+                items=[QueryItem(position=k, trajectory_id=it.trajectory_id) for k, it in enumerate(base.items)],
+                ready=True,
+                priority=-i,
+            )
             for i in range(1, n_queries)
         )
         for i in range(teachers):
@@ -71,7 +76,7 @@ def _teacher(
                 errors.append("queue ran dry")
                 return
             t0 = time.perf_counter()
-            body = {"label": "left", "time_taken_ms": 900}
+            body = {"response": f.FIRST, "time_taken_ms": 900}
             if combined:
                 r = c.post(f"/api/queries/{q['id']}/answer-and-next", json=body)
                 out.append(time.perf_counter() - t0)

@@ -94,8 +94,20 @@ def migrate(engine: Engine, revision: str = "head") -> None:
             if lock is not None:
                 fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
             with engine.connect() as conn:
-                cfg.attributes["connection"] = conn
-                command.upgrade(cfg, revision)
+                # Batch migrations rebuild a table (copy, DROP, rename); with foreign keys on, the
+                # DROP would cascade into every table that references it (a label per query).
+                # Off, outside any transaction, for the migration; checked, then on again.
+                raw = conn.connection.dbapi_connection
+                assert raw is not None
+                raw.execute("PRAGMA foreign_keys=OFF")
+                try:
+                    cfg.attributes["connection"] = conn
+                    command.upgrade(cfg, revision)
+                    broken = raw.execute("PRAGMA foreign_key_check").fetchall()
+                    if broken:
+                        raise RuntimeError(f"migration to {revision} left rows without their parents: {broken[:5]}")
+                finally:
+                    raw.execute("PRAGMA foreign_keys=ON")
         return
     with engine.connect() as conn:
         conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": _MIGRATION_LOCK})

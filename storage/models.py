@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 from sqlalchemy import JSON, DateTime, Enum, Float, ForeignKey, Index, Integer, String, Text, TypeDecorator
 from sqlalchemy.engine import Dialect
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 
 def utcnow() -> datetime:
@@ -188,8 +188,12 @@ class QueryRecord(Base):
     __tablename__ = "queries"
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    first_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"))
-    second_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"))
+    kind: Mapped[str] = mapped_column(String(16), default="preference")
+    """What the teacher is asked: a ``FeedbackKind`` of the learner (preference, ranking, rating)."""
+    items: Mapped[list[QueryItem]] = relationship(
+        order_by="QueryItem.position", lazy="selectin", cascade="all, delete-orphan", passive_deletes=True
+    )
+    """The clips, in the order they are shown."""
     learner_qid: Mapped[int | None] = mapped_column(Integer, default=None)
     """The learner's id for this query; NULL once the learner state that asked it was lost."""
     gen: Mapped[int] = mapped_column(Integer, default=0)
@@ -198,7 +202,7 @@ class QueryRecord(Base):
     """Higher first: later rounds outrank earlier ones, the selector's order within a round."""
     status: Mapped[QueryStatus] = mapped_column(_enum(QueryStatus), default=QueryStatus.PENDING)
     ready: Mapped[bool] = mapped_column(default=False)
-    """Both clips are rendered."""
+    """Every clip is rendered."""
     leased_to: Mapped[int | None] = mapped_column(ForeignKey("users.id"), default=None)
     lease_expires_at: Mapped[datetime | None] = mapped_column(default=None)
     shown_at: Mapped[datetime | None] = mapped_column(default=None)
@@ -211,13 +215,28 @@ class QueryRecord(Base):
     )
 
 
+class QueryItem(Base):
+    """One clip of a query: its trajectory and its place (0 = first, left) in the query."""
+
+    __tablename__ = "query_items"
+    query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), primary_key=True)
+    position: Mapped[int] = mapped_column(Integer, primary_key=True)
+    trajectory_id: Mapped[int] = mapped_column(ForeignKey("trajectories.id"), index=True)
+
+
 class LabelRecord(Base):
+    """A teacher's response to a query (a preference, a ranking, a rating or can't tell)."""
+
     __tablename__ = "labels"
     id: Mapped[int] = mapped_column(primary_key=True)
     query_id: Mapped[int] = mapped_column(ForeignKey("queries.id", ondelete="CASCADE"), index=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
     user_id: Mapped[int] = mapped_column(ForeignKey("users.id"))
-    label: Mapped[str] = mapped_column(String(8))
+    response: Mapped[dict[str, Any]] = mapped_column(JSON)
+    """The response as the learner's ``response_to_json`` writes it, e.g.
+    ``{"kind": "preference", "choice": "first"}`` or ``{"kind": "cant_tell"}``."""
+    response_version: Mapped[int] = mapped_column(Integer)
+    """The learner's ``RESPONSE_VERSION`` the response was written in."""
     time_taken_ms: Mapped[int | None] = mapped_column(Integer, default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     used_gen: Mapped[int | None] = mapped_column(Integer, default=None)

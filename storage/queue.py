@@ -11,14 +11,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+from typing import Any
 
-from sqlalchemy import ColumnElement, and_, case, func, or_, select, update
+from sqlalchemy import ColumnElement, and_, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
+from storage.feedback import standing
 from storage.models import (
     TERMINAL_STATUSES,
-    DemonstrationRecord,
     LabelRecord,
     QueryRecord,
     QueryStatus,
@@ -51,19 +52,6 @@ def lock_open_run(session: Session, run_id: int) -> Run:
     if run.status in TERMINAL_STATUSES:
         raise RunEnded(f"run {run_id} is {run.status.value}; it takes no more feedback")
     return run
-
-
-def unused_feedback(session: Session, run_id: int) -> int:
-    """Labels and demonstrations given to the run that no learner state holds yet."""
-    labels = select(func.count()).where(
-        LabelRecord.run_id == run_id, LabelRecord.used_gen.is_(None), LabelRecord.retracted_at.is_(None)
-    )
-    demos = select(func.count()).where(
-        DemonstrationRecord.run_id == run_id,
-        DemonstrationRecord.used_gen.is_(None),
-        DemonstrationRecord.rejected_at.is_(None),
-    )
-    return int(session.scalar(labels) or 0) + int(session.scalar(demos) or 0)
 
 
 def _available(now: datetime) -> ColumnElement[bool]:
@@ -200,16 +188,22 @@ class AnswerResult:
     """False when the same answer had already been recorded (idempotent repeat)."""
 
 
-def answer(session: Session, query: QueryRecord, user_id: int, label: str, time_taken_ms: int | None) -> AnswerResult:
+def answer(
+    session: Session,
+    query: QueryRecord,
+    user_id: int,
+    response: dict[str, Any],
+    version: int,
+    time_taken_ms: int | None,
+) -> AnswerResult:
+    """Store a response (checked by the caller against the query) given by the query's holder."""
     lock_open_run(session, query.run_id)
-    existing = session.scalars(
-        select(LabelRecord).where(LabelRecord.query_id == query.id, LabelRecord.retracted_at.is_(None))
-    ).first()
+    existing = session.scalars(select(LabelRecord).where(LabelRecord.query_id == query.id, standing())).first()
     if existing is not None:
-        if existing.user_id == user_id and existing.label == label:
+        if existing.user_id == user_id and existing.response == response:
             return AnswerResult(existing, created=False)
         if existing.user_id == user_id:
-            raise QueueConflict(f"query {query.id} is already answered ({existing.label}); undo it first")
+            raise QueueConflict(f"query {query.id} is already answered differently; undo it first")
         raise QueueConflict(f"query {query.id} was answered by another teacher")
     now = utcnow()
     done = session.execute(
@@ -220,10 +214,17 @@ def answer(session: Session, query: QueryRecord, user_id: int, label: str, time_
     )
     if done.rowcount != 1:  # type: ignore[attr-defined]
         raise QueueConflict(f"you do not hold query {query.id} (it is {query.status.value}); fetch the next query")
-    rec = LabelRecord(query_id=query.id, run_id=query.run_id, user_id=user_id, label=label, time_taken_ms=time_taken_ms)
+    rec = LabelRecord(
+        query_id=query.id,
+        run_id=query.run_id,
+        user_id=user_id,
+        response=response,
+        response_version=version,
+        time_taken_ms=time_taken_ms,
+    )
     session.add(rec)
     session.flush()
-    add_event(session, query.run_id, "label", {"query_id": query.id, "label": label})
+    add_event(session, query.run_id, "label", {"query_id": query.id, "response": response})
     query.status, query.answered_at = QueryStatus.ANSWERED, now
     return AnswerResult(rec, created=True)
 
@@ -231,7 +232,7 @@ def answer(session: Session, query: QueryRecord, user_id: int, label: str, time_
 def undo_last(session: Session, user_id: int, run_ids: Sequence[int] | None, lease_seconds: float) -> QueryRecord:
     """Retract the teacher's latest label if the learner has not used it; the pair is leased
     back to the teacher so they can answer it again."""
-    q = select(LabelRecord).where(LabelRecord.user_id == user_id, LabelRecord.retracted_at.is_(None))
+    q = select(LabelRecord).where(standing(user_id=user_id))
     if run_ids is not None:
         q = q.where(LabelRecord.run_id.in_(run_ids))
     last = session.scalars(q.order_by(LabelRecord.id.desc()).limit(1)).first()
@@ -240,7 +241,7 @@ def undo_last(session: Session, user_id: int, run_ids: Sequence[int] | None, lea
     now = utcnow()
     retracted = session.execute(
         update(LabelRecord)
-        .where(LabelRecord.id == last.id, LabelRecord.used_gen.is_(None), LabelRecord.retracted_at.is_(None))
+        .where(LabelRecord.id == last.id, LabelRecord.used_gen.is_(None), standing())
         .values(retracted_at=now)
         .execution_options(synchronize_session=False)
     )
@@ -273,108 +274,3 @@ def expire_open_queries(session: Session, run_id: int) -> int:
         .execution_options(synchronize_session=False)
     )
     return int(res.rowcount)  # type: ignore[attr-defined]
-
-
-@dataclass(frozen=True)
-class TeacherProgress:
-    """What a teacher has done, counted by the server so that it survives a reload and an undo."""
-
-    labels: int
-    """The teacher's live (not retracted) labels on the runs in scope."""
-    round: int | None
-    """The run's latest round of queries (None: no single run in scope, or no queries yet)."""
-    round_answered: int
-    """Pairs of that round answered, by anyone."""
-    round_size: int
-    """Pairs the learner asked in that round."""
-
-
-def teacher_progress(
-    session: Session, user_id: int, run_ids: Sequence[int] | None, run_id: int | None
-) -> TeacherProgress:
-    """The teacher's label count over ``run_ids`` (None: all runs), and the progress of
-    ``run_id``'s latest round."""
-    labels = select(func.count()).where(LabelRecord.user_id == user_id, LabelRecord.retracted_at.is_(None))
-    if run_ids is not None:
-        labels = labels.where(LabelRecord.run_id.in_(run_ids))
-    n_labels = int(session.scalar(labels) or 0)
-    latest = None
-    if run_id is not None:
-        latest = session.scalar(select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id))
-    if latest is None:
-        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
-    size, done = session.execute(
-        select(func.count(), func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1)))).where(
-            QueryRecord.run_id == run_id, QueryRecord.round == latest
-        )
-    ).one()
-    return TeacherProgress(labels=n_labels, round=int(latest), round_answered=int(done), round_size=int(size))
-
-
-@dataclass(frozen=True)
-class TeacherStats:
-    """How one teacher labels a run: what an admin checks before trusting their answers."""
-
-    labels: int
-    """Live (not retracted) labels."""
-    median_ms: float | None
-    """Median time from a pair shown to its answer."""
-    skip_rate: float | None
-    equal_rate: float | None
-
-
-def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
-    """Per teacher (user id) of the run, over their live labels."""
-    rows = session.execute(
-        select(LabelRecord.user_id, LabelRecord.label, LabelRecord.time_taken_ms).where(
-            LabelRecord.run_id == run_id, LabelRecord.retracted_at.is_(None)
-        )
-    ).all()
-    by_user: dict[int, list[tuple[str, int | None]]] = {}
-    for user_id, label, ms in rows:
-        by_user.setdefault(int(user_id), []).append((label, ms))
-    out = {}
-    for user_id, labels in by_user.items():
-        times = sorted(ms for _, ms in labels if ms is not None)
-        n = len(labels)
-        median = None
-        if times:
-            mid = len(times) // 2
-            median = float(times[mid]) if len(times) % 2 else (times[mid - 1] + times[mid]) / 2
-        out[user_id] = TeacherStats(
-            labels=n,
-            median_ms=median,
-            skip_rate=sum(lab == "skip" for lab, _ in labels) / n,
-            equal_rate=sum(lab == "equal" for lab, _ in labels) / n,
-        )
-    return out
-
-
-def clips_waiting(session: Session, run_id: int) -> int:
-    """The run's open pairs whose clips are not rendered yet (teachers wait for them)."""
-    return int(
-        session.scalar(
-            select(func.count()).where(
-                QueryRecord.run_id == run_id,
-                QueryRecord.ready.is_(False),
-                QueryRecord.status.in_([QueryStatus.PENDING, QueryStatus.LEASED]),
-            )
-        )
-        or 0
-    )
-
-
-def labels_given_over(
-    session: Session, run_id: int, anchors: Sequence[tuple[datetime, int, int]]
-) -> list[tuple[int, int, int]]:
-    """The run's live labels given up to each anchor (its time, learning step, env step), as
-    (step, env_steps, count): the teachers' side of the feedback chart, from the labels table
-    itself, so that it agrees with the run's label count whatever the learner's metrics say."""
-    from bisect import bisect_right
-
-    times = sorted(
-        session.scalars(
-            select(LabelRecord.created_at).where(LabelRecord.run_id == run_id, LabelRecord.retracted_at.is_(None))
-        )
-    )
-    return [(step, env, bisect_right(times, at)) for at, step, env in anchors]

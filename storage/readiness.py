@@ -3,8 +3,8 @@ earlier round's, another worker's).
 
 A query is ready once every one of its clips is rendered. A query with a clip that failed to
 render can never be shown, so it leaves the queue rather than wait as "rendering" for ever.
-Both are decided here, in SQL over the query's clips (``query_clip_ids`` and ``_clips_where``
-are the only places that know a query's clips are its first and second trajectory).
+Both are decided here, in SQL over the query's clips (its rows of ``query_items``, however
+many: a pair, or k clips of a ranking or rating).
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from datetime import timedelta
 
-from sqlalchemy import ColumnElement, exists, or_, update
+from sqlalchemy import ColumnElement, exists, select, update
 from sqlalchemy.orm import Session, aliased
 
 from storage.events import add_event
-from storage.models import ClipStatus, QueryRecord, QueryStatus, TrajectoryRecord
+from storage.models import ClipStatus, QueryItem, QueryRecord, QueryStatus, TrajectoryRecord
 
 RECLAIM_AFTER = timedelta(minutes=2)
 """A clip claimed this long ago by a renderer that has not finished it is taken again."""
@@ -29,13 +29,18 @@ CLIP = aliased(TrajectoryRecord, name="clip")
 
 
 def query_clip_ids(q: QueryRecord) -> list[int]:
-    """The trajectories a query shows, left to right."""
-    return [q.first_id, q.second_id]
+    """The trajectories a query shows, in order (left to right)."""
+    return [item.trajectory_id for item in q.items]
 
 
 def _clips_where(condition: ColumnElement[bool]) -> ColumnElement[bool]:
     """Some clip of the (outer) query satisfies ``condition`` on the aliased trajectory."""
-    return exists().where(or_(CLIP.id == QueryRecord.first_id, CLIP.id == QueryRecord.second_id), condition)
+    return exists().where(QueryItem.query_id == QueryRecord.id, CLIP.id == QueryItem.trajectory_id, condition)
+
+
+def queries_showing(trajectory_ids: Sequence[int]) -> ColumnElement[bool]:
+    """The (outer) query shows one of these trajectories."""
+    return QueryRecord.id.in_(select(QueryItem.query_id).where(QueryItem.trajectory_id.in_(list(trajectory_ids))))
 
 
 def has_clip_to_render(todo: ColumnElement[bool]) -> ColumnElement[bool]:
@@ -53,8 +58,7 @@ def settle_queries(
     if run_id is not None:
         scope.append(QueryRecord.run_id == run_id)
     if trajectory_ids is not None:
-        ids = list(trajectory_ids)
-        scope.append(or_(QueryRecord.first_id.in_(ids), QueryRecord.second_id.in_(ids)))
+        scope.append(queries_showing(trajectory_ids))
     failed = session.execute(
         update(QueryRecord)
         .where(*scope, _clips_where(CLIP.clip_status == ClipStatus.FAILED))

@@ -24,8 +24,9 @@ from sqlalchemy import update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
+from storage.feedback import unused_feedback
 from storage.models import TERMINAL_STATUSES, Run, RunStatus, utcnow
-from storage.queue import LEASING_STATUSES, expire_open_queries, release_leases, unused_feedback
+from storage.queue import LEASING_STATUSES, expire_open_queries, release_leases
 
 
 class RunAction(enum.StrEnum):

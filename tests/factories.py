@@ -12,7 +12,7 @@ from backend.learner.rollout import rollout
 from backend.learner.trajectory import Trajectory, save_trajectories
 from backend.service.auth import create_user
 from storage.artifacts import ArtifactStore
-from storage.models import ClipStatus, QueryRecord, Role, Run, RunAccess, TrajectoryRecord, User
+from storage.models import ClipStatus, QueryItem, QueryRecord, Role, Run, RunAccess, TrajectoryRecord, User
 
 
 def point_reach_trajectory(seed: int) -> Trajectory:
@@ -60,11 +60,33 @@ def trajectory(
 
 
 def query(
-    session: Session, artifacts: ArtifactStore, r: Run, seed: int, priority: int = 0, clip: Path | None = None
+    session: Session,
+    artifacts: ArtifactStore,
+    r: Run,
+    seed: int,
+    priority: int = 0,
+    clip: Path | None = None,
+    clips: int = 2,
+    kind: str = "preference",
 ) -> QueryRecord:
-    a = trajectory(session, artifacts, r, 2 * seed, clip)
-    b = trajectory(session, artifacts, r, 2 * seed + 1, clip)
-    q = QueryRecord(run_id=r.id, first_id=a.id, second_id=b.id, learner_qid=seed, priority=priority, ready=True)
+    trajs = [trajectory(session, artifacts, r, clips * seed + k, clip) for k in range(clips)]
+    q = QueryRecord(
+        run_id=r.id,
+        kind=kind,
+        items=[QueryItem(position=k, trajectory_id=t.id) for k, t in enumerate(trajs)],
+        learner_qid=seed,
+        priority=priority,
+        ready=True,
+    )
     session.add(q)
     session.flush()
     return q
+
+
+FIRST: dict[str, str] = {"kind": "preference", "choice": "first"}
+"""The stored (and API) form of "the first (left) clip is better"."""
+SECOND: dict[str, str] = {"kind": "preference", "choice": "second"}
+EQUAL: dict[str, str] = {"kind": "preference", "choice": "equal"}
+CANT_TELL: dict[str, str] = {"kind": "cant_tell"}
+RESPONSES = {"left": FIRST, "right": SECOND, "equal": EQUAL, "skip": CANT_TELL}
+"""The label page's four answers to a pair."""

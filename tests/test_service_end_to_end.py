@@ -116,7 +116,7 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
         unused = [lab for lab in labels if lab.used_gen is None]
         assert not unused
         state = torch.load(tmp_path / "artifacts" / "runs" / str(rid) / "checkpoint.pt", weights_only=False)
-        assert len(state["trainer"]["prefs"]["all"]) == len(labels)
+        assert len(state["trainer"]["prefs"]["answers"]) == len(labels)
         # Evaluation metrics and the LDRE's preference loss are in the database.
         metrics = http.get(f"/api/runs/{rid}/metrics").json()["series"]
         assert len(metrics["eval/success"]) >= 3

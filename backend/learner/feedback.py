@@ -127,6 +127,14 @@ def response_from_json(value: Mapping[str, Any]) -> Response:
     raise ResponseError(f"kind: must be one of {', '.join(RESPONSE_KIND.values())}, got {kind!r}")
 
 
+def tally_key(response: Response) -> str:
+    """What a response is counted as: a preference by its choice (first, second, equal), the
+    others by their kind (ranking, rating, cant_tell)."""
+    if isinstance(response, PreferenceResponse):
+        return response.choice.value
+    return RESPONSE_KIND[type(response)]
+
+
 @dataclass(frozen=True)
 class Query:
     query_id: int

@@ -10,8 +10,9 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, crea
 
 from backend.envs import TASKS_WITH_EXPERT, available_tasks
 from backend.learner.algorithms import ALGORITHMS
-from backend.learner.config import COMMON_FIELDS, Method, QuerySelection, RunConfig, pydantic_bounds
+from backend.learner.config import COMMON_FIELDS, FeedbackKind, Method, QuerySelection, RunConfig, pydantic_bounds
 from backend.learner.config_schema import ConfigField, config_json_schema, leaf_fields
+from backend.learner.feedback import RATING_SCALE, Choice
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
 
@@ -37,23 +38,46 @@ Float = Annotated[float, Strict()]
 """A JSON number: not true (-> 1.0)."""
 
 
-class TeacherLabel(enum.StrEnum):
-    LEFT = "left"
-    """The left (first) clip is better."""
-    RIGHT = "right"
-    """The right (second) clip is better."""
-    EQUAL = "equal"
-    SKIP = "skip"
-    """Can't tell."""
+ClipPosition = Annotated[int, Field(ge=0, le=5), JSON_INTEGER]
+"""A clip's place in its query: 0 is the first (left) one."""
 
 
-LEARNER_LABEL = {
-    TeacherLabel.LEFT: "first",
-    TeacherLabel.RIGHT: "second",
-    TeacherLabel.EQUAL: "equal",
-    TeacherLabel.SKIP: "skip",
-}
-TEACHER_LABEL = {v: k for k, v in LEARNER_LABEL.items()}
+class PreferenceIn(Body):
+    """The better of the query's two clips, or equal."""
+
+    kind: Literal["preference"]
+    choice: Choice
+    """first (left), second (right) or equal."""
+
+
+class RankingIn(Body):
+    """The query's clips from best to worst: a list of tiers, each a list of clip positions;
+    the clips of one tier are tied. Every clip appears once."""
+
+    kind: Literal["ranking"]
+    order: Annotated[
+        list[Annotated[list[ClipPosition], Field(min_length=1, max_length=6)]], Field(min_length=1, max_length=6)
+    ]
+
+
+class RatingIn(Body):
+    """A score per clip, in the query's order, on the scale of ``RATING_SCALE``."""
+
+    kind: Literal["rating"]
+    scores: Annotated[
+        list[Annotated[int, Field(ge=1, le=len(RATING_SCALE)), JSON_INTEGER]], Field(min_length=2, max_length=6)
+    ]
+
+
+class CantTellIn(Body):
+    """The teacher cannot tell (any kind of query)."""
+
+    kind: Literal["cant_tell"]
+
+
+ResponseIn = Annotated[PreferenceIn | RankingIn | RatingIn | CantTellIn, Field(discriminator="kind")]
+"""A teacher's response, as the learner reads it (``backend/learner/feedback.py``): the same
+JSON is stored, sent back in ``LabelOut`` and in the event stream."""
 
 
 SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device", "teacher")
@@ -84,6 +108,11 @@ def _methods(pred: Any) -> list[str]:
     return [m.value for m, cls in ALGORITHMS.items() if pred(cls.info)]
 
 
+ASKED_KINDS = (FeedbackKind.PREFERENCE,)
+"""The kinds of query the service asks its teachers so far: the label page shows pairs only
+(``ailp train`` and the grid run every kind, with simulated teachers)."""
+
+
 def _run_rules(schema: dict[str, Any]) -> None:
     """What ``check_config`` refuses beyond single fields, so that the schema accepts exactly
     what the service does."""
@@ -92,6 +121,11 @@ def _run_rules(schema: dict[str, Any]) -> None:
     cloning = _methods(lambda i: i.behaviour_cloning)
     ensembles = _methods(lambda i: i.reward_ensemble)
     schema["allOf"] = [
+        {"properties": {"feedback_kind": {"enum": [k.value for k in ASKED_KINDS]}}},
+        {   # A preference compares two clips (the default kind, so also when no kind is given).
+            "if": {"properties": {"feedback_kind": {"const": FeedbackKind.PREFERENCE.value}}},
+            "then": {"properties": {"clips_per_query": {"const": 2}}},
+        },
         {   # Only tasks with a scripted expert can start from generated demonstrations.
             "if": {"properties": {**no_expert, "method": {"enum": with_demos}}, "required": ["task"]},
             "then": {"properties": {"demos": {"const": 0}}, "required": ["demos"]},
@@ -183,6 +217,8 @@ class FeedbackCounts(BaseModel):
     queries_leased: int
     queries_answered: int
     labels: dict[str, int]
+    """Live responses by what they say: first, second, equal (preferences), ranking, rating,
+    cant_tell."""
     labels_used: int
     demonstrations: int
     demonstrations_rejected: int
@@ -244,15 +280,19 @@ class QueryOut(BaseModel):
     run_id: int
     round: int
     status: QueryStatus
-    left: ClipOut
-    right: ClipOut
+    kind: FeedbackKind
+    """What the teacher is asked: a preference between the two clips, a ranking or a rating."""
+    clips: list[ClipOut]
+    """The clips, in order (left to right; 0 is the first)."""
+    rating_scale: list[str]
+    """The names of the rating scores, worst (1) first."""
     lease_expires_at: datetime | None
 
 
 class QueryRewards(BaseModel):
     query_id: int
-    left: list[float]
-    right: list[float]
+    clips: list[list[float]]
+    """Per clip, in the query's order, its per-step true rewards."""
 
 
 class QueueState(BaseModel):
@@ -290,7 +330,7 @@ class NextQuery(BaseModel):
 
 
 class AnswerIn(Body):
-    label: TeacherLabel
+    response: ResponseIn
     time_taken_ms: Annotated[int, Field(ge=0, le=86_400_000), JSON_INTEGER] | None = Field(
         None, description="Time from shown to answered"
     )
@@ -300,7 +340,7 @@ class LabelOut(BaseModel):
     id: int
     query_id: int
     run_id: int
-    label: TeacherLabel
+    response: ResponseIn
     time_taken_ms: int | None
     created_at: datetime
     used: bool
@@ -430,6 +470,10 @@ def setting_out(f: ConfigField) -> SettingOut:
     default, schema = f.default, f.json_schema()
     if f.path in CHOSEN_BY_SERVER:
         default, schema = None, {**schema, "description": _chosen_help(f)}
+    if f.path == "feedback.kind":  # the create form offers only what the service asks
+        schema = {**schema, "enum": [k.value for k in ASKED_KINDS]}
+    if f.path == "feedback.clips_per_query" and ASKED_KINDS == (FeedbackKind.PREFERENCE,):
+        schema = {**schema, "maximum": 2}
     return SettingOut(key=top or f.path, top_level=top is not None, path=f.path, section=f.section,
                       json_schema=schema, default=default)  # fmt: skip
 

@@ -1,7 +1,8 @@
 """``ailp oracle``: a simulated teacher that teaches through the HTTP API, as a person would.
 
-It fetches the next pair with its token, judges it by the true returns (which only oracle
-tokens can read) with any non-myopic simulated teacher, and answers it.
+It fetches the next query with its token, judges its clips by their true returns (which only
+oracle tokens can read) with any simulated teacher, and answers it: a preference, a ranking or
+a rating, whatever the query asks.
 """
 
 from __future__ import annotations
@@ -14,10 +15,8 @@ import httpx
 import numpy as np
 
 from backend.learner.config import FeedbackKind
-from backend.learner.feedback import PreferenceResponse
+from backend.learner.feedback import response_to_json
 from backend.teachers.simulated import SimulatedTeacher
-
-LABEL_NAMES = {"first": "left", "second": "right", "equal": "equal"}
 
 
 class TeacherError(RuntimeError):
@@ -53,21 +52,20 @@ class HttpTeacher:
         return self._get(f"/api/runs/{self.run_id}")["status"] in ("completed", "stopped", "failed")
 
     def step(self) -> bool:
-        """Answer one pair; False if none was ready."""
+        """Answer one query; False if none was ready."""
         nxt = self._get("/api/queries/next", run_id=self.run_id)
         q = nxt["query"]
         if q is None:
             return False
-        r1, r2 = q["left"]["true_return"], q["right"]["true_return"]
-        if r1 is None or r2 is None:
+        returns = [clip["true_return"] for clip in q["clips"]]
+        if any(r is None for r in returns):
             raise TeacherError("--token: this token cannot read true returns (invite it with role 'oracle')")
         if self.teacher.params.gamma != 1.0:  # a myopic teacher weighs each step
             rewards = self._get(f"/api/queries/{q['id']}/rewards")
-            r1 = self.teacher.judged_rewards(np.asarray(rewards["left"]))
-            r2 = self.teacher.judged_rewards(np.asarray(rewards["right"]))
-        response = self.teacher.respond(FeedbackKind.PREFERENCE, [float(r1), float(r2)])
-        label = LABEL_NAMES[response.choice.value] if isinstance(response, PreferenceResponse) else "skip"
-        r = self.client.post(f"/api/queries/{q['id']}/answer", json={"label": label, "time_taken_ms": 0})
+            returns = [self.teacher.judged_rewards(np.asarray(r)) for r in rewards["clips"]]
+        response = self.teacher.respond(FeedbackKind(q["kind"]), [float(r) for r in returns])
+        body = {"response": response_to_json(response), "time_taken_ms": 0}
+        r = self.client.post(f"/api/queries/{q['id']}/answer", json=body)
         if r.status_code == 409:
             self.stats.conflicts += 1
             return True

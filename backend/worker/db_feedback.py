@@ -17,25 +17,26 @@ from typing import Any
 from sqlalchemy import ColumnElement, delete, exists, select, true, update
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.learner.feedback import Answer, Query
-from backend.learner.preferences import _LEGACY_LABELS
+from backend.learner.feedback import Answer, Query, response_from_json
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
 from backend.learner.trajectory_check import TaskShape, check_file, shape_of_task
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
 from storage.events import add_event
+from storage.feedback import untaken, untaken_demonstrations
 from storage.models import (
     ClipStatus,
     DemonstrationRecord,
     LabelRecord,
     MetricRecord,
+    QueryItem,
     QueryRecord,
     Run,
     TrajectoryKind,
     TrajectoryRecord,
     utcnow,
 )
-from storage.readiness import settle_queries
+from storage.readiness import query_clip_ids, settle_queries
 from storage.run_states import ACTIVE_STATUSES
 from storage.runs import LostClaim
 
@@ -86,12 +87,12 @@ class DatabaseFeedback:
                 # under ids the new state uses for its own.
                 raise LostClaim(f"run {self.run_id} is no longer held at epoch {self.epoch}")
             for rank, q in enumerate(queries):
-                first, second = (self._trajectory_row(s, traj) for traj in q.trajectories)
+                rows = [self._trajectory_row(s, traj) for traj in q.trajectories]
                 s.add(
                     QueryRecord(
                         run_id=self.run_id,
-                        first_id=first,
-                        second_id=second,
+                        kind=q.kind.value,
+                        items=[QueryItem(position=i, trajectory_id=row) for i, row in enumerate(rows)],
                         learner_qid=q.query_id,
                         gen=self.gen,
                         round=self.round,
@@ -99,7 +100,7 @@ class DatabaseFeedback:
                     )
                 )
             s.flush()
-            # A pair of trajectories rendered for an earlier round is ready now.
+            # A query of trajectories rendered for an earlier round is ready now.
             settle_queries(s, run_id=self.run_id)
             add_event(s, self.run_id, "queries", {"round": self.round, "count": len(queries)})
         self.round += 1
@@ -148,26 +149,26 @@ class DatabaseFeedback:
             rows = s.execute(
                 update(LabelRecord)
                 .where(
-                    LabelRecord.run_id == self.run_id,
-                    LabelRecord.used_gen.is_(None),
-                    LabelRecord.retracted_at.is_(None),
+                    untaken(self.run_id),
                     LabelRecord.created_at <= utcnow() - timedelta(seconds=self.undo_window),
                     self._still_held(),
                 )
                 .values(used_gen=self.gen)
-                .returning(LabelRecord.id, LabelRecord.query_id, LabelRecord.label)
+                .returning(LabelRecord.id, LabelRecord.query_id, LabelRecord.response)
             ).all()
             if not rows:
                 return []
             queries = {q.id: q for q in s.scalars(select(QueryRecord).where(QueryRecord.id.in_([r[1] for r in rows])))}
             answers = []
-            for _, query_id, label in sorted(rows):
+            for _, query_id, response in sorted(rows, key=lambda r: r[0]):
                 q = queries[query_id]
+                # The API checked the response against its query before storing it.
+                value = response_from_json(response)
                 if q.learner_qid is not None:
-                    answers.append(Answer(q.learner_qid, _LEGACY_LABELS[label]))
+                    answers.append(Answer(q.learner_qid, value))
                 else:
-                    pair = (self._load_trajectory(s, q.first_id), self._load_trajectory(s, q.second_id))
-                    answers.append(Answer(-1, _LEGACY_LABELS[label], pair))
+                    trajs = tuple(self._load_trajectory(s, tid) for tid in query_clip_ids(q))
+                    answers.append(Answer(-1, value, trajs))
         return answers
 
     def _load_trajectory(self, s: Session, row_id: int) -> Trajectory:
@@ -182,12 +183,7 @@ class DatabaseFeedback:
         with transaction(self.factory) as s:
             rows = s.execute(
                 update(DemonstrationRecord)
-                .where(
-                    DemonstrationRecord.run_id == self.run_id,
-                    DemonstrationRecord.used_gen.is_(None),
-                    DemonstrationRecord.rejected_at.is_(None),
-                    self._still_held(),
-                )
+                .where(untaken_demonstrations(self.run_id), self._still_held())
                 .values(used_gen=self.gen)
                 .returning(DemonstrationRecord.id, DemonstrationRecord.array_path)
             ).all()

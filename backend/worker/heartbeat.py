@@ -20,8 +20,8 @@ from backend.learner.trainer import Progress, Trainer
 from backend.machine import OtherLoad, choose_threads
 from storage.db import transaction
 from storage.events import add_event
+from storage.feedback import clips_waiting
 from storage.models import RunStatus
-from storage.queue import clips_waiting
 from storage.runs import Claim, LostClaim, heartbeat
 
 log = logging.getLogger("ailp.worker")

@@ -23,7 +23,7 @@ from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, transaction
 from storage.events import add_event
-from storage.models import ClipStatus, QueryRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
+from storage.models import ClipStatus, QueryItem, QueryRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
 from storage.readiness import CLIP, OPEN_QUERY_STATUSES, RECLAIM_AFTER, has_clip_to_render, settle_queries
 
 log = logging.getLogger("ailp.render")
@@ -54,19 +54,26 @@ class ClipRenderer:
         now = utcnow()
         with transaction(self.factory) as s:
             todo = _todo(TrajectoryRecord, now)
-            rows = s.execute(
-                select(QueryRecord.first_id, QueryRecord.second_id, Run.id, Run.task)
-                .join(Run, Run.id == QueryRecord.run_id)
+            window = (
+                select(QueryRecord.id, QueryRecord.priority)
                 .where(
                     QueryRecord.ready.is_(False),
                     QueryRecord.status.in_(OPEN_QUERY_STATUSES),
-                    # Pairs whose clips are all done or being done elsewhere never fill the window.
+                    # Queries whose clips are all done or being done elsewhere never fill the window.
                     has_clip_to_render(_todo(CLIP, now)),
                 )
                 .order_by(QueryRecord.priority.desc(), QueryRecord.id)
                 .limit(50)
+                .subquery()
+            )
+            rows = s.execute(
+                select(QueryItem.trajectory_id, Run.id, Run.task)
+                .join(window, window.c.id == QueryItem.query_id)
+                .join(QueryRecord, QueryRecord.id == QueryItem.query_id)
+                .join(Run, Run.id == QueryRecord.run_id)
+                .order_by(window.c.priority.desc(), window.c.id, QueryItem.position)
             ).all()
-            candidates = [(tid, run_id, task) for first, second, run_id, task in rows for tid in (first, second)]
+            candidates = [(tid, run_id, task) for tid, run_id, task in rows]
             # Then the newest evaluation rollouts (the dashboard's policy clip), after every pair.
             candidates += s.execute(
                 select(TrajectoryRecord.id, Run.id, Run.task)

@@ -7,7 +7,8 @@ export type Run = components["schemas"]["RunOut"];
 export type QueryOut = components["schemas"]["QueryOut"];
 export type NextQuery = components["schemas"]["NextQuery"];
 export type LabelProgress = components["schemas"]["LabelProgress"];
-export type TeacherLabel = components["schemas"]["TeacherLabel"];
+/** A teacher's response as the API declares it (a discriminated union on `kind`). */
+export type TeacherResponse = components["schemas"]["AnswerIn"]["response"];
 export type Me = components["schemas"]["MeOut"];
 export type Task = components["schemas"]["TaskOut"];
 export type RunCreate = components["schemas"]["RunCreate"];

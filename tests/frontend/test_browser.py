@@ -16,6 +16,7 @@ import httpx
 from sqlalchemy import create_engine, select
 
 from storage.models import LabelRecord
+from tests import factories as f
 from tests.processes import free_port, wait_healthy
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -176,18 +177,18 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         engine = create_engine(db_url)
         with engine.connect() as c:
             rows = c.execute(
-                select(LabelRecord.label, LabelRecord.retracted_at, LabelRecord.time_taken_ms)
+                select(LabelRecord.response, LabelRecord.retracted_at, LabelRecord.time_taken_ms)
                 .where(LabelRecord.run_id == result["run_id"])
                 .order_by(LabelRecord.id)
             ).all()
         engine.dispose()
         assert [(r[0], r[1] is not None) for r in rows] == [
-            ("first", False),
-            ("second", False),
-            ("equal", False),
-            ("skip", True),
-            ("first", True),  # undone with the Undo button, by keyboard
-            ("first", False),
+            (f.FIRST, False),
+            (f.SECOND, False),
+            (f.EQUAL, False),
+            (f.CANT_TELL, True),
+            (f.FIRST, True),  # undone with the Undo button, by keyboard
+            (f.FIRST, False),
         ]
         assert all(r[2] is not None and r[2] >= 0 for r in rows)
         timings = {"answer_to_next_playable_ms": result["ready_ms"], "evaluation_clip": result["evaluation_clip"],

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from tests.factories import FIRST
+
 
 def test_health_is_open_everything_else_needs_a_token(api: Any) -> None:
     c = api.client
@@ -33,17 +35,17 @@ def test_teachers_see_only_their_runs(api: Any) -> None:
     assert api.get("/api/queries/next", "outsider").json()["query"] is None
     q = api.get("/api/queries/next", "teacher").json()["query"]
     assert api.get(f"/api/queries/{q['id']}", "outsider").status_code == 404
-    r = api.post(f"/api/queries/{q['id']}/answer", "outsider", json={"label": "left"})
+    r = api.post(f"/api/queries/{q['id']}/answer", "outsider", json={"response": FIRST})
     assert r.status_code == 404
 
 
 def test_only_oracle_tokens_read_true_returns(api: Any) -> None:
     q = api.get("/api/queries/next", "teacher").json()["query"]
-    assert q["left"]["true_return"] is None and q["right"]["success"] is None
+    assert q["clips"][0]["true_return"] is None and q["clips"][1]["success"] is None
     q = api.get("/api/queries/next", "oracle").json()["query"]
-    assert isinstance(q["left"]["true_return"], float) and isinstance(q["right"]["success"], bool)
+    assert isinstance(q["clips"][0]["true_return"], float) and isinstance(q["clips"][1]["success"], bool)
     q = api.get(f"/api/queries/{q['id']}", "admin").json()
-    assert q["left"]["true_return"] is None
+    assert q["clips"][0]["true_return"] is None
 
 
 def test_invited_tokens_work_and_are_stored_hashed(api: Any) -> None:
@@ -66,7 +68,8 @@ def test_only_oracle_tokens_read_per_step_rewards(api: Any) -> None:
     r = api.get(f"/api/queries/{q['id']}/rewards", "oracle")
     assert r.status_code == 200
     body = r.json()
-    assert len(body["left"]) == 40 and abs(sum(body["left"]) - q["left"]["true_return"]) < 1e-6
+    assert len(body["clips"]) == 2 and len(body["clips"][0]) == 40
+    assert abs(sum(body["clips"][0]) - q["clips"][0]["true_return"]) < 1e-6
     for who in ("teacher", "admin"):
         r = api.get(f"/api/queries/{q['id']}/rewards", who)
         assert r.status_code == 403 and "oracle" in r.json()["detail"]

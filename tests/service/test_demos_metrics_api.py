@@ -162,7 +162,10 @@ def test_the_labels_given_series_agrees_with_the_runs_count(api: Any) -> None:
     sink.write({"step": 0, "env_steps": 100, "feedback/labels": 0})
     for label in ("left", "skip"):
         q = api.get("/api/queries/next", "teacher", params={"run_id": rid}).json()["query"]
-        assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": label}).status_code == 200
+        assert (
+            api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": f.RESPONSES[label]}).status_code
+            == 200
+        )
     # The learner has taken none of them yet (a worker restarted, say): its series says 0.
     sink.write({"step": 50, "env_steps": 150, "feedback/labels": 0})
     series = api.get(f"/api/runs/{rid}/metrics", params={"name": ["feedback/"]}).json()["series"]

@@ -15,6 +15,7 @@ from backend.service.app import create_app
 from backend.settings import Settings
 from storage.db import transaction
 from storage.models import Run, RunAccess, RunStatus
+from tests.factories import FIRST
 from tests.service.conftest import ADMIN
 
 HUGE = 99999999999999999999999  # beyond 64 bits
@@ -37,7 +38,7 @@ def test_ids_beyond_any_column_are_404_and_other_integers_422(api: Any) -> None:
         ("GET", f"/api/runs/{-HUGE}"),
         ("GET", "/api/runs/0"),
     ]:
-        body = {"label": "left"} if path.endswith("/answer") else None
+        body = {"response": FIRST} if path.endswith("/answer") else None
         r = api.client.request(method, path, headers=api.h("admin"), json=body)
         assert r.status_code == 404, (method, path, r.status_code, r.text)
     assert api.get("/api/queries/next", "teacher", params={"run_id": HUGE}).status_code == 404
@@ -73,7 +74,12 @@ def test_nan_and_infinity_are_422_naming_the_field(api: Any) -> None:
         assert r.status_code == 422, (text, r.text)
         assert r.json()["detail"][0]["loc"] == field, (text, r.json())
     q = api.get("/api/queries/next", "teacher").json()["query"]
-    r = _raw(api, f"/api/queries/{q['id']}/answer", '{"label": "left", "time_taken_ms": NaN}', "teacher")
+    r = _raw(
+        api,
+        f"/api/queries/{q['id']}/answer",
+        '{"response": {"kind": "preference", "choice": "first"}, "time_taken_ms": NaN}',
+        "teacher",
+    )
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "time_taken_ms"]
 
 

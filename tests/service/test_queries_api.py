@@ -5,6 +5,7 @@ from typing import Any
 from sqlalchemy import select
 
 from storage.models import LabelRecord
+from tests.factories import EQUAL, FIRST, SECOND
 
 
 def test_label_flow_idempotent_answers_conflicts_and_undo(api: Any) -> None:
@@ -18,22 +19,29 @@ def test_label_flow_idempotent_answers_conflicts_and_undo(api: Any) -> None:
     q3 = api.get("/api/queries/next", "teacher", params={"exclude": [q["id"]]}).json()["query"]
     assert q3["id"] not in (q["id"], q2["id"])
 
-    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "left", "time_taken_ms": 1500})
-    assert r.status_code == 200 and r.json()["label"] == "left" and r.json()["used"] is False
-    again = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "left", "time_taken_ms": 1500})
+    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": FIRST, "time_taken_ms": 1500})
+    assert r.status_code == 200 and r.json()["response"] == FIRST and r.json()["used"] is False
+    assert q["kind"] == "preference" and len(q["clips"]) == 2
+    again = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": FIRST, "time_taken_ms": 1500})
     assert again.status_code == 200 and again.json()["id"] == r.json()["id"]
-    r = api.post(f"/api/queries/{q2['id']}/answer", "teacher", json={"label": "right"})
+    r = api.post(f"/api/queries/{q2['id']}/answer", "teacher", json={"response": SECOND})
     assert r.status_code == 409 and "do not hold" in r.json()["detail"]
-    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "sideways"})
-    assert r.status_code == 422 and "label" in r.text
+    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": {"kind": "preference", "choice": "up"}})
+    assert r.status_code == 422 and "choice" in r.text
+    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "left"})
+    assert r.status_code == 422 and "response" in r.text
+    # Well-formed, but not an answer to a pair: named, and nothing stored.
+    wrong = {"kind": "ranking", "order": [[1], [0]]}
+    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": wrong})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "response", "kind"]
 
     back = api.post("/api/queries/undo", "teacher", json={})
     assert back.status_code == 200 and back.json()["id"] == q["id"]
-    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "equal"})
+    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": EQUAL})
     assert r.status_code == 200
     with api.factory() as s:
-        rows = s.execute(select(LabelRecord.label, LabelRecord.retracted_at, LabelRecord.time_taken_ms)).all()
-    assert [(lab, ret is None, t) for lab, ret, t in rows] == [("first", False, 1500), ("equal", True, None)]
+        rows = s.execute(select(LabelRecord.response, LabelRecord.retracted_at, LabelRecord.time_taken_ms)).all()
+    assert [(lab, ret is None, t) for lab, ret, t in rows] == [(FIRST, False, 1500), (EQUAL, True, None)]
     counts = api.get(f"/api/runs/{api.ids['run']}").json()["feedback"]
     assert counts["labels"] == {"equal": 1} and counts["queries_answered"] == 1
 
@@ -44,7 +52,7 @@ def test_the_label_counts_are_the_servers(api: Any) -> None:
     size = nxt["progress"]["round_size"]
     assert nxt["progress"] == {"labels": 0, "round": 0, "round_answered": 0, "round_size": size} and size >= 2
     q = nxt["query"]
-    assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"label": "left"}).status_code == 200
+    assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": FIRST}).status_code == 200
     mine = api.get("/api/queries/progress", "teacher", params={"run_id": run}).json()
     assert (mine["labels"], mine["round_answered"]) == (1, 1)
     # Another teacher sees the round's progress, and only their own label count.
@@ -61,14 +69,14 @@ def test_the_label_counts_are_the_servers(api: Any) -> None:
 
 def test_clips_are_signed_and_support_range_requests(api: Any, point_clip: Any) -> None:
     q = api.get("/api/queries/next", "teacher").json()["query"]
-    url = q["left"]["url"]
+    url = q["clips"][0]["url"]
     whole = api.client.get(url)  # no bearer header: the signature is the credential
     assert whole.status_code == 200 and whole.headers["content-type"] == "video/mp4"
     assert whole.content == point_clip.read_bytes()
     part = api.client.get(url, headers={"Range": "bytes=10-29"})
     assert part.status_code == 206 and part.content == whole.content[10:30]
     assert part.headers["content-range"] == f"bytes 10-29/{len(whole.content)}"
-    tid = q["left"]["trajectory_id"]
+    tid = q["clips"][0]["trajectory_id"]
     assert api.client.get(f"/api/clips/{tid}").status_code == 401
     assert api.client.get(f"/api/clips/{tid}", params={"expires": 9999999999, "sig": "0" * 32}).status_code == 401
     assert api.get(f"/api/clips/{tid}", "teacher").status_code == 200
@@ -99,3 +107,87 @@ def test_leaving_the_label_page_releases_the_callers_pairs(api: Any) -> None:
     bad = api.post("/api/queries/release", "teacher", json={"query_ids": ["x"]})
     assert bad.status_code == 422 and "query_ids" in bad.text
     assert api.post("/api/queries/release", "outsider", json={"run_id": run}).status_code == 404
+
+
+def test_rankings_and_ratings_of_k_clips_are_stored_as_given(api: Any, point_clip: Any) -> None:
+    """Every response kind from the UI's JSON through the API to the stored row and the learner's
+    comparisons: one round trip per kind."""
+    from backend.learner.expansion import expand
+    from backend.learner.feedback import response_from_json
+    from storage.db import transaction
+    from tests import factories as f
+
+    with transaction(api.factory) as s:
+        run = s.get(f.Run, api.ids["run"])
+        assert run is not None
+        ranked = f.query(s, api.artifacts, run, 10, priority=100, clip=point_clip, clips=3, kind="ranking")
+        rated = f.query(s, api.artifacts, run, 11, priority=99, clip=point_clip, clips=4, kind="rating")
+        ids = {ranked.id: [i.trajectory_id for i in ranked.items], rated.id: [i.trajectory_id for i in rated.items]}
+    q = api.get("/api/queries/next", "teacher").json()["query"]
+    assert (q["id"], q["kind"], len(q["clips"])) == (ranked.id, "ranking", 3)
+    bad = {"kind": "ranking", "order": [[0], [0, 1]]}
+    r = api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": bad})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "response", "order"]
+    ranking = {"kind": "ranking", "order": [[2], [0, 1]]}
+    assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": ranking}).status_code == 200
+    q = api.get("/api/queries/next", "teacher").json()["query"]
+    assert (q["id"], q["kind"], len(q["clips"])) == (rated.id, "rating", 4) and len(q["rating_scale"]) == 5
+    r = api.post(
+        f"/api/queries/{q['id']}/answer", "teacher", json={"response": {"kind": "rating", "scores": [1, 2, 3]}}
+    )
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "response", "scores"]
+    rating = {"kind": "rating", "scores": [5, 1, 3, 3]}
+    assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": rating}).status_code == 200
+    with api.factory() as s:
+        stored = dict(s.execute(select(LabelRecord.query_id, LabelRecord.response)).all())
+    assert stored == {ranked.id: ranking, rated.id: rating}
+    a, b, c = ids[ranked.id]
+    comparisons = {(x.first, x.second, x.target) for x in expand(response_from_json(stored[ranked.id]), ids[ranked.id])}
+    assert comparisons == {(a, b, 0.5), (a, c, 0.0), (b, c, 0.0)}
+    assert len(expand(response_from_json(stored[rated.id]), ids[rated.id])) == 6
+    counts = api.get(f"/api/runs/{api.ids['run']}").json()["feedback"]["labels"]
+    assert counts == {"ranking": 1, "rating": 1}
+
+
+def test_the_http_oracle_answers_every_kind_by_the_true_returns(api: Any, point_clip: Any) -> None:
+    """``ailp oracle``'s teacher over this API: pairs, a ranking of 3 and a rating of 4, each
+    answered as its query asks, the ranking in the order of the clips' true returns."""
+    from backend.learner.config import FeedbackKind
+    from backend.learner.feedback import RankingResponse, check_response, response_from_json
+    from backend.teachers import make_teacher
+    from backend.teachers.http_teacher import HttpTeacher
+    from storage.db import transaction
+    from storage.models import QueryRecord, TrajectoryRecord
+    from tests import factories as f
+
+    with transaction(api.factory) as s:
+        run = s.get(f.Run, api.ids["run"])
+        assert run is not None
+        f.query(s, api.artifacts, run, 10, priority=100, clip=point_clip, clips=3, kind="ranking")
+        f.query(s, api.artifacts, run, 11, priority=99, clip=point_clip, clips=4, kind="rating")
+    for preset in ("oracle", "myopic"):  # the myopic one reads the per-step rewards of every clip
+        teacher = HttpTeacher("http://testserver", api.tokens["oracle"], make_teacher(preset, 0), api.ids["run"])
+        teacher.client.close()
+        teacher.client = api.client
+        api.client.headers["Authorization"] = f"Bearer {api.tokens['oracle']}"
+        while teacher.step():
+            pass
+        assert teacher.stats.answered == 5 and teacher.stats.conflicts == 0
+        with api.factory() as s:
+            rows = s.execute(
+                select(LabelRecord.query_id, LabelRecord.response).where(LabelRecord.retracted_at.is_(None))
+            ).all()
+            assert len(rows) == 5
+            for query_id, value in rows:
+                q = s.get(QueryRecord, query_id)
+                assert q is not None
+                response = response_from_json(value)
+                check_response(response, FeedbackKind(q.kind), len(q.items))
+                if isinstance(response, RankingResponse) and preset == "oracle":
+                    returns = [s.get(TrajectoryRecord, i.trajectory_id).true_return for i in q.items]  # type: ignore[union-attr]
+                    order = [p for tier in response.order for p in tier]
+                    assert [returns[p] for p in order] == sorted(returns, reverse=True)
+            # Hand the queries back for the next preset.
+            s.query(LabelRecord).delete()
+            s.execute(QueryRecord.__table__.update().values(status="pending", leased_to=None, answered_at=None))
+            s.commit()

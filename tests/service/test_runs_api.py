@@ -4,6 +4,8 @@ from typing import Any
 
 import pytest
 
+from tests.factories import RESPONSES
+
 TINY = {"sac": {"hidden_sizes": [32, 32], "batch_size": 32}, "pretrain": {"random_steps": 50, "entropy_steps": 50}}
 
 
@@ -107,7 +109,7 @@ def test_the_invited_list_says_how_each_teacher_labels(api: Any) -> None:
         q = api.get("/api/queries/next", "teacher", params={"run_id": rid}).json()["query"]
         assert (
             api.post(
-                f"/api/queries/{q['id']}/answer", "teacher", json={"label": label, "time_taken_ms": ms}
+                f"/api/queries/{q['id']}/answer", "teacher", json={"response": RESPONSES[label], "time_taken_ms": ms}
             ).status_code
             == 200
         )

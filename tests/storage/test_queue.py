@@ -9,6 +9,7 @@ from sqlalchemy import func, select, update
 
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
+from storage.feedback import teacher_progress
 from storage.models import LabelRecord, QueryRecord, QueryStatus, Role, Run, RunStatus, User, utcnow
 from storage.queue import (
     QueueConflict,
@@ -16,11 +17,11 @@ from storage.queue import (
     expire_open_queries,
     lease_next,
     release_leases,
-    teacher_progress,
     undo_last,
 )
 from storage.run_states import RunAction, request
 from tests import factories as f
+from tests.factories import FIRST, SECOND
 
 
 @pytest.fixture
@@ -61,7 +62,7 @@ def test_expired_lease_returns_the_pair(setup: Any) -> None:
         b = lease_next(s, ids["t2"], [ids["run"]], 60)
         assert b is not None and b.id == a.id and b.leased_to == ids["t2"]
     with transaction(factory) as s, pytest.raises(QueueConflict, match="do not hold"):
-        answer(s, s.get(QueryRecord, a.id), ids["t1"], "first", 100)
+        answer(s, s.get(QueryRecord, a.id), ids["t1"], FIRST, 1, 100)
 
 
 def test_answer_is_idempotent_and_conflicts_are_refused(setup: Any) -> None:
@@ -69,15 +70,15 @@ def test_answer_is_idempotent_and_conflicts_are_refused(setup: Any) -> None:
     with transaction(factory) as s:
         q = lease_next(s, ids["t1"], [ids["run"]], 60)
         assert q is not None
-        first = answer(s, q, ids["t1"], "first", 1200)
+        first = answer(s, q, ids["t1"], FIRST, 1, 1200)
     with transaction(factory) as s:
         q2 = s.get(QueryRecord, q.id)
-        repeat = answer(s, q2, ids["t1"], "first", 1200)
+        repeat = answer(s, q2, ids["t1"], FIRST, 1, 1200)
         assert not repeat.created and repeat.label.id == first.label.id
         with pytest.raises(QueueConflict, match="already answered"):
-            answer(s, q2, ids["t1"], "second", 10)
+            answer(s, q2, ids["t1"], SECOND, 1, 10)
         with pytest.raises(QueueConflict, match="another teacher"):
-            answer(s, q2, ids["t2"], "first", 10)
+            answer(s, q2, ids["t2"], FIRST, 1, 10)
         assert s.scalar(select(func.count()).select_from(LabelRecord)) == 1
         assert q2.status is QueryStatus.ANSWERED
 
@@ -87,18 +88,18 @@ def test_undo_only_before_the_learner_used_the_label(setup: Any) -> None:
     with transaction(factory) as s:
         q = lease_next(s, ids["t1"], [ids["run"]], 60)
         assert q is not None
-        answer(s, q, ids["t1"], "first", 5)
+        answer(s, q, ids["t1"], FIRST, 1, 5)
     with transaction(factory) as s:
         back = undo_last(s, ids["t1"], [ids["run"]], 60)
         assert back.id == q.id and back.status is QueryStatus.LEASED and back.leased_to == ids["t1"]
-        answer(s, back, ids["t1"], "second", 5)  # answer it again, differently
+        answer(s, back, ids["t1"], SECOND, 1, 5)  # answer it again, differently
     with transaction(factory) as s:
         s.execute(update(LabelRecord).where(LabelRecord.retracted_at.is_(None)).values(used_gen=0))
     with transaction(factory) as s, pytest.raises(QueueConflict, match="already used"):
         undo_last(s, ids["t1"], [ids["run"]], 60)
     with transaction(factory) as s:
         labels = s.scalars(select(LabelRecord).order_by(LabelRecord.id)).all()
-        assert [(lab.label, lab.retracted_at is not None) for lab in labels] == [("first", True), ("second", False)]
+        assert [(lab.response, lab.retracted_at is not None) for lab in labels] == [(FIRST, True), (SECOND, False)]
 
 
 def test_progress_counts_live_labels_and_the_latest_round(setup: Any, tmp_path: Any) -> None:
@@ -110,7 +111,7 @@ def test_progress_counts_live_labels_and_the_latest_round(setup: Any, tmp_path: 
         for user in (t1, t1, t2):
             q = lease_next(s, user, [run], 60)
             assert q is not None
-            answer(s, q, user, "first", 5)
+            answer(s, q, user, FIRST, 1, 5)
     with transaction(factory) as s:
         p = teacher_progress(s, t1, [run], run)
         assert (p.labels, p.round, p.round_answered, p.round_size) == (2, 0, 3, 4)
@@ -222,7 +223,7 @@ def test_released_leases_go_back_to_the_queue(setup: Any) -> None:
         assert statuses[c.id] == (QueryStatus.LEASED, ids["t2"])
         assert lease_next(s, ids["t2"], [ids["run"]], 60, exclude=[c.id]).id == a.id  # highest first again
         with pytest.raises(QueueConflict, match="do not hold"):
-            answer(s, s.get(QueryRecord, b.id), ids["t1"], "first", 5)
+            answer(s, s.get(QueryRecord, b.id), ids["t1"], FIRST, 1, 5)
 
 
 @pytest.mark.parametrize("action", [RunAction.PAUSE, RunAction.STOP])

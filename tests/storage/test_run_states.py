@@ -37,6 +37,7 @@ from storage.run_states import (
 )
 from storage.runs import claim_run, heartbeat
 from tests import factories as f
+from tests.factories import FIRST
 
 S = RunStatus
 
@@ -194,7 +195,7 @@ def test_a_learner_completes_only_once_its_final_state_holds_every_label(db: Any
     with transaction(factory) as s:
         query = s.get(QueryRecord, qid)
         assert query is not None
-        label = answer(s, query, uid, "first", None).label.id
+        label = answer(s, query, uid, FIRST, 1, None).label.id
     with pytest.raises(FeedbackArrived), transaction(factory) as s:
         release(s, rid, claim.epoch, WorkerOutcome.FINISHED, holds_feedback=True)
     assert _status(factory, rid) is S.RUNNING  # rolled back: still held, the pair still open
@@ -212,7 +213,7 @@ def test_feedback_for_an_ended_run_is_refused_not_left_unused(db: Any, tmp_path:
     with pytest.raises(RunEnded, match="is completed; it takes no more feedback"), transaction(factory) as s:
         query = s.get(QueryRecord, qid)
         assert query is not None
-        answer(s, query, uid, "first", None)
+        answer(s, query, uid, FIRST, 1, None)
     with factory() as s:
         assert s.scalar(select(func.count()).select_from(LabelRecord)) == 0
 

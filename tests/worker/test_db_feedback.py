@@ -25,14 +25,14 @@ def _run_and_teacher(factory: Any) -> tuple[int, int]:
         return f.run(s, admin).id, teacher.id
 
 
-def _teach(factory: Any, uid: int, run_id: int, n: int, label: str = "first") -> list[int]:
+def _teach(factory: Any, uid: int, run_id: int, n: int, label: str = "left") -> list[int]:
     done = []
     for _ in range(n):
         with transaction(factory) as s:
             q = lease_next(s, uid, [run_id], 60)
             assert q is not None
             q.ready = True
-            answer(s, q, uid, label, 10)
+            answer(s, q, uid, f.RESPONSES[label], 1, 10)
             done.append(q.id)
     return done
 
@@ -71,7 +71,7 @@ def test_feedback_survives_a_lost_learner_state(db: Any, tmp_path: Any) -> None:
     checkpoint = src.state_dict()  # the learner checkpoints here (generation 0)
 
     # After the checkpoint: one more label used, a new round asked, a demonstration taken.
-    _teach(factory, uid, run_id, 1, "second")
+    _teach(factory, uid, run_id, 1, "right")
     assert [a.query_id for a in src.collect_answers()] == [2]
     src.submit_queries(_queries(3, 2))
     _mark_ready(factory)

@@ -82,7 +82,7 @@ def test_the_render_window_skips_pairs_with_nothing_left_to_take(db: Any, tmp_pa
         low.ready = False
         s.execute(
             update(TrajectoryRecord)
-            .where(TrajectoryRecord.id.in_([low.first_id, low.second_id]))
+            .where(TrajectoryRecord.id.in_([it.trajectory_id for it in low.items]))
             .values(clip_status=ClipStatus.PENDING)
         )
         low_id = low.id
@@ -105,7 +105,7 @@ def test_a_pair_with_a_failed_clip_leaves_the_queue(db: Any, tmp_path: Path) -> 
         broken, fine = f.query(s, artifacts, run, 0), f.query(s, artifacts, run, 1)
         broken.ready = fine.ready = False
         s.execute(update(TrajectoryRecord).values(clip_status=ClipStatus.PENDING))
-        artifacts.path(s.get(TrajectoryRecord, broken.first_id).array_path).write_bytes(b"not a zip")  # type: ignore[union-attr]
+        artifacts.path(s.get(TrajectoryRecord, broken.items[0].trajectory_id).array_path).write_bytes(b"not a zip")  # type: ignore[union-attr]
         ids = broken.id, fine.id
     renderer = ClipRenderer(factory, artifacts, Settings(clip_width=64, clip_height=48))
     try:

@@ -18,6 +18,7 @@ from storage.models import CheckpointRecord, Role, Run, RunStatus
 from storage.run_states import RunAction, request
 from tests import factories as f
 from tests.conftest import tiny_config
+from tests.factories import FIRST
 from tests.processes import wait_until
 
 
@@ -168,7 +169,7 @@ def test_a_run_completes_only_with_every_label_in_its_final_checkpoint(
                 with contextlib.suppress(QueueConflict), transaction(factory) as s:  # the run ended meanwhile
                     q = s.get(QueryRecord, qid)
                     assert q is not None
-                    answer(s, q, uid, "first", None)
+                    answer(s, q, uid, FIRST, 1, None)
             time.sleep(0.05)
 
     thread = threading.Thread(target=teacher)
@@ -185,4 +186,4 @@ def test_a_run_completes_only_with_every_label_in_its_final_checkpoint(
         unused = s.scalar(select(func.count()).where(LabelRecord.used_gen.is_(None)))
     assert labels and labels >= 8 and unused == 0
     state = torch.load(tmp_path / "art" / "runs" / str(rid) / "checkpoint.pt", weights_only=False)
-    assert len(state["trainer"]["prefs"]["all"]) == labels
+    assert len(state["trainer"]["prefs"]["answers"]) == labels

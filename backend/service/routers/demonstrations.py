@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, File, HTTPException, UploadFile, status
-from sqlalchemy import delete, select
+from sqlalchemy import select
 
 from backend.learner.trajectory import save_trajectories
 from backend.learner.trajectory_check import check_file, shape_of_task
@@ -24,6 +24,7 @@ from backend.service.deps import (
 from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
 from backend.service.run_progress import demonstrations_refused
 from backend.service.schemas import DemonstrationOut
+from storage.feedback import delete_untaken_demonstration
 from storage.models import DemonstrationRecord
 from storage.queue import RunEnded, lock_open_run
 
@@ -147,10 +148,6 @@ def delete_demo(demo_id: int, session: SessionDep, caller: CallerDep, artifacts:
     if rec.used_gen is not None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"demonstration {demo_id} is already in the learner's data")
     path = rec.array_path
-    # Conditional, so that a worker taking it at this moment wins cleanly.
-    gone = session.execute(
-        delete(DemonstrationRecord).where(DemonstrationRecord.id == demo_id, DemonstrationRecord.used_gen.is_(None))
-    )
-    if gone.rowcount != 1:  # type: ignore[attr-defined]
+    if not delete_untaken_demonstration(session, demo_id):
         raise HTTPException(status.HTTP_409_CONFLICT, f"demonstration {demo_id} is already in the learner's data")
     artifacts.path(path).unlink(missing_ok=True)

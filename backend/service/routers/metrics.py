@@ -17,8 +17,8 @@ from starlette.concurrency import run_in_threadpool
 from backend.service.deps import BoundedId, CallerDep, EnvStepsParam, SessionDep, SignerDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
-from storage.models import ClipStatus, EventRecord, MetricRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
-from storage.queue import labels_given_over
+from storage.feedback import labels_given_over, metric_rows, series_wanted
+from storage.models import ClipStatus, EventRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
 
 router = APIRouter(prefix="/runs/{run_id:int}", tags=["metrics"], responses=ERROR_RESPONSES)
 
@@ -40,15 +40,12 @@ def get_metrics(
     since_env_steps: Annotated[EnvStepsParam, Query()] = -1,
 ) -> MetricsOut:
     get_run_for(session, caller, run_id)
-    q = select(MetricRecord).where(MetricRecord.run_id == run_id, MetricRecord.env_steps > since_env_steps)
-    rows = session.scalars(q.order_by(MetricRecord.env_steps, MetricRecord.id)).all()
+    rows = metric_rows(session, run_id, name, since_env_steps)
     series: dict[str, list[MetricPoint]] = {}
     for r in rows:
-        if name and not any(r.name == n or (n.endswith("/") and r.name.startswith(n)) for n in name):
-            continue
         series.setdefault(r.name, []).append(MetricPoint(step=r.step, env_steps=r.env_steps, value=r.value))
     given = LABELS_GIVEN
-    if not name or any(given == n or (n.endswith("/") and given.startswith(n)) for n in name):
+    if not name or series_wanted(given, name):
         # At the learner's own feedback records, and now: it ends at the run's label count.
         run = session.get(Run, run_id)
         assert run is not None

@@ -1,13 +1,23 @@
-"""Preference queries: the next pair for the calling teacher, answers, undo."""
+"""Queries: the next one for the calling teacher (a pair, or k clips to rank or rate), answers
+(typed responses, checked against their query), undo, release."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
-from sqlalchemy import and_, case, func, select, true
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from backend.learner.config import FeedbackKind
+from backend.learner.feedback import (
+    RATING_SCALE,
+    RESPONSE_VERSION,
+    ResponseError,
+    check_response,
+    response_from_json,
+    response_to_json,
+)
 from backend.learner.trajectory import load_trajectories
 from backend.service.auth import ClipSigner
 from backend.service.deps import (
@@ -23,10 +33,8 @@ from backend.service.deps import (
     valid_id,
     visible_run_ids,
 )
-from backend.service.errors import ERROR_RESPONSES, responses
+from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
 from backend.service.schemas import (
-    LEARNER_LABEL,
-    TEACHER_LABEL,
     AnsweredNext,
     AnswerIn,
     ClipOut,
@@ -40,19 +48,16 @@ from backend.service.schemas import (
     ReleaseIn,
     UndoIn,
 )
+from storage.feedback import queue_tally, teacher_progress
 from storage.models import (
     TERMINAL_STATUSES,
-    ClipStatus,
-    EventRecord,
     LabelRecord,
     QueryRecord,
-    QueryStatus,
     Run,
     TrajectoryRecord,
-    utcnow,
 )
-from storage.queue import QueueConflict, answer, lease_next, release_leases, teacher_progress, undo_last
-from storage.readiness import OPEN_QUERY_STATUSES, RECLAIM_AFTER, query_clip_ids
+from storage.queue import QueueConflict, answer, lease_next, release_leases, undo_last
+from storage.readiness import query_clip_ids
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[IdText | None, Query(description="Only this run")]
@@ -84,67 +89,25 @@ def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, oracle: b
 
 
 def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRecord, caller: Caller) -> QueryOut:
-    trajs = {
-        t.id: t
-        for t in session.scalars(select(TrajectoryRecord).where(TrajectoryRecord.id.in_([q.first_id, q.second_id])))
-    }
+    ids = query_clip_ids(q)
+    trajs = {t.id: t for t in session.scalars(select(TrajectoryRecord).where(TrajectoryRecord.id.in_(ids)))}
     return QueryOut(
         id=q.id,
         run_id=q.run_id,
         round=q.round,
         status=q.status,
-        left=_clip(request, signer, trajs[q.first_id], caller.is_oracle),
-        right=_clip(request, signer, trajs[q.second_id], caller.is_oracle),
+        kind=FeedbackKind(q.kind),
+        clips=[_clip(request, signer, trajs[tid], caller.is_oracle) for tid in ids],
+        rating_scale=list(RATING_SCALE),
         lease_expires_at=q.lease_expires_at if q.leased_to == caller.user.id else None,
     )
 
 
 def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
-    open_ = QueryRecord.status.in_(OPEN_QUERY_STATUSES)
-    counts = select(
-        func.count(case((and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)), 1))),
-        func.count(case((and_(open_, QueryRecord.ready.is_(False)), 1))),
-    ).where(open_)
-    if run_ids is not None:
-        counts = counts.where(QueryRecord.run_id.in_(run_ids))
-    row = session.execute(counts).one()
-    ready, rendering = int(row[0]), int(row[1])
-    estimate, now_rendering = None, 0
-    if rendering:
-        busy = select(func.count()).where(
-            TrajectoryRecord.clip_status == ClipStatus.RENDERING,
-            TrajectoryRecord.clip_claimed_at >= utcnow() - RECLAIM_AFTER,
-        )
-        if run_ids is not None:
-            busy = busy.where(TrajectoryRecord.run_id.in_(run_ids))
-        now_rendering = int(session.scalar(busy) or 0)
-    if rendering and not ready:
-        # Recent clip times, and one or two clips to go for the next pair.
-        q = select(EventRecord.payload).where(EventRecord.kind == "clip").order_by(EventRecord.id.desc()).limit(10)
-        if run_ids is not None:
-            q = q.where(EventRecord.run_id.in_(run_ids))
-        times = [float(p.get("seconds", 0.0)) for p in session.scalars(q)]
-        per_clip = sum(times) / len(times) if times else 2.0
-        nxt = session.scalars(
-            select(QueryRecord)
-            .where(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(False))
-            .where(QueryRecord.run_id.in_(run_ids) if run_ids is not None else true())
-            .order_by(QueryRecord.priority.desc(), QueryRecord.id)
-            .limit(1)
-        ).first()
-        todo = 2
-        if nxt is not None:
-            todo = int(
-                session.scalar(
-                    select(func.count()).where(
-                        TrajectoryRecord.id.in_(query_clip_ids(nxt)),
-                        TrajectoryRecord.clip_status != ClipStatus.READY,
-                    )
-                )
-                or 0
-            )
-        estimate = round(per_clip * max(todo, 1), 2)
-    return QueueState(ready=ready, rendering=rendering, rendering_now=now_rendering, estimate_seconds=estimate)
+    t = queue_tally(session, run_ids)
+    return QueueState(
+        ready=t.ready, rendering=t.rendering, rendering_now=t.rendering_now, estimate_seconds=t.estimate_seconds
+    )
 
 
 def _subject_run(session: Session, allowed: list[int] | None, run_id: int | None, q: QueryRecord | None) -> int | None:
@@ -205,7 +168,7 @@ def label_out(rec: LabelRecord) -> LabelOut:
         id=rec.id,
         query_id=rec.query_id,
         run_id=rec.run_id,
-        label=TEACHER_LABEL[rec.label],
+        response=rec.response,  # type: ignore[arg-type]  # validated into ResponseIn
         time_taken_ms=rec.time_taken_ms,
         created_at=rec.created_at,
         used=rec.used_gen is not None,
@@ -225,7 +188,13 @@ def get_query(query_id: int, request: Request, session: SessionDep, caller: Call
 def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: CallerDep) -> LabelOut:
     q = _query_for(session, caller, query_id)
     try:
-        result = answer(session, q, caller.user.id, LEARNER_LABEL[body.label], body.time_taken_ms)
+        response = response_from_json(body.response.model_dump())
+        check_response(response, FeedbackKind(q.kind), len(q.items))
+    except ResponseError as exc:
+        field, _, why = str(exc).partition(": ")
+        raise unprocessable(("body", "response", field), f"query {q.id}: {why}") from None
+    try:
+        result = answer(session, q, caller.user.id, response_to_json(response), RESPONSE_VERSION, body.time_taken_ms)
     except QueueConflict as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
     # The label is committed (by the session dependency) before this response is sent.
@@ -273,15 +242,15 @@ def release(body: ReleaseIn, session: SessionDep, caller: CallerDep) -> Released
     return ReleasedOut(released=release_leases(session, caller.user.id, allowed, body.query_ids))
 
 
-@router.get("/{query_id:int}/rewards", summary="Per-step true rewards of both clips (oracle tokens only)")
+@router.get("/{query_id:int}/rewards", summary="Per-step true rewards of each clip (oracle tokens only)")
 def query_rewards(query_id: int, session: SessionDep, caller: CallerDep, artifacts: ArtifactsDep) -> QueryRewards:
     if not caller.is_oracle:
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only oracle tokens may read true rewards")
     q = _query_for(session, caller, query_id)
     out = []
-    for tid in (q.first_id, q.second_id):
+    for tid in query_clip_ids(q):
         rec = session.get(TrajectoryRecord, tid)
         assert rec is not None
         traj = load_trajectories(artifacts.path(rec.array_path))[0][0]
         out.append([float(r) for r in traj.rewards])
-    return QueryRewards(query_id=q.id, left=out[0], right=out[1])
+    return QueryRewards(query_id=q.id, clips=out)

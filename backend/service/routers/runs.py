@@ -14,7 +14,8 @@ from sqlalchemy.orm import Session
 from backend.compose import check_config
 from backend.envs.goals import goal_of
 from backend.learner.algorithms import method_info
-from backend.learner.config import ConfigError, FeedbackKind, RunConfig, from_dict, to_dict
+from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
+from backend.learner.feedback import response_from_json, tally_key
 from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
     AdminDep,
@@ -29,8 +30,8 @@ from backend.service.deps import (
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
 from backend.service.run_progress import demonstrations_refused, phase_progress, run_config_of
 from backend.service.schemas import (
+    ASKED_KINDS,
     NOT_IN_CONFIG,
-    TEACHER_LABEL,
     TOP_LEVEL_FIELDS,
     TOP_LEVEL_OF,
     FeedbackCounts,
@@ -43,10 +44,8 @@ from backend.service.schemas import (
 from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
 from storage.events import add_event
+from storage.feedback import TeacherStats, feedback_tally, teacher_stats
 from storage.models import (
-    DemonstrationRecord,
-    LabelRecord,
-    QueryRecord,
     QueryStatus,
     Role,
     Run,
@@ -55,7 +54,7 @@ from storage.models import (
     User,
     utcnow,
 )
-from storage.queue import TeacherStats, release_leases, teacher_stats
+from storage.queue import release_leases
 from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
 from storage.runs import seeds_in_use
 
@@ -96,9 +95,7 @@ def build_config(body: RunCreate) -> RunConfig:
         section, leaf = _dig(data, TOP_LEVEL_FIELDS[attr])
         section[leaf] = value.value if isinstance(value, enum.Enum) else value
     cfg = check_config(from_dict(RunConfig, data))
-    if cfg.feedback.kind is not FeedbackKind.PREFERENCE:
-        # The learner and the simulated teachers answer every kind; the queue, its storage and
-        # the label page still hold pairs only.
+    if cfg.feedback.kind not in ASKED_KINDS:
         raise ConfigError(
             f"feedback.kind: the service asks for preferences only so far; {cfg.feedback.kind.value} "
             "queries run with `ailp train` and `ailp grid run`"
@@ -121,37 +118,20 @@ def demos_at_start(cfg: RunConfig | None) -> int:
 
 
 def feedback_counts(session: Session, run_id: int, at_start: int = 0) -> FeedbackCounts:
-    q = dict(
-        session.execute(
-            select(QueryRecord.status, func.count()).where(QueryRecord.run_id == run_id).group_by(QueryRecord.status)
-        ).all()
-    )
-    ready = session.scalar(
-        select(func.count()).where(
-            QueryRecord.run_id == run_id, QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)
-        )
-    )
-    live = (LabelRecord.run_id == run_id) & LabelRecord.retracted_at.is_(None)
-    labels = dict(
-        session.execute(select(LabelRecord.label, func.count()).where(live).group_by(LabelRecord.label)).all()
-    )
-    used = session.scalar(select(func.count()).where(live, LabelRecord.used_gen.is_not(None)))
-    demos = dict(
-        session.execute(
-            select(DemonstrationRecord.rejected_at.is_not(None), func.count())
-            .where(DemonstrationRecord.run_id == run_id)
-            .group_by(DemonstrationRecord.rejected_at.is_not(None))
-        ).all()
-    )
+    t = feedback_tally(session, run_id)
+    labels: dict[str, int] = {}
+    for value in t.responses:
+        key = tally_key(response_from_json(value))
+        labels[key] = labels.get(key, 0) + 1
     return FeedbackCounts(
-        queries_pending=int(q.get(QueryStatus.PENDING, 0)),
-        queries_ready=int(ready or 0),
-        queries_leased=int(q.get(QueryStatus.LEASED, 0)),
-        queries_answered=int(q.get(QueryStatus.ANSWERED, 0)),
-        labels={TEACHER_LABEL[k].value: int(v) for k, v in labels.items()},
-        labels_used=int(used or 0),
-        demonstrations=int(demos.get(False, 0)),
-        demonstrations_rejected=int(demos.get(True, 0)),
+        queries_pending=t.queries.get(QueryStatus.PENDING, 0),
+        queries_ready=t.queries_ready,
+        queries_leased=t.queries.get(QueryStatus.LEASED, 0),
+        queries_answered=t.queries.get(QueryStatus.ANSWERED, 0),
+        labels=labels,
+        labels_used=t.labels_used,
+        demonstrations=t.demonstrations,
+        demonstrations_rejected=t.demonstrations_rejected,
         demonstrations_at_start=at_start,
     )
 

@@ -1,9 +1,17 @@
-import { api, errorText, getToken, type LabelProgress, type NextQuery, type QueryOut, type Run, type TeacherLabel } from "../api";
+import { api, errorText, getToken, type LabelProgress, type NextQuery, type QueryOut, type Run, type TeacherResponse } from "../api";
 import { SPEEDS, SyncClock } from "../logic/clock";
-import { ANSWER_LABEL, focusOf, isAnswer, keyDecision, SHORTCUTS, type Action } from "../logic/keys";
+import { ANSWER_LABEL, focusOf, isAnswer, keyDecision, SHORTCUTS, type Action, type Answer } from "../logic/keys";
 import { LabelRate, rateText, roundText, waitingMessage } from "../logic/stats";
 import { phaseText, pretrainingWait } from "../logic/progress";
 import { h, mount } from "../dom";
+
+/** What each of the pair's four answers says, in the API's (and the learner's) vocabulary. */
+const RESPONSE: Readonly<Record<Answer, TeacherResponse>> = {
+  left: { kind: "preference", choice: "first" },
+  right: { kind: "preference", choice: "second" },
+  equal: { kind: "preference", choice: "equal" },
+  skip: { kind: "cant_tell" },
+};
 
 declare global {
   interface Window {
@@ -211,8 +219,13 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     setWaiting(null);
     clock.pause();
     if (runId == null) void loadSubject(q.run_id);
-    left.src = q.left.url;
-    right.src = q.right.url;
+    if (q.kind !== "preference" || q.clips.length !== 2) {
+      // The service creates no such run yet (its create form refuses them); say so, never guess.
+      error.textContent = `Query ${q.id} asks for a ${q.kind} of ${q.clips.length} clips, which this page cannot answer yet.`;
+      return;
+    }
+    left.src = q.clips[0].url;
+    right.src = q.clips[1].url;
     status.textContent = `Pair ${q.id} (round ${q.round})`;
     await Promise.all([whenPlayable(left), whenPlayable(right)]);
     if (current !== q || !onScreen()) return;
@@ -249,8 +262,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     const nq = await fetchNext([current.id]);
     if (nq?.query && nq.query.id !== current?.id && !done.has(nq.query.id) && !next) {
       next = nq.query;
-      preload[0].src = next.left.url;
-      preload[1].src = next.right.url;
+      next.clips.slice(0, preload.length).forEach((c, i) => (preload[i].src = c.url));
     }
   };
 
@@ -315,7 +327,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
       answeredAt = performance.now();
       const { data, error: err } = await api.POST("/api/queries/{query_id}/answer", {
         params: { path: { query_id: q.id } },
-        body: { label: action as TeacherLabel, time_taken_ms: Math.round(performance.now() - shownAt) },
+        body: { response: RESPONSE[action], time_taken_ms: Math.round(performance.now() - shownAt) },
       });
       if (!data) {
         error.textContent = `Not saved: ${errorText(err)}`;

@@ -1,0 +1,286 @@
+"""The one reading of a run's feedback in the database: which labels stand, what the learner has
+not taken yet, and the counts, series and statistics the API shows of them.
+
+A label *stands* until its teacher takes it back (undo); a revoked teacher's labels stand (the
+learner may have trained on them, and the Teachers card keeps their record). Every query of
+labels here starts from :func:`standing`, so that rule is written once. The queue itself
+(leases, answers, undo) is ``queue.py``.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import ColumnElement, and_, case, delete, func, select, true
+from sqlalchemy.orm import Session
+
+from storage.models import (
+    ClipStatus,
+    DemonstrationRecord,
+    EventRecord,
+    LabelRecord,
+    MetricRecord,
+    QueryRecord,
+    QueryStatus,
+    TrajectoryRecord,
+    utcnow,
+)
+from storage.readiness import OPEN_QUERY_STATUSES, RECLAIM_AFTER, query_clip_ids
+
+
+def standing(run_id: int | None = None, user_id: int | None = None) -> ColumnElement[bool]:
+    """Labels that stand (not taken back), of the run and the teacher if given."""
+    cond: ColumnElement[bool] = LabelRecord.retracted_at.is_(None)
+    if run_id is not None:
+        cond = and_(cond, LabelRecord.run_id == run_id)
+    if user_id is not None:
+        cond = and_(cond, LabelRecord.user_id == user_id)
+    return cond
+
+
+def untaken(run_id: int) -> ColumnElement[bool]:
+    """The run's standing labels that no learner state holds yet."""
+    return and_(standing(run_id), LabelRecord.used_gen.is_(None))
+
+
+def untaken_demonstrations(run_id: int) -> ColumnElement[bool]:
+    """The run's usable demonstrations (not quarantined) that no learner state holds yet."""
+    return and_(
+        DemonstrationRecord.run_id == run_id,
+        DemonstrationRecord.used_gen.is_(None),
+        DemonstrationRecord.rejected_at.is_(None),
+    )
+
+
+def unused_feedback(session: Session, run_id: int) -> int:
+    """Labels and demonstrations given to the run that no learner state holds yet."""
+    labels = select(func.count()).where(untaken(run_id))
+    demos = select(func.count()).where(untaken_demonstrations(run_id))
+    return int(session.scalar(labels) or 0) + int(session.scalar(demos) or 0)
+
+
+@dataclass(frozen=True)
+class TeacherProgress:
+    """What a teacher has done, counted by the server so that it survives a reload and an undo."""
+
+    labels: int
+    """The teacher's live (not retracted) labels on the runs in scope."""
+    round: int | None
+    """The run's latest round of queries (None: no single run in scope, or no queries yet)."""
+    round_answered: int
+    """Pairs of that round answered, by anyone."""
+    round_size: int
+    """Pairs the learner asked in that round."""
+
+
+def teacher_progress(
+    session: Session, user_id: int, run_ids: Sequence[int] | None, run_id: int | None
+) -> TeacherProgress:
+    """The teacher's label count over ``run_ids`` (None: all runs), and the progress of
+    ``run_id``'s latest round."""
+    labels = select(func.count()).where(standing(user_id=user_id))
+    if run_ids is not None:
+        labels = labels.where(LabelRecord.run_id.in_(run_ids))
+    n_labels = int(session.scalar(labels) or 0)
+    latest = None
+    if run_id is not None:
+        latest = session.scalar(select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id))
+    if latest is None:
+        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
+    size, done = session.execute(
+        select(func.count(), func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1)))).where(
+            QueryRecord.run_id == run_id, QueryRecord.round == latest
+        )
+    ).one()
+    return TeacherProgress(labels=n_labels, round=int(latest), round_answered=int(done), round_size=int(size))
+
+
+@dataclass(frozen=True)
+class TeacherStats:
+    """How one teacher labels a run: what an admin checks before trusting their answers."""
+
+    labels: int
+    """Live (not retracted) labels."""
+    median_ms: float | None
+    """Median time from a pair shown to its answer."""
+    skip_rate: float | None
+    equal_rate: float | None
+
+
+def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
+    """Per teacher (user id) of the run, over their live labels."""
+    rows = session.execute(
+        select(LabelRecord.user_id, LabelRecord.response, LabelRecord.time_taken_ms).where(standing(run_id))
+    ).all()
+    by_user: dict[int, list[tuple[dict[str, Any], int | None]]] = {}
+    for user_id, response, ms in rows:
+        by_user.setdefault(int(user_id), []).append((response, ms))
+    out = {}
+    for user_id, labels in by_user.items():
+        times = sorted(ms for _, ms in labels if ms is not None)
+        n = len(labels)
+        median = None
+        if times:
+            mid = len(times) // 2
+            median = float(times[mid]) if len(times) % 2 else (times[mid - 1] + times[mid]) / 2
+        out[user_id] = TeacherStats(
+            labels=n,
+            median_ms=median,
+            skip_rate=sum(r.get("kind") == "cant_tell" for r, _ in labels) / n,
+            equal_rate=sum(r.get("choice") == "equal" for r, _ in labels) / n,
+        )
+    return out
+
+
+def clips_waiting(session: Session, run_id: int) -> int:
+    """The run's open pairs whose clips are not rendered yet (teachers wait for them)."""
+    return int(
+        session.scalar(
+            select(func.count()).where(
+                QueryRecord.run_id == run_id,
+                QueryRecord.ready.is_(False),
+                QueryRecord.status.in_(OPEN_QUERY_STATUSES),
+            )
+        )
+        or 0
+    )
+
+
+def labels_given_over(
+    session: Session, run_id: int, anchors: Sequence[tuple[datetime, int, int]]
+) -> list[tuple[int, int, int]]:
+    """The run's live labels given up to each anchor (its time, learning step, env step), as
+    (step, env_steps, count): the teachers' side of the feedback chart, from the labels table
+    itself, so that it agrees with the run's label count whatever the learner's metrics say."""
+    times = sorted(session.scalars(select(LabelRecord.created_at).where(standing(run_id))))
+    return [(step, env, bisect_right(times, at)) for at, step, env in anchors]
+
+
+@dataclass(frozen=True)
+class FeedbackTally:
+    """What a run was given and where it stands, for the run's page."""
+
+    queries: dict[QueryStatus, int]
+    queries_ready: int
+    """Pending queries whose clips are all rendered."""
+    responses: list[dict[str, Any]]
+    """The standing labels' responses (their JSON), to be counted by what they say."""
+    labels_used: int
+    demonstrations: int
+    demonstrations_rejected: int
+
+
+def feedback_tally(session: Session, run_id: int) -> FeedbackTally:
+    by_status = dict(
+        session.execute(
+            select(QueryRecord.status, func.count()).where(QueryRecord.run_id == run_id).group_by(QueryRecord.status)
+        ).all()
+    )
+    ready = session.scalar(
+        select(func.count()).where(
+            QueryRecord.run_id == run_id, QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)
+        )
+    )
+    used = session.scalar(select(func.count()).where(standing(run_id), LabelRecord.used_gen.is_not(None)))
+    rejected = DemonstrationRecord.rejected_at.is_not(None)
+    demos = dict(
+        session.execute(
+            select(rejected, func.count()).where(DemonstrationRecord.run_id == run_id).group_by(rejected)
+        ).all()
+    )
+    return FeedbackTally(
+        queries={QueryStatus(k): int(v) for k, v in by_status.items()},
+        queries_ready=int(ready or 0),
+        responses=list(session.scalars(select(LabelRecord.response).where(standing(run_id)))),
+        labels_used=int(used or 0),
+        demonstrations=int(demos.get(False, 0)),
+        demonstrations_rejected=int(demos.get(True, 0)),
+    )
+
+
+@dataclass(frozen=True)
+class QueueTally:
+    ready: int
+    """Pending queries ready to be shown."""
+    rendering: int
+    """Open queries with a clip still to render."""
+    rendering_now: int
+    """Clips a renderer is working on now."""
+    estimate_seconds: float | None
+    """Until the next query is ready (None: one is ready, or none is being made)."""
+
+
+def queue_tally(session: Session, run_ids: Sequence[int] | None) -> QueueTally:
+    """The queue over ``run_ids`` (None: every run), as a teacher waiting for a query sees it."""
+    open_ = QueryRecord.status.in_(OPEN_QUERY_STATUSES)
+    counts = select(
+        func.count(case((and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)), 1))),
+        func.count(case((and_(open_, QueryRecord.ready.is_(False)), 1))),
+    ).where(open_)
+    if run_ids is not None:
+        counts = counts.where(QueryRecord.run_id.in_(run_ids))
+    row = session.execute(counts).one()
+    ready, rendering = int(row[0]), int(row[1])
+    estimate, now_rendering = None, 0
+    if rendering:
+        busy = select(func.count()).where(
+            TrajectoryRecord.clip_status == ClipStatus.RENDERING,
+            TrajectoryRecord.clip_claimed_at >= utcnow() - RECLAIM_AFTER,
+        )
+        if run_ids is not None:
+            busy = busy.where(TrajectoryRecord.run_id.in_(run_ids))
+        now_rendering = int(session.scalar(busy) or 0)
+    if rendering and not ready:
+        # Recent clip times, and the clips still to go for the next query.
+        q = select(EventRecord.payload).where(EventRecord.kind == "clip").order_by(EventRecord.id.desc()).limit(10)
+        if run_ids is not None:
+            q = q.where(EventRecord.run_id.in_(run_ids))
+        times = [float(p.get("seconds", 0.0)) for p in session.scalars(q)]
+        per_clip = sum(times) / len(times) if times else 2.0
+        nxt = session.scalars(
+            select(QueryRecord)
+            .where(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(False))
+            .where(QueryRecord.run_id.in_(run_ids) if run_ids is not None else true())
+            .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+            .limit(1)
+        ).first()
+        todo = 2
+        if nxt is not None:
+            todo = int(
+                session.scalar(
+                    select(func.count()).where(
+                        TrajectoryRecord.id.in_(query_clip_ids(nxt)),
+                        TrajectoryRecord.clip_status != ClipStatus.READY,
+                    )
+                )
+                or 0
+            )
+        estimate = round(per_clip * max(todo, 1), 2)
+    return QueueTally(ready=ready, rendering=rendering, rendering_now=now_rendering, estimate_seconds=estimate)
+
+
+def delete_untaken_demonstration(session: Session, demo_id: int) -> bool:
+    """Delete the upload unless a learner has taken it; compare-and-set, so that a worker taking
+    it at this moment wins cleanly. Returns whether it was deleted."""
+    gone = session.execute(
+        delete(DemonstrationRecord).where(DemonstrationRecord.id == demo_id, DemonstrationRecord.used_gen.is_(None))
+    )
+    return bool(gone.rowcount == 1)  # type: ignore[attr-defined]
+
+
+def metric_rows(session: Session, run_id: int, names: Sequence[str] | None, since_env_steps: int) -> list[MetricRecord]:
+    """The run's metric rows after ``since_env_steps``, in order; ``names`` are series names or
+    prefixes ending in '/' (None: all)."""
+    q = select(MetricRecord).where(MetricRecord.run_id == run_id, MetricRecord.env_steps > since_env_steps)
+    rows = session.scalars(q.order_by(MetricRecord.env_steps, MetricRecord.id)).all()
+    if not names:
+        return list(rows)
+    return [r for r in rows if series_wanted(r.name, names)]
+
+
+def series_wanted(name: str, names: Sequence[str]) -> bool:
+    return any(name == n or (n.endswith("/") and name.startswith(n)) for n in names)
