@@ -28,6 +28,24 @@ STATE_ARRAYS = ("qpos", "qvel")
 """One row per step and one more per episode (the state after its last step)."""
 OPTIONAL = ("context", "meta")
 ACTION_TOLERANCE = 1e-6
+ALLOWED_DTYPES = ("bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64",
+                  "float16", "float32", "float64")  # fmt: skip
+"""What the learner converts from (numpy.longdouble and complex numbers it cannot)."""
+LEARNER_DTYPES: dict[str, type[np.generic]] = {
+    "obs": np.float32,
+    "next_obs": np.float32,
+    "actions": np.float32,
+    "rewards": np.float64,
+    "qpos": np.float64,
+    "qvel": np.float64,
+    "context": np.float64,
+}
+"""The precision each array is used in: the networks train in float32, returns and physics
+states are float64. A file is checked in these, and handed to the learner in them."""
+VALUE_LIMIT = 1e6
+"""No observation, reward or physics state of a task here comes near this; beyond it, a value
+can only overflow the networks (a float32 square of 1e20 is infinite)."""
+MAX_EPISODE_STEPS = 10_000_000
 
 
 class TrajectoryFileError(ValueError):
@@ -81,8 +99,8 @@ def inspect_npz(path: Path, max_bytes: int) -> None:
             if name == "meta":
                 if dtype.kind != "U" or shape != ():
                     raise TrajectoryFileError("meta: must be one JSON string")
-            elif dtype.kind not in "biuf":
-                raise TrajectoryFileError(f"{name[:40]}: must be numeric, not {dtype.name}")
+            elif dtype.name not in ALLOWED_DTYPES:
+                raise TrajectoryFileError(f"{name[:40]}: {_dtype_rule(dtype)}")
             nbytes = math.prod(shape) * dtype.itemsize
             total += nbytes
             if total > max_bytes:
@@ -96,6 +114,10 @@ def load_npz(path: Path) -> dict[str, np.ndarray]:
             return {k: data[k] for k in data.files}
     except Exception as exc:
         raise TrajectoryFileError(f"file: unreadable ({type(exc).__name__})") from None
+
+
+def _dtype_rule(dtype: np.dtype[Any]) -> str:
+    return f"must be one of {', '.join(ALLOWED_DTYPES)}, not {dtype.name}"
 
 
 def _rows(name: str, a: np.ndarray, rows: int, dim: int | None) -> None:
@@ -115,16 +137,21 @@ def check_arrays(arrays: dict[str, np.ndarray], shape: TaskShape) -> None:
     if unknown:
         raise TrajectoryFileError(f"{unknown[0][:40]}: not an array of the trajectory format")
     for name, a in arrays.items():
-        if name != "meta" and a.dtype.kind not in "biuf":
-            raise TrajectoryFileError(f"{name}: must be numeric, not {a.dtype.name}")
+        if name != "meta" and a.dtype.name not in ALLOWED_DTYPES:
+            raise TrajectoryFileError(f"{name}: {_dtype_rule(a.dtype)}")
         if name != "meta" and a.dtype.kind == "f" and not np.isfinite(a).all():
             raise TrajectoryFileError(f"{name}: holds NaN or infinite values")
+        if name in LEARNER_DTYPES and a.size and float(np.abs(a.astype(np.float64)).max()) > VALUE_LIMIT:
+            raise TrajectoryFileError(f"{name}: holds values beyond +-{VALUE_LIMIT:g}")
     lengths = arrays["lengths"]
     if lengths.ndim != 1 or lengths.dtype.kind not in "iu" or len(lengths) == 0:
         raise TrajectoryFileError("lengths: must be a non-empty 1-D array of integers (steps per episode)")
-    if (lengths <= 0).any():
+    steps = [int(x) for x in lengths.tolist()]  # Python integers: a sum that cannot wrap around
+    if any(x <= 0 for x in steps):
         raise TrajectoryFileError("lengths: every episode must have at least one step")
-    n, total = len(lengths), int(lengths.sum())
+    if any(x > MAX_EPISODE_STEPS for x in steps):
+        raise TrajectoryFileError(f"lengths: an episode has at most {MAX_EPISODE_STEPS} steps")
+    n, total = len(steps), sum(steps)
     _rows("obs", arrays["obs"], total, shape.obs_dim)
     _rows("next_obs", arrays["next_obs"], total, shape.obs_dim)
     _rows("actions", arrays["actions"], total, shape.act_dim)
@@ -150,12 +177,26 @@ def check_arrays(arrays: dict[str, np.ndarray], shape: TaskShape) -> None:
             raise TrajectoryFileError("meta: must be a JSON object")
 
 
+def in_learner_dtypes(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The checked arrays in the precision the learner uses them in (so that what the check
+    accepts is, by construction, what the learner reads)."""
+    out = dict(arrays)
+    for name, dtype in LEARNER_DTYPES.items():
+        if name in out:
+            out[name] = out[name].astype(dtype)
+    for name in ("successes", "terminated"):
+        out[name] = out[name].astype(bool)
+    out["lengths"] = out["lengths"].astype(np.int64)  # each at most MAX_EPISODE_STEPS: no wrap
+    return out
+
+
 def check_file(path: Path, shape: TaskShape, max_bytes: int) -> list[Trajectory]:
-    """Both steps, then the file's trajectories (read once); raises :class:`TrajectoryFileError`."""
+    """Both steps, then the file's trajectories (read once) in the learner's dtypes; raises
+    :class:`TrajectoryFileError`."""
     inspect_npz(path, max_bytes)
     arrays = load_npz(path)
     check_arrays(arrays, shape)
-    return trajectories_from_arrays(arrays)[0]
+    return trajectories_from_arrays(in_learner_dtypes(arrays))[0]
 
 
 _SHAPES: dict[str, TaskShape] = {}

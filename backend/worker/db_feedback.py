@@ -14,9 +14,11 @@ from collections.abc import Callable, Sequence
 from datetime import timedelta
 from typing import Any
 
+import torch
 from sqlalchemy import ColumnElement, delete, exists, select, true, update
 from sqlalchemy.orm import Session, sessionmaker
 
+from backend.learner.demo_buffer import DemoBuffer
 from backend.learner.feedback import Answer, Query, response_from_json
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
 from backend.learner.trajectory_check import TaskShape, check_file, shape_of_task
@@ -191,7 +193,10 @@ class DatabaseFeedback:
         for demo_id, path in sorted(rows):
             try:
                 file = self.artifacts.path(path)
-                demos.extend(check_file(file, self._shape(), self.max_array_bytes))
+                trajs = check_file(file, self._shape(), self.max_array_bytes)
+                # Added as the learner will add them: what fails here is quarantined, never fatal.
+                DemoBuffer(torch.device("cpu")).add(trajs)
+                demos.extend(trajs)
             except Exception as exc:
                 self._reject(demo_id, str(exc) if isinstance(exc, ValueError) else type(exc).__name__)
         return demos

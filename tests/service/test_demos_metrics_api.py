@@ -66,8 +66,42 @@ BAD_FILES: list[tuple[str, Any, list[str], str]] = [
     ("inf in next_obs", lambda a: _with(a, "next_obs", _set((0, 0), np.inf)), ["next_obs"], "NaN or infinite"),
     ("NaN in qpos", lambda a: _with(a, "qpos", _set((5, 0), np.nan)), ["qpos"], "NaN or infinite"),
     ("NaN in rewards", lambda a: _with(a, "rewards", _set(7, np.nan)), ["rewards"], "NaN or infinite"),
-    ("obs as strings", lambda a: _with(a, "obs", lambda x: x.astype(str)), ["obs"], "must be numeric"),
-    ("obs as complex", lambda a: _with(a, "obs", lambda x: x.astype(complex)), ["obs"], "must be numeric"),
+    ("obs as strings", lambda a: _with(a, "obs", lambda x: x.astype(str)), ["obs"], "must be one of bool"),
+    ("obs as complex", lambda a: _with(a, "obs", lambda x: x.astype(complex)), ["obs"], "not complex128"),
+    # The learner cannot convert long doubles; an upload of them used to get 201 and fail the run.
+    ("obs as float128", lambda a: _with(a, "obs", lambda x: x.astype(np.longdouble)), ["obs"], "float64, not float128"),
+    (
+        "actions as float128",
+        lambda a: _with(a, "actions", lambda x: x.astype(np.longdouble)),
+        ["actions"],
+        "not float128",
+    ),
+    # Finite in float64, but not in the float32 the networks train in (it became inf, then NaN).
+    (
+        "obs of 1e300",
+        lambda a: _with(a, "obs", lambda x: _set((1, 0), 1e300)(x.astype(np.float64))),
+        ["obs"],
+        "beyond +-1e+06",
+    ),
+    (
+        "rewards of 1e300",
+        lambda a: _with(a, "rewards", lambda x: _set(4, 1e300)(x.astype(np.float64))),
+        ["rewards"],
+        "beyond +-1e+06",
+    ),
+    # A sum that wraps around in 64 bits: zero-length demonstrations, stored with 201 before.
+    (
+        "lengths wrapping uint64",
+        lambda a: _with(a, "lengths", lambda x: np.array([2**64 - 40, 120], np.uint64)),
+        ["lengths"],
+        "at most",
+    ),
+    (
+        "lengths wrapping int64",
+        lambda a: _with(a, "lengths", lambda x: np.array([2**62, 2**62, 2**62, 2**62 + 80], np.int64)),
+        ["lengths"],
+        "at most",
+    ),
     ("lengths not summing to rows", lambda a: _with(a, "lengths", lambda x: x - 1), ["obs"], "expected (78, 4)"),
     ("another task's observations", lambda a: _with(a, "obs", lambda x: np.zeros((80, 7))), ["obs"], "(80, 4)"),
     ("actions beyond 1", lambda a: _with(a, "actions", _set((2, 0), 1.5)), ["actions"], "[-1, 1]"),
