@@ -14,6 +14,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BeforeValidator, Field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
+from starlette.convertors import IntegerConvertor, register_url_convertor
 
 from backend.service.auth import ClipSigner, hash_token, token_for
 from backend.settings import Settings
@@ -194,7 +195,7 @@ MAX_ID = MAX_INT
 
 def _integer_text(value: object) -> object:
     # Pydantic would read "0.0" or "1e3" in a query string as an integer; the schema says digits.
-    if isinstance(value, str) and not re.fullmatch(r"-?[0-9]{1,30}", value):
+    if isinstance(value, str) and not re.fullmatch(rf"-?[0-9]{{1,{MAX_ID_DIGITS}}}", value):
         raise ValueError("must be an integer")
     return value
 
@@ -207,6 +208,22 @@ UnixTimeParam = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(_integ
 IdText = Annotated[int, Field(ge=-(10**30 - 1), le=10**30 - 1), BeforeValidator(_integer_text)]
 """A row id in a query string: any integer of up to 30 digits, as the schema says (one beyond
 MAX_ID names nothing: 404; a longer one is refused before it is converted: 422)."""
+
+
+MAX_ID_DIGITS = 30
+"""The most digits an id may be written with, in a path or a query string."""
+
+
+class _BoundedIntConvertor(IntegerConvertor):
+    """``{x:int}`` path segments of at most ``MAX_ID_DIGITS`` digits. Starlette's own matches any
+    number of digits and then calls ``int()``, which Python refuses beyond 4,300 digits: a 500,
+    before authentication, with a traceback in the log. A longer segment matches no route: 404."""
+
+    regex = f"[0-9]{{1,{MAX_ID_DIGITS}}}"
+
+
+# Replaces the "int" convertor before any router compiles its paths (the routers import this).
+register_url_convertor("int", _BoundedIntConvertor())
 
 
 def valid_id(row_id: int) -> bool:

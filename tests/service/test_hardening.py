@@ -4,6 +4,7 @@ bodies; errors are short and shaped as the schema says; tokens can be revoked; h
 from __future__ import annotations
 
 import json
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -234,3 +235,23 @@ def test_control_characters_never_reach_the_database(api: Any, tmp_path: Path) -
 def test_a_run_not_evaluated_yet_has_no_clip_rather_than_a_404(api: Any) -> None:
     r = api.get(f"/api/runs/{api.ids['run']}/evaluation-clip", "teacher")
     assert r.status_code == 200 and r.json() is None
+
+
+def test_an_id_of_thousands_of_digits_is_a_quiet_404_on_every_route(api: Any, caplog: Any) -> None:
+    """Python refuses int() beyond 4,300 digits: such a path id used to be a 500, before
+    authentication, with a traceback each time. Now no route matches it (404), with or without a
+    token, and the reply does not echo it."""
+    huge = "7" * 4400
+    paths = {p: ops for p, ops in api.get("/openapi.json").json()["paths"].items() if "{" in p}
+    assert len(paths) >= 15
+    for template, ops in paths.items():
+        path = re.sub(r"\{[a-z_]+\}", huge, template)
+        for method in ops:
+            for who in ("teacher", None):
+                headers = api.h(who) if who else {}
+                r = api.client.request(method.upper(), path, headers=headers)
+                assert r.status_code == 404, (method, template, r.status_code)
+                assert huge not in r.text and len(r.text) < 200
+    assert not [rec for rec in caplog.records if rec.levelname == "ERROR"]
+    # An id of 30 digits still reaches the route (and names nothing).
+    assert api.get(f"/api/runs/{'9' * 30}", "teacher").status_code == 404
