@@ -8,9 +8,11 @@ import secrets
 import time
 from datetime import timedelta
 from pathlib import Path
+from urllib.parse import urlencode
 
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
+from starlette.requests import Request
 
 from backend.service.schemas import TokenOut
 from storage.models import Role, RunAccess, Token, User, utcnow
@@ -99,6 +101,13 @@ class ClipSigner:
         expires = int(time.time() + ttl_seconds)
         return expires, self._mac(trajectory_id, expires)
 
+    def url(self, request: Request, trajectory_id: int) -> str:
+        """The clip's signed URL as a path on this API. Never built from the request's Host
+        header: a forged Host would get a valid signature on a foreign host."""
+        expires, sig = self.sign(trajectory_id)
+        path = request.scope.get("root_path", "") + request.app.url_path_for("get_clip", trajectory_id=trajectory_id)
+        return f"{path}?{urlencode({'expires': expires, 'sig': sig})}"
+
     def _mac(self, trajectory_id: int, expires: int) -> str:
         return hmac.new(self.key, f"{trajectory_id}:{expires}".encode(), hashlib.sha256).hexdigest()[:32]
 
@@ -122,7 +131,10 @@ def list_tokens(session: Session, include_revoked: bool = True) -> list[TokenOut
             prefix=t.prefix,
             created_at=t.created_at,
             revoked_at=t.revoked_at,
+            expires_at=t.expires_at,
             run_ids=access.get(u.id, []),
+            run_scope=t.run_id,
+            acts_as=Role.TEACHER if t.run_id is not None else u.role,
         )
         for t, u in rows
         if include_revoked or t.revoked_at is None
@@ -137,9 +149,17 @@ def revoke_token(session: Session, token_id: int) -> str | None:
     if tok is None:
         return None
     user = session.get(User, tok.user_id)
-    if user is not None and user.role is Role.ADMIN and tok.revoked_at is None:
-        live = session.scalars(select(Token.id).where(Token.user_id == user.id, Token.revoked_at.is_(None))).all()
-        if len(live) <= 1:
+    if user is not None and user.role is Role.ADMIN:
+        # Only an unexpired token for every run acts as the admin: a viewer's session token (a
+        # teacher of one run) or an expired one is no way back in.
+        acting = select(Token.id).where(
+            Token.user_id == user.id,
+            Token.revoked_at.is_(None),
+            Token.run_id.is_(None),
+            or_(Token.expires_at.is_(None), Token.expires_at > utcnow()),
+        )
+        live = set(session.scalars(acting))
+        if live == {tok.id}:
             raise ValueError("this is the admin's last token; `ailp admin-token` replaces it")
     if tok.revoked_at is None:
         tok.revoked_at = utcnow()

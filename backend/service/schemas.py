@@ -267,7 +267,8 @@ class RunOut(BaseModel):
 class ClipOut(BaseModel):
     trajectory_id: int
     url: str
-    """Signed, short-lived URL of the H.264 clip (supports HTTP range requests)."""
+    """Signed, short-lived URL of the H.264 clip (supports HTTP range requests), as a path on
+    this API (never a host taken from the request)."""
     length: int
     true_return: float | None = None
     """Only for oracle tokens."""
@@ -501,8 +502,15 @@ class TokenOut(BaseModel):
     """The token's first characters, to tell tokens apart (the token itself is never stored)."""
     created_at: datetime
     revoked_at: datetime | None
+    expires_at: datetime | None
+    """A session token's end (a tele-operation viewer's); null: valid until revoked."""
     run_ids: list[int]
     """Runs the token's user is invited to (empty for the admin, who sees all)."""
+    run_scope: int | None
+    """The one run a session token works for; null: the user's runs."""
+    acts_as: Role
+    """The rights the token carries: a session token acts as a teacher of its run, whatever
+    its user's role."""
 
 
 class InvitedOut(BaseModel):

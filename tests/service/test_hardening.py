@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from backend.service.app import create_app
 from backend.settings import Settings
 from storage.db import transaction
-from storage.models import Run, RunAccess, RunStatus
+from storage.models import Role, Run, RunAccess, RunStatus
 from tests.factories import FIRST
 from tests.service.conftest import ADMIN
 
@@ -255,3 +255,32 @@ def test_an_id_of_thousands_of_digits_is_a_quiet_404_on_every_route(api: Any, ca
     assert not [rec for rec in caplog.records if rec.levelname == "ERROR"]
     # An id of 30 digits still reaches the route (and names nothing).
     assert api.get(f"/api/runs/{'9' * 30}", "teacher").status_code == 404
+
+
+def test_the_admin_cannot_revoke_its_last_real_token_whatever_else_it_holds(api: Any) -> None:
+    """A viewer's session token (a teacher of one run) and an expired token are no way back in:
+    with only those beside it, the admin's one real token is not revoked (the fuzzer locked the
+    admin out this way). The listing says what each token is."""
+    from sqlalchemy import select
+
+    from backend.service.auth import issue_token
+    from storage.models import Token, User
+
+    with transaction(api.factory) as s:
+        admin = s.scalars(select(User).where(User.role == Role.ADMIN)).one()
+        session_token = issue_token(s, admin, run_id=api.ids["run"], ttl_seconds=3600)
+        issue_token(s, admin, ttl_seconds=-1)  # expired already
+        real = s.scalars(select(Token.id).where(Token.user_id == admin.id, Token.run_id.is_(None),
+                                                Token.expires_at.is_(None))).one()  # fmt: skip
+    tokens = {t["id"]: t for t in api.get("/api/tokens").json()}
+    scoped = [t for t in tokens.values() if t["run_scope"] == api.ids["run"]]
+    assert len(scoped) == 1 and scoped[0]["acts_as"] == "teacher" and scoped[0]["role"] == "admin"
+    assert scoped[0]["expires_at"] is not None
+    assert tokens[real]["acts_as"] == "admin" and tokens[real]["run_scope"] is None
+    r = api.post(f"/api/tokens/{real}/revoke")
+    assert r.status_code == 409 and "admin-token" in r.json()["detail"]
+    assert api.get("/api/me").status_code == 200
+    # The session token itself may go.
+    assert api.post(f"/api/tokens/{scoped[0]['id']}/revoke").status_code == 200
+    viewer = api.client.get("/api/me", headers={"Authorization": f"Bearer {session_token}"})
+    assert viewer.status_code == 401

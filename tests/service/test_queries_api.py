@@ -191,3 +191,13 @@ def test_the_http_oracle_answers_every_kind_by_the_true_returns(api: Any, point_
             s.query(LabelRecord).delete()
             s.execute(QueryRecord.__table__.update().values(status="pending", leased_to=None, answered_at=None))
             s.commit()
+
+
+def test_clip_urls_never_take_their_host_from_the_request(api: Any) -> None:
+    """A forged Host header got a validly signed URL on a foreign host; now every clip URL is a
+    path on this API, and it plays from here."""
+    headers = {**api.h("teacher"), "Host": "evil.example"}
+    q = api.client.get("/api/queries/next", headers=headers).json()["query"]
+    for clip in q["clips"]:
+        assert clip["url"].startswith("/api/clips/") and "evil" not in clip["url"]
+        assert api.client.get(clip["url"]).status_code == 200

@@ -75,9 +75,9 @@ def evaluation_clip(
     ).first()
     if rec is None:
         return None  # a run that has not been evaluated yet is not missing
-    expires, sig = signer.sign(rec.id)
-    url = str(request.url_for("get_clip", trajectory_id=rec.id).include_query_params(expires=expires, sig=sig))
-    return EvaluationClip(trajectory_id=rec.id, url=url, env_steps=rec.env_steps, success=rec.success)
+    return EvaluationClip(
+        trajectory_id=rec.id, url=signer.url(request, rec.id), env_steps=rec.env_steps, success=rec.success
+    )
 
 
 @router.get(

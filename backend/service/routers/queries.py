@@ -77,11 +77,9 @@ def _scope(session: Session, caller: Caller, run_id: int | None) -> list[int] | 
 
 def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, oracle: bool) -> ClipOut:
     tid = rec.id
-    expires, sig = signer.sign(tid)
-    url = str(request.url_for("get_clip", trajectory_id=tid).include_query_params(expires=expires, sig=sig))
     return ClipOut(
         trajectory_id=tid,
-        url=url,
+        url=signer.url(request, tid),
         length=rec.length,
         true_return=rec.true_return if oracle else None,
         success=rec.success if oracle else None,
