@@ -75,6 +75,9 @@ class Principal:
 @dataclass(frozen=True)
 class Caller:
     user: Principal
+    session_run: int | None = None
+    """The one run of a viewer's session token (it acts as a teacher of that run); None for an
+    ordinary token."""
 
     @property
     def is_admin(self) -> bool:
@@ -150,7 +153,7 @@ def caller_of(session: Session, token: str) -> tuple[Caller, list[int] | None] |
     user, tok = found
     if tok.run_id is not None:
         # A session token (tele-operation): a teacher of its one run, whoever it was issued to.
-        return Caller(replace(Principal.of(user), role=Role.TEACHER)), [tok.run_id]
+        return Caller(replace(Principal.of(user), role=Role.TEACHER), session_run=tok.run_id), [tok.run_id]
     caller = Caller(Principal.of(user))
     return caller, _run_ids(session, caller)
 

@@ -23,13 +23,16 @@ from sqlalchemy.orm import Session
 
 from backend.service.auth import hash_token, issue_token, revoke_token
 from storage.db import transaction
-from storage.models import Token, User
+from storage.models import Token, User, utcnow
 from teacher_ui.cli import TOKEN_ENV
 
 log = logging.getLogger(__name__)
 
 READY_TIMEOUT = 60.0
 """Seconds to wait for a started viewer to accept connections (it loads the task's meshes)."""
+REVOKE_ATTEMPTS = 6
+"""Tries to revoke a stopped viewer's token, backing off (90 s in all), each failure logged."""
+_pause = time.sleep
 
 
 def _free_port() -> int:
@@ -89,6 +92,14 @@ class TeleopSessions:
         ``ailp teleop`` command shows."""
         user = session.get(User, user_id)
         assert user is not None
+        # One live session token per teacher and run: a new one replaces the last (200 calls
+        # used to leave 200 live tokens of 4 hours each).
+        older = session.scalars(
+            select(Token).where(Token.user_id == user_id, Token.run_id == run_id, Token.revoked_at.is_(None))
+        ).all()
+        for old in older:
+            old.revoked_at = utcnow()
+            self.evict(old.token_hash)
         token = issue_token(session, user, run_id=run_id, ttl_seconds=self.token_seconds)
         session.flush()
         expires = session.scalars(select(Token.expires_at).where(Token.token_hash == hash_token(token))).one()
@@ -140,10 +151,16 @@ class TeleopSessions:
         with self._lock:
             if self._sessions.get((session.run_id, session.user_id)) is session:
                 del self._sessions[(session.run_id, session.user_id)]
-        with transaction(self.factory) as s:
-            tok_id = s.scalars(select(Token.id).where(Token.token_hash == session.token_hash)).first()
-            if tok_id is not None:
-                revoke_token(s, tok_id)
+        for attempt in range(1, REVOKE_ATTEMPTS + 1):
+            try:
+                with transaction(self.factory) as s:
+                    tok_id = s.scalars(select(Token.id).where(Token.token_hash == session.token_hash)).first()
+                    if tok_id is not None:
+                        revoke_token(s, tok_id)  # a session token is never an admin's last
+                break
+            except Exception:  # the database is briefly away: the token must not outlive its viewer
+                log.exception("revoking the token of run %s's viewer failed (try %d)", session.run_id, attempt)
+                _pause(min(2.0**attempt, 30.0))
         self.evict(session.token_hash)
         log.info("teleop viewer of run %s stopped; its token is revoked", session.run_id)
 

@@ -72,6 +72,18 @@ def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_u
         assert client.post(f"/api/runs/{ids[2]}/teleop", headers=h(ADMIN)).status_code == 409
         assert client.post(f"/api/runs/{ids[0]}/teleop", headers=h(outsider_token)).status_code == 404
         assert client.post("/api/runs/999/teleop", headers=h(ADMIN)).status_code == 404
+        # A session token cannot mint its successor (and so outlive its TTL by chaining).
+        r = client.post(f"/api/runs/{ids[0]}/teleop", headers=h(session_token))
+        assert r.status_code == 403 and "session token" in r.json()["detail"]
+        # One live session token per teacher and run: each new one replaces the last.
+        for _ in range(5):
+            newest = _token_of(client.post(f"/api/runs/{ids[0]}/teleop", headers=h(teacher_token)).json()["command"])
+        with app.state.sessionmaker() as s:
+            live = s.query(Token).filter(Token.user_id == teacher.id, Token.run_id == ids[0],
+                                         Token.revoked_at.is_(None)).count()  # fmt: skip
+        assert live == 1
+        assert client.get("/api/me", headers=h(session_token)).status_code == 401
+        assert client.get("/api/me", headers=h(newest)).status_code == 200
 
 
 def test_an_expired_session_token_is_refused(database_url: str, tmp_path: Path) -> None:
@@ -150,3 +162,40 @@ def test_a_started_viewer_stops_when_idle_and_its_token_with_it(tmp_path: Path) 
     finally:
         os.killpg(serve.pid, signal.SIGTERM)
         serve.wait(60)
+
+
+def test_a_stopped_viewers_token_is_revoked_even_if_the_database_fails_at_first(
+    database_url: str, tmp_path: Path, monkeypatch: Any, caplog: Any
+) -> None:
+    """The reaper thread retries the revocation (each failure logged) instead of dying with the
+    token still valid for hours."""
+    from backend.service import teleop
+    from storage.db import make_engine, make_sessionmaker, migrate
+
+    engine = make_engine(database_url)
+    migrate(engine)
+    factory = make_sessionmaker(engine)
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN, "admin")
+        run = f.run(s, admin)
+        token = issue_token(s, admin, run_id=run.id, ttl_seconds=3600)
+        ids = (admin.id, run.id)
+    calls = {"n": 0}
+
+    def flaky() -> Any:
+        calls["n"] += 1
+        if calls["n"] <= 2:
+            raise ConnectionError("database restarting")
+        return factory()
+
+    monkeypatch.setattr(teleop, "_pause", lambda _s: None)
+    evicted: list[str] = []
+    sessions = teleop.TeleopSessions(flaky, idle_seconds=1, token_seconds=3600, evict=evicted.append)
+    viewer = teleop.TeleopSession(ids[1], ids[0], 0, token, hash_token(token), None, None, None)  # type: ignore[arg-type]
+    sessions._end(viewer)
+    with factory() as s:
+        tok = s.query(Token).filter(Token.token_hash == hash_token(token)).one()
+        assert tok.revoked_at is not None
+    assert calls["n"] == 3 and evicted == [hash_token(token)]
+    assert sum("revoking the token" in r.getMessage() for r in caplog.records) == 2
+    engine.dispose()

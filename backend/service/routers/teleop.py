@@ -23,6 +23,9 @@ def start_teleop(
     run_id: int, request: Request, session: SessionDep, caller: CallerDep, settings: SettingsDep
 ) -> TeleopOut:
     run = get_run_for(session, caller, run_id)
+    if caller.session_run is not None:
+        # Else a session token could mint its successor before it expires, and outlive its TTL.
+        raise HTTPException(status.HTTP_403_FORBIDDEN, "a viewer's session token cannot start viewers or mint tokens")
     refused = demonstrations_refused(run)
     if refused:  # an ended run, or a method that would never read what the teacher records
         raise HTTPException(status.HTTP_409_CONFLICT, refused)
