@@ -49,7 +49,15 @@ try {
     await page.keyboard.press(key === " " ? "Space" : key);
     await page.waitForTimeout(Number(process.env.KEY_MS ?? 300));
   }
-  if (keys) await page.waitForTimeout(Number(process.env.AFTER_MS ?? 1500)); // the last press carried out
+  if (keys) {
+    // The last press is carried out once the episode holds again: wait for that, not a fixed
+    // time (on a loaded machine the last move took longer than 1.5 s, and the hint still moved).
+    const moving = () => [...document.querySelectorAll("*")]
+      .some((e) => e.children.length === 0 && /^Moving/.test(e.textContent ?? ""));
+    await page.waitForTimeout(300);
+    await page.waitForFunction(`!(${moving.toString()})()`, null, { timeout: Number(process.env.AFTER_MS ?? 30000) })
+      .catch(() => {}); // still moving: the caller's check of the hint says so
+  }
   result.hint = await page.evaluate(() => [...document.querySelectorAll("*")].filter((e) => e.children.length === 0)
     .map((e) => e.textContent).filter((t) => /^(Recording|Practise|Waiting|Moving|The episode)/.test(t ?? "")));
   result.ok = true;
