@@ -108,11 +108,6 @@ def _methods(pred: Any) -> list[str]:
     return [m.value for m, cls in ALGORITHMS.items() if pred(cls.info)]
 
 
-ASKED_KINDS = (FeedbackKind.PREFERENCE,)
-"""The kinds of query the service asks its teachers so far: the label page shows pairs only
-(``ailp train`` and the grid run every kind, with simulated teachers)."""
-
-
 def _run_rules(schema: dict[str, Any]) -> None:
     """What ``check_config`` refuses beyond single fields, so that the schema accepts exactly
     what the service does."""
@@ -121,7 +116,6 @@ def _run_rules(schema: dict[str, Any]) -> None:
     cloning = _methods(lambda i: i.behaviour_cloning)
     ensembles = _methods(lambda i: i.reward_ensemble)
     schema["allOf"] = [
-        {"properties": {"feedback_kind": {"enum": [k.value for k in ASKED_KINDS]}}},
         {   # A preference compares two clips (the default kind, so also when no kind is given).
             "if": {"properties": {"feedback_kind": {"const": FeedbackKind.PREFERENCE.value}}},
             "then": {"properties": {"clips_per_query": {"const": 2}}},
@@ -471,10 +465,6 @@ def setting_out(f: ConfigField) -> SettingOut:
     default, schema = f.default, f.json_schema()
     if f.path in CHOSEN_BY_SERVER:
         default, schema = None, {**schema, "description": _chosen_help(f)}
-    if f.path == "feedback.kind":  # the create form offers only what the service asks
-        schema = {**schema, "enum": [k.value for k in ASKED_KINDS]}
-    if f.path == "feedback.clips_per_query" and ASKED_KINDS == (FeedbackKind.PREFERENCE,):
-        schema = {**schema, "maximum": 2}
     return SettingOut(key=top or f.path, top_level=top is not None, path=f.path, section=f.section,
                       json_schema=schema, default=default)  # fmt: skip
 

@@ -1,7 +1,8 @@
 import { describe, expect, it } from "vitest";
 import { CHARTS, align, fmt, showPoints } from "../src/logic/chart";
 import { SyncClock, type Media } from "../src/logic/clock";
-import { ANSWER_LABEL, actionForKey, isAnswer, keyDecision } from "../src/logic/keys";
+import { ANSWER_LABEL, actionForKey, isAnswer, keyDecision, shortcutsFor, type Mode } from "../src/logic/keys";
+import { RankingDraft, RatingDraft } from "../src/logic/drafts";
 import { LabelRate, rateText, roundText, waitingMessage } from "../src/logic/stats";
 import { duration, phaseFraction, phaseText, pretrainingWait } from "../src/logic/progress";
 import { applies, buildBody, ownSections, parseValue } from "../src/logic/settings";
@@ -48,6 +49,79 @@ describe("keys", () => {
     // Typing stays typing, and browser shortcuts stay the browser's.
     expect(keyDecision("z", false, "text")).toEqual({ action: null, block: false });
     expect(keyDecision("ArrowLeft", true, "other")).toEqual({ action: null, block: false });
+  });
+
+  const RANK3: Mode = { kind: "ranking", clips: 3 };
+  const RATE4: Mode = { kind: "rating", clips: 4, scale: 5 };
+
+  it("reads digits as clips in a ranking and as scores in a rating", () => {
+    expect(["1", "3", "4", "=", "Backspace", "ArrowLeft", "ArrowUp", "ArrowDown"].map((k) => actionForKey(k, false, RANK3)))
+      .toEqual(["1", "3", null, "tie", "back", null, null, "skip"]);
+    expect(["1", "5", "6", "ArrowLeft", "ArrowRight", "Backspace", "=", "ArrowDown"].map((k) => actionForKey(k, false, RATE4)))
+      .toEqual(["1", "5", null, "prev", "next", "back", null, "skip"]);
+    // Digits mean nothing on a pair: a stray "1" answers nothing.
+    expect(actionForKey("1")).toBeNull();
+    // Digits and Backspace win over a focused control too, and Enter still never answers.
+    expect(keyDecision("2", false, "activatable", RANK3)).toEqual({ action: "2", block: true });
+    expect(keyDecision("Backspace", false, "activatable", RATE4)).toEqual({ action: "back", block: true });
+    expect(keyDecision("Enter", false, "answer", RATE4)).toEqual({ action: null, block: true });
+    expect(keyDecision("3", false, "text", RATE4)).toEqual({ action: null, block: false });
+    // Each mode lists its own keys; every kind keeps can't tell, play / pause and undo.
+    for (const m of [RANK3, RATE4, { kind: "preference" } as Mode]) {
+      expect(shortcutsFor(m).map((s) => s.action)).toEqual(expect.arrayContaining(["skip", "playpause", "undo"]));
+    }
+    expect(shortcutsFor(RANK3)[0].keys).toBe("1–3");
+  });
+});
+
+describe("a ranking being built", () => {
+  it("places clips best first, ties with =, and takes steps back", () => {
+    const d = new RankingDraft(4);
+    expect(d.tie()).toBe(false); // nothing to tie with yet
+    expect(d.place(2)).toBe(true);
+    expect(d.place(2)).toBe(false); // a clip has one place
+    expect(d.tie()).toBe(true);
+    expect(d.place(0)).toBe(true);
+    expect(d.place(3)).toBe(true);
+    expect(d.tiers).toEqual([[2, 0], [3]]);
+    expect([d.rankOf(2), d.rankOf(0), d.rankOf(3), d.rankOf(1)]).toEqual([1, 1, 2, null]);
+    expect(d.tied(0) && !d.tied(3)).toBe(true);
+    expect(d.text()).toBe("3 = 1 > 4");
+    expect(d.complete).toBe(false);
+    d.tie();
+    expect(d.back()).toBe(true); // the armed tie first
+    expect(d.tieNext).toBe(false);
+    expect(d.back()).toBe(true); // then clip 4
+    expect(d.tiers).toEqual([[2, 0]]);
+    d.place(1);
+    d.place(3);
+    expect(d.complete).toBe(true);
+    expect(d.response()).toEqual({ kind: "ranking", order: [[2, 0], [1], [3]] });
+    expect(d.place(5)).toBe(false);
+  });
+});
+
+describe("a rating being built", () => {
+  it("scores the selected clip, moves on to the next unscored one, and takes back", () => {
+    const d = new RatingDraft(3, 5);
+    expect(d.set(4)).toBe(true);
+    expect(d.selected).toBe(1);
+    d.move(1);
+    expect(d.set(2)).toBe(true); // clip 3
+    expect(d.selected).toBe(1); // the one left
+    expect(d.set(6)).toBe(false); // off the scale
+    expect(d.complete).toBe(false);
+    expect(() => d.response()).toThrow();
+    d.move(-1);
+    d.move(-1);
+    expect(d.selected).toBe(2); // round the clips
+    expect(d.set(5)).toBe(true); // a new score for clip 3
+    expect(d.back()).toBe(true); // and taken back: clip 3 has its 2 again
+    expect(d.scores).toEqual([4, null, 2]);
+    expect(d.set(1, 1)).toBe(true);
+    expect(d.complete).toBe(true);
+    expect(d.response()).toEqual({ kind: "rating", scores: [4, 1, 2] });
+    expect(d.text()).toBe("4, 1, 2");
   });
 });
 

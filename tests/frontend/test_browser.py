@@ -4,12 +4,8 @@ logic run with vitest. Screenshots and timings are written under test-output/bro
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import httpx
@@ -17,12 +13,9 @@ from sqlalchemy import create_engine, select
 
 from storage.models import LabelRecord
 from tests import factories as f
-from tests.processes import free_port, wait_healthy
+from tests.frontend.service import FRONTEND, ROOT, run_script, running_service
 
-ROOT = Path(__file__).resolve().parents[2]
-FRONTEND = ROOT / "frontend"
 OUT = ROOT / "test-output" / "browser"
-ADMIN = "ailp_browser-admin"
 CONFIG = {
     "checkpoint_interval": 500,
     "sac": {"hidden_sizes": [32, 32], "batch_size": 32},
@@ -59,42 +52,12 @@ def test_ui_logic_unit_tests() -> None:
 
 
 def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
-    assert (FRONTEND / "dist" / "index.html").is_file(), "the UI is not built: run scripts/setup.sh"
-    assert shutil.which("chromium") or Path("/usr/bin/chromium").exists(), "Debian chromium is not installed"
-    port = free_port()
-    db_url = f"sqlite:///{tmp_path / 'ailp.db'}"
-    env = {**os.environ, "DATABASE_URL": db_url, "ARTIFACT_DIR": str(tmp_path / "art"),
-           "DATA_DIR": str(tmp_path / "data"), "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKER_THREADS": "1",
-           "HEARTBEAT_SECONDS": "0.5", "POLL_SECONDS": "0.3",
-           "UNDO_WINDOW_SECONDS": "20"}  # fmt: skip
-    # A warm pre-training cache, as `ailp pretrain` leaves it, for a seed no run holds: a new run
-    # without a seed takes it (a cold choice would be seed 0) and starts learning at once.
-    (tmp_path / "pretrain.json").write_text(json.dumps({k: CONFIG[k] for k in ("sac", "pretrain")}))
-    warm = subprocess.run([sys.executable, "-m", "backend.cli", "pretrain", "--task", "point-reach", "--seeds", "3",
-                           "--config", str(tmp_path / "pretrain.json")], env=env, capture_output=True, text=True,
-                          timeout=300)  # fmt: skip
-    assert warm.returncode == 0 and '"cache": "warmed"' in warm.stdout, warm.stdout + warm.stderr
-    log = (tmp_path / "serve.log").open("wb")
-    serve = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve"], env=env, stdout=log,
-                             stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-    try:
-        wait_healthy(base)
+    with running_service(tmp_path, CONFIG, warm_seeds="3") as service:
+        base = service.base
         assert httpx.get(base).status_code == 200 and "AILP Teach" in httpx.get(base).text  # the UI is served
         icon = httpx.get(f"{base}/favicon.ico")
         assert icon.status_code == 200 and icon.headers["content-type"].startswith("image/")
-        if OUT.exists():
-            shutil.rmtree(OUT)
-        run = subprocess.run(
-            ["node", "e2e/teach.mjs"],
-            cwd=FRONTEND,
-            env={**env, "BASE_URL": base, "OUT_DIR": str(OUT), "RUN_CONFIG": json.dumps(CONFIG)},
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
-        assert run.returncode == 0, run.stdout + run.stderr + (tmp_path / "serve.log").read_text()[-3000:]
-        result = json.loads((OUT / "result.json").read_text())
+        result = run_script(service, "teach.mjs", OUT, CONFIG)
         offered = {m: sorted(keys) for m, keys in result["form"].items()}
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
@@ -174,7 +137,7 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["teleop_url"].startswith("http://127.0.0.1:") and "ailp teleop" in result["teleop_note"]
         assert result["demo_list"] == "No demonstrations uploaded yet."  # the run's only demo was generated
         # In the database: four labels standing, the undone one kept as retracted.
-        engine = create_engine(db_url)
+        engine = create_engine(service.db_url)
         with engine.connect() as c:
             rows = c.execute(
                 select(LabelRecord.response, LabelRecord.retracted_at, LabelRecord.time_taken_ms)
@@ -194,7 +157,3 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         timings = {"answer_to_next_playable_ms": result["ready_ms"], "evaluation_clip": result["evaluation_clip"],
                    "create_to_first_playable_pair_s": result["first_pair_seconds"]}  # fmt: skip
         (OUT / "timings.json").write_text(json.dumps(timings, indent=2) + "\n")
-    finally:
-        os.killpg(serve.pid, signal.SIGTERM)
-        serve.wait(120)
-        log.close()

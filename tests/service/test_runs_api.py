@@ -82,7 +82,7 @@ def test_a_run_without_a_seed_takes_one_whose_pretraining_is_ready(api: Any) -> 
         ({"task": "button-press", "seed": 3, "config": {"seed": 4}}, "config.seed"),
         ({"task": "button-press", "instructions": "x" * 501}, "instructions"),
         ({"task": "button-press", "instructions": "press\u0000it"}, "instructions"),
-        ({"task": "button-press", "feedback_kind": "ranking", "clips_per_query": 3}, "feedback_kind"),
+        ({"task": "button-press", "feedback_kind": "ranking", "clips_per_query": 7}, "clips_per_query"),
         ({"task": "button-press", "clips_per_query": 3}, "clips_per_query"),
         ({"task": "button-press", "feedback_kind": "vote"}, "feedback_kind"),
     ],
@@ -94,6 +94,17 @@ def test_bad_run_requests_name_the_field(api: Any, body: dict[str, Any], field: 
     (err,) = r.json()["detail"]
     assert err["loc"] == ["body", *field.split(".")], err
     assert len(api.get("/api/runs").json()) == before  # nothing half-written
+
+
+@pytest.mark.parametrize("kind", ["ranking", "rating"])
+def test_a_run_of_k_clips_is_asked_as_configured(api: Any, kind: str) -> None:
+    body = {"task": "point-reach", "feedback_kind": kind, "clips_per_query": 3}
+    r = api.post("/api/runs", json=body)
+    assert r.status_code == 201, r.text
+    assert r.json()["config"]["feedback"] | {"kind": kind, "clips_per_query": 3} == r.json()["config"]["feedback"]
+    offered = {s["key"]: s["json_schema"] for s in api.get("/api/methods").json()["common"]}
+    assert set(offered["feedback_kind"]["enum"]) == {"preference", "ranking", "rating"}
+    assert offered["clips_per_query"]["maximum"] == 6
 
 
 def test_unknown_ids_are_404(api: Any) -> None:

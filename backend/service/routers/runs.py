@@ -30,7 +30,6 @@ from backend.service.deps import (
 from backend.service.errors import ERROR_RESPONSES, config_error, responses
 from backend.service.run_progress import demonstrations_refused, phase_progress, run_config_of
 from backend.service.schemas import (
-    ASKED_KINDS,
     NOT_IN_CONFIG,
     TOP_LEVEL_FIELDS,
     TOP_LEVEL_OF,
@@ -94,13 +93,7 @@ def build_config(body: RunCreate) -> RunConfig:
             continue
         section, leaf = _dig(data, TOP_LEVEL_FIELDS[attr])
         section[leaf] = value.value if isinstance(value, enum.Enum) else value
-    cfg = check_config(from_dict(RunConfig, data))
-    if cfg.feedback.kind not in ASKED_KINDS:
-        raise ConfigError(
-            f"feedback.kind: the service asks for preferences only so far; {cfg.feedback.kind.value} "
-            "queries run with `ailp train` and `ailp grid run`"
-        )
-    return cfg
+    return check_config(from_dict(RunConfig, data))
 
 
 def config_error_loc(exc: ConfigError) -> HTTPException:

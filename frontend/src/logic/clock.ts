@@ -1,4 +1,4 @@
-/** One clock for two clips: both play, pause, seek, loop and change speed together. */
+/** One clock for a query's clips: all play, pause, seek, loop and change speed together. */
 
 export interface Media {
   currentTime: number;
@@ -23,6 +23,14 @@ export class SyncClock {
     private media: Media[],
     private now: () => number = () => performance.now(),
   ) {}
+
+  /** Puts other clips on the clock (a query of another size), at its time and speed. */
+  setMedia(media: Media[]): void {
+    for (const m of this.media) m.pause();
+    this.media = media;
+    for (const m of media) m.playbackRate = this.rate;
+    this.sync(true);
+  }
 
   /** The longer clip's length: the shorter one holds its last frame. */
   get duration(): number {

@@ -26,7 +26,7 @@ function summary(run: Run): HTMLElement {
     cell("Speed", `${run.steps_per_second.toFixed(0)} steps/s`, "dash-speed"),
     cell("Labels", String(labels), "dash-labels"),
     cell("Used by the learner", String(fb?.labels_used ?? 0), "dash-used"),
-    cell("Pairs ready", String(fb?.queries_ready ?? 0), "dash-ready"),
+    cell("Queries ready", String(fb?.queries_ready ?? 0), "dash-ready"),
     cell("Last success", run.last_success == null ? "–" : `${Math.round(run.last_success * 100)}%`, "dash-success"),
     cell("Demonstrations", demoCount(fb), "dash-demos"),
   );

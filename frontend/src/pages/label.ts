@@ -1,11 +1,15 @@
 import { api, errorText, getToken, type LabelProgress, type NextQuery, type QueryOut, type Run, type TeacherResponse } from "../api";
 import { SPEEDS, SyncClock } from "../logic/clock";
-import { ANSWER_LABEL, focusOf, isAnswer, keyDecision, SHORTCUTS, type Action, type Answer } from "../logic/keys";
+import { RankingDraft, RatingDraft } from "../logic/drafts";
+import { ANSWER_LABEL, focusOf, isAnswer, isDigit, keyDecision, PAIR, shortcutsFor, type Action, type Answer,
+  type Digit, type Mode } from "../logic/keys";
+import { ClipStage } from "./clips";
 import { LabelRate, rateText, roundText, waitingMessage } from "../logic/stats";
 import { phaseText, pretrainingWait } from "../logic/progress";
 import { h, mount } from "../dom";
 
-/** What each of the pair's four answers says, in the API's (and the learner's) vocabulary. */
+/** What each of the pair's four answers says, in the API's (and the learner's) vocabulary;
+ * "skip" (can't tell) answers a query of any kind. */
 const RESPONSE: Readonly<Record<Answer, TeacherResponse>> = {
   left: { kind: "preference", choice: "first" },
   right: { kind: "preference", choice: "second" },
@@ -20,6 +24,19 @@ declare global {
   }
 }
 
+/** What a query asks, as the keys and the stage read it. */
+function modeOf(q: QueryOut): Mode {
+  if (q.kind === "ranking") return { kind: "ranking", clips: q.clips.length };
+  if (q.kind === "rating") return { kind: "rating", clips: q.clips.length, scale: q.rating_scale.length };
+  return PAIR;
+}
+
+const QUESTION: Readonly<Record<Mode["kind"], string>> = {
+  preference: "which attempt is better?",
+  ranking: "order the attempts, best first",
+  rating: "score each attempt",
+};
+
 function whenPlayable(v: HTMLVideoElement): Promise<void> {
   if (v.readyState >= HTMLMediaElement.HAVE_FUTURE_DATA) return Promise.resolve();
   return new Promise((resolve) => v.addEventListener("canplay", () => resolve(), { once: true }));
@@ -28,14 +45,11 @@ function whenPlayable(v: HTMLVideoElement): Promise<void> {
 export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const probe: NonNullable<Window["__ailp"]> = { answered: 0, readyTimes: [], shown: null };
   window.__ailp = probe;
-  const mk = (id: string) => h("video", { id, muted: true, playsinline: true, preload: "auto" });
-  const left = mk("clip-left");
-  const right = mk("clip-right");
-  const preload = [mk("pre-left"), mk("pre-right")];
-  const clock = new SyncClock([left, right]);
   const rate = new LabelRate();
-  let current: QueryOut | null = null; // the pair being loaded or shown
-  let visible: QueryOut | null = null; // the pair whose clips are playing: the only one answers go to
+  let current: QueryOut | null = null; // the query being loaded or shown
+  let visible: QueryOut | null = null; // the query whose clips are playing: the only one answers go to
+  let mode: Mode = PAIR;
+  let draft: RankingDraft | RatingDraft | null = null; // a ranking or a rating not yet complete
   let next: QueryOut | null = null;
   let busy = false;
   let undoWanted = false;
@@ -67,6 +81,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     total: h("strong", { id: "stat-total" }, "–"),
   };
   const heading = h("h1", { id: "label-title" }, runId == null ? "Which attempt is better?" : `Run #${runId}: which attempt is better?`);
+  const question = () => QUESTION[mode.kind];
   const subject = h("p", { class: "muted", id: "label-task" });
   const goal = h("p", { class: "goal", id: "label-goal" });
   const phase = h("p", { class: "muted", id: "label-phase" });
@@ -94,39 +109,78 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
 
   // An answer button never takes focus (a click does not move it there, Tab skips it): its key,
   // written on it, is its keyboard path, and Enter never answers.
-  const keyOf: Record<string, string> = { left: "ArrowLeft", right: "ArrowRight", equal: "ArrowUp", skip: "ArrowDown" };
+  const keyOf: Partial<Record<Action, string>> = { left: "ArrowLeft", right: "ArrowRight", equal: "ArrowUp",
+    skip: "ArrowDown", back: "Backspace" };
   const button = (id: string, text: string, action: Action) =>
     h("button", { id, class: "answer", tabindex: -1, "aria-keyshortcuts": keyOf[action],
       onmousedown: (e: Event) => e.preventDefault(), onclick: () => void act(action) }, text);
-  const stage = h("div", { class: "stage", id: "stage" },
-    h("div", { class: "clip-box" }, left, h("span", { class: "tag" }, "Left")),
-    h("div", { class: "clip-box" }, right, h("span", { class: "tag" }, "Right")),
-    waiting);
+  const stage = new ClipStage(waiting, {
+    // A click is the same step as its key: a clip's number, or the clicked clip's score.
+    pick: (clip) => void act(String(clip + 1) as Digit),
+    score: (clip, score) => {
+      if (draft instanceof RatingDraft && !busy) draft.select(clip);
+      void act(String(score) as Digit);
+    },
+    select: (clip) => {
+      if (draft instanceof RatingDraft) draft.select(clip);
+      stage.render(draft, scale());
+    },
+  });
+  const scale = () => current?.rating_scale ?? [];
+  stage.layout(PAIR, 2, []);
+  const clock = new SyncClock(stage.videos);
+  // The answers under the clips, and the shortcut list, for the kind of query on screen.
+  const draftText = h("p", { class: "draft", id: "draft-text", "aria-live": "polite" });
+  const answers = h("div", { class: "answers", id: "answers" });
+  const shortcutList = h("ul", {});
+  const undoButton = h("button", { id: "undo", class: "small", onclick: () => void act("undo") }, "Undo (Z)");
+  const showMode = (m: Mode) => {
+    mode = m;
+    if (m.kind === "preference") {
+      answers.replaceChildren(
+        button("ans-left", "← Left better", "left"),
+        button("ans-equal", "↑ Equal", "equal"),
+        button("ans-skip", "↓ Can't tell", "skip"),
+        button("ans-right", "Right better →", "right"),
+        undoButton);
+    } else {
+      answers.replaceChildren(
+        button("ans-back", "⌫ Take back", "back"),
+        button("ans-skip", "↓ Can't tell", "skip"),
+        undoButton);
+    }
+    shortcutList.replaceChildren(...shortcutsFor(m).map((s) => h("li", {}, h("kbd", {}, s.keys), ` ${s.label}`)),
+      h("li", {}, h("kbd", {}, "Tab"), " then ", h("kbd", {}, "Enter"), " or ", h("kbd", {}, "Space"),
+        " Use the focused button or link"));
+  };
+  const showDraft = () => {
+    stage.render(draft, scale());
+    if (draft instanceof RankingDraft) {
+      const next = draft.placed === 0 ? "Press the best clip's number" : draft.tieNext ? "Tied with the last: its number"
+        : "Next best";
+      draftText.textContent = draft.placed ? `Ranking ${draft.text()}${draft.tieNext ? " =" : ""} · ${next}` : `${next} (1–${draft.clips}); = ties`;
+    } else if (draft instanceof RatingDraft) {
+      draftText.textContent = `Scores ${draft.text()} · clip ${draft.selected + 1} selected: 1 ${scale()[0] ?? ""} … ${scale().length} ${scale()[scale().length - 1] ?? ""}`;
+    } else draftText.textContent = "";
+  };
 
   const page = h("section", { class: "card label-page" },
       h("div", { class: "label-head" },
         h("div", {}, heading, goal, subject, phase),
         h("div", { class: "stats" },
-          h("div", { class: "stat", title: "Pairs of the learner's latest round answered, by every teacher" },
+          h("div", { class: "stat", title: "Queries of the learner's latest round answered, by every teacher" },
             h("span", {}, "Run's round, all teachers"), progress.round),
-          h("div", { class: "stat", title: "Pairs waiting for a teacher" }, h("span", {}, "Pairs ready"), progress.queue),
+          h("div", { class: "stat", title: "Queries (pairs, rankings or ratings) waiting for a teacher" }, h("span", {}, "Ready to judge"), progress.queue),
           h("div", { class: "stat" }, h("span", {}, "Your pace / min"), progress.rate),
           h("div", { class: "stat" }, h("span", {}, runId == null ? "Your labels, all runs" : "Your labels"),
             progress.total))),
-      stage,
+      stage.el,
       h("div", { class: "controls" }, playBtn, scrub, h("span", { class: "speed-label", id: "speed-label" }, "Speed ", speed), h("label", {}, loop, " Loop")),
-      h("div", { class: "answers" },
-        button("ans-left", "← Left better", "left"),
-        button("ans-equal", "↑ Equal", "equal"),
-        button("ans-skip", "↓ Can't tell", "skip"),
-        button("ans-right", "Right better →", "right"),
-        h("button", { id: "undo", class: "small", onclick: () => void act("undo") }, "Undo (Z)")),
+      draftText, answers,
       saved, status, error,
-      h("details", { class: "shortcuts", open: true }, h("summary", {}, "Keyboard shortcuts"),
-        h("ul", {}, ...SHORTCUTS.map((s) => h("li", {}, h("kbd", {}, s.keys), ` ${s.label}`)),
-          h("li", {}, h("kbd", {}, "Tab"), " then ", h("kbd", {}, "Enter"), " or ", h("kbd", {}, "Space"),
-            " Use the focused button or link"))));
-  mount(root, page, h("div", { class: "preload", "aria-hidden": "true" }, ...preload));
+      h("details", { class: "shortcuts", open: true }, h("summary", {}, "Keyboard shortcuts"), shortcutList));
+  showMode(PAIR);
+  mount(root, page, h("div", { class: "preload", "aria-hidden": "true" }, ...stage.preload));
   /** This page is the one on screen: a page that was left never answers or handles a key. */
   const onScreen = () => alive && page.isConnected;
 
@@ -155,11 +209,11 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const showSubject = (r: Run | null) => {
     subjectRun = r;
     if (!r) {
-      heading.textContent = "Which attempt is better?";
+      heading.textContent = `Which attempt is better?`;
       subject.textContent = goal.textContent = phase.textContent = "";
       return;
     }
-    heading.textContent = `${r.name || `Run #${r.id}`}: which attempt is better?`;
+    heading.textContent = `${r.name || `Run #${r.id}`}: ${question()}`;
     subject.textContent = `Run #${r.id} · task ${r.task}`;
     goal.textContent = r.instructions;
     phase.textContent = r.status === "running" || r.status === "queued" ? phaseText(r) : `Run ${r.status}`;
@@ -202,8 +256,9 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const setWaiting = (nq: NextQuery | null) => {
     const isWaiting = current === null;
     waiting.hidden = !isWaiting;
-    stage.classList.toggle("is-waiting", isWaiting);
+    stage.el.classList.toggle("is-waiting", isWaiting);
     for (const b of root.querySelectorAll<HTMLButtonElement>("button.answer")) b.disabled = isWaiting;
+    stage.setDisabled(isWaiting);
     scrub.disabled = isWaiting;
     if (isWaiting && nq) {
       lastQueue = nq.queue;
@@ -219,15 +274,15 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     setWaiting(null);
     clock.pause();
     if (runId == null) void loadSubject(q.run_id);
-    if (q.kind !== "preference" || q.clips.length !== 2) {
-      // The service creates no such run yet (its create form refuses them); say so, never guess.
-      error.textContent = `Query ${q.id} asks for a ${q.kind} of ${q.clips.length} clips, which this page cannot answer yet.`;
-      return;
-    }
-    left.src = q.clips[0].url;
-    right.src = q.clips[1].url;
-    status.textContent = `Pair ${q.id} (round ${q.round})`;
-    await Promise.all([whenPlayable(left), whenPlayable(right)]);
+    const m = modeOf(q);
+    if (stage.layout(m, q.clips.length, q.rating_scale)) clock.setMedia(stage.videos);
+    if (JSON.stringify(m) !== JSON.stringify(mode)) showMode(m);
+    if (subjectRun) showSubject(subjectRun);
+    draft = m.kind === "ranking" ? new RankingDraft(m.clips) : m.kind === "rating" ? new RatingDraft(m.clips, m.scale) : null;
+    showDraft();
+    stage.videos.forEach((v, i) => (v.src = q.clips[i].url));
+    status.textContent = `${m.kind === "preference" ? "Pair" : `Query of ${q.clips.length} clips`} ${q.id} (round ${q.round})`;
+    await Promise.all(stage.videos.map(whenPlayable));
     if (current !== q || !onScreen()) return;
     clock.seek(0);
     clock.play();
@@ -262,7 +317,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     const nq = await fetchNext([current.id]);
     if (nq?.query && nq.query.id !== current?.id && !done.has(nq.query.id) && !next) {
       next = nq.query;
-      next.clips.slice(0, preload.length).forEach((c, i) => (preload[i].src = c.url));
+      next.clips.slice(0, stage.preload.length).forEach((c, i) => (stage.preload[i].src = c.url));
     }
   };
 
@@ -320,26 +375,20 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
         status.textContent = `Undone: pair ${data.id} is back`;
         return;
       }
-      // Only the pair that is visibly playing can be answered: not one still loading, not one
+      // Only the query that is visibly playing can be answered: not one still loading, not one
       // from a page that was left.
-      if (!isAnswer(action) || !visible || visible !== current) return;
-      const q = visible;
-      answeredAt = performance.now();
-      const { data, error: err } = await api.POST("/api/queries/{query_id}/answer", {
-        params: { path: { query_id: q.id } },
-        body: { response: RESPONSE[action], time_taken_ms: Math.round(performance.now() - shownAt) },
-      });
-      if (!data) {
-        error.textContent = `Not saved: ${errorText(err)}`;
-        answeredAt = null;
-        if (/do not hold/.test(error.textContent)) await advance();
+      if (!visible || visible !== current) return;
+      if (isAnswer(action)) {
+        if (mode.kind !== "preference" && action !== "skip") return;
+        await send(visible, RESPONSE[action], ANSWER_LABEL[action]);
         return;
       }
-      probe.answered += 1;
-      done.add(q.id);
-      rate.record(performance.now());
-      confirmSaved(`Saved: ${ANSWER_LABEL[action]}`);
-      await advance(); // its /next (the pair's, or the prefetch's) brings the server's counts
+      if (!editDraft(action)) return;
+      showDraft();
+      if (draft?.complete) {
+        const text = draft instanceof RankingDraft ? `ranking ${draft.text()}` : `scores ${draft.text()}`;
+        await send(visible, draft.response(), text);
+      }
     } finally {
       busy = probe.busy = false;
       updateStats();
@@ -350,11 +399,49 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     }
   };
 
+  /** One step of a ranking or a rating; whether it changed the draft. */
+  const editDraft = (action: Action): boolean => {
+    if (draft instanceof RankingDraft) {
+      if (isDigit(action)) return draft.place(Number(action) - 1);
+      if (action === "tie") return draft.tie();
+      if (action === "back") return draft.back();
+    } else if (draft instanceof RatingDraft) {
+      const changed = isDigit(action) ? draft.set(Number(action))
+        : action === "back" ? draft.back()
+        : action === "prev" || action === "next" ? (draft.move(action === "next" ? 1 : -1), true) : false;
+      if (changed) stage.follow(draft);
+      return changed;
+    }
+    return false;
+  };
+  const send = async (q: QueryOut, response: TeacherResponse, text: string) => {
+    answeredAt = performance.now();
+    const { data, error: err } = await api.POST("/api/queries/{query_id}/answer", {
+      params: { path: { query_id: q.id } },
+      body: { response, time_taken_ms: Math.round(performance.now() - shownAt) },
+    });
+    if (!data) {
+      error.textContent = `Not saved: ${errorText(err)}`;
+      answeredAt = null;
+      if (/do not hold/.test(error.textContent)) await advance();
+      else if (draft) {
+        draft.back(); // the last step is taken back, so the teacher can send it again
+        showDraft();
+      }
+      return;
+    }
+    probe.answered += 1;
+    done.add(q.id);
+    rate.record(performance.now());
+    confirmSaved(`Saved: ${text}`);
+    await advance(); // its /next (the query's, or the prefetch's) brings the server's counts
+  };
+
   // In the capture phase, before the focused control sees the key.
   const modified = (e: KeyboardEvent) => e.ctrlKey || e.metaKey || e.altKey;
   const onKey = (e: KeyboardEvent) => {
     if (!onScreen()) return;
-    const d = keyDecision(e.key, modified(e), focusOf(document.activeElement));
+    const d = keyDecision(e.key, modified(e), focusOf(document.activeElement), mode);
     if (d.block) {
       e.preventDefault();
       e.stopPropagation();
@@ -364,7 +451,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   // A button or a checkbox acts on Space's key-up: that half is the page's too.
   const onKeyUp = (e: KeyboardEvent) => {
     if (!onScreen()) return;
-    if (keyDecision(e.key, modified(e), focusOf(document.activeElement)).block) e.preventDefault();
+    if (keyDecision(e.key, modified(e), focusOf(document.activeElement), mode).block) e.preventDefault();
   };
   document.addEventListener("keydown", onKey, { capture: true });
   document.addEventListener("keyup", onKeyUp, { capture: true });
