@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from bisect import bisect_right
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
 
@@ -160,46 +160,59 @@ def labels_given_over(
     return [(step, env, bisect_right(times, at)) for at, step, env in anchors]
 
 
-@dataclass(frozen=True)
+@dataclass
 class FeedbackTally:
-    """What a run was given and where it stands, for the run's page."""
+    """What a run was given and where it stands, for the run's page and the runs list."""
 
-    queries: dict[QueryStatus, int]
-    queries_ready: int
+    queries: dict[QueryStatus, int] = field(default_factory=dict)
+    queries_ready: int = 0
     """Pending queries whose clips are all rendered."""
-    responses: list[dict[str, Any]]
-    """The standing labels' responses (their JSON), to be counted by what they say."""
-    labels_used: int
-    demonstrations: int
-    demonstrations_rejected: int
+    responses: dict[tuple[str, str | None], int] = field(default_factory=dict)
+    """The standing labels counted by their response's kind and (a preference's) choice."""
+    labels_used: int = 0
+    demonstrations: int = 0
+    demonstrations_rejected: int = 0
+
+
+def feedback_tallies(session: Session, run_ids: Sequence[int]) -> dict[int, FeedbackTally]:
+    """Each run's tally, in a fixed number of grouped queries however many runs are asked for
+    (the runs list cost a handful of queries per run)."""
+    out = {rid: FeedbackTally() for rid in run_ids}
+    if not out:
+        return out
+    ids = list(out)
+    ready = and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True))
+    for rid, st, n, n_ready in session.execute(
+        select(QueryRecord.run_id, QueryRecord.status, func.count(), func.count(case((ready, 1))))
+        .where(QueryRecord.run_id.in_(ids))
+        .group_by(QueryRecord.run_id, QueryRecord.status)
+    ):
+        out[rid].queries[QueryStatus(st)] = int(n)
+        out[rid].queries_ready += int(n_ready)
+    kind, choice = LabelRecord.response["kind"].as_string(), LabelRecord.response["choice"].as_string()
+    used = func.count(case((LabelRecord.used_gen.is_not(None), 1)))
+    for rid, k, c, n, n_used in session.execute(
+        select(LabelRecord.run_id, kind, choice, func.count(), used)
+        .where(standing(), LabelRecord.run_id.in_(ids))
+        .group_by(LabelRecord.run_id, kind, choice)
+    ):
+        out[rid].responses[(str(k), None if c is None else str(c))] = int(n)
+        out[rid].labels_used += int(n_used)
+    rejected = DemonstrationRecord.rejected_at.is_not(None)
+    for rid, is_rejected, n in session.execute(
+        select(DemonstrationRecord.run_id, rejected, func.count())
+        .where(DemonstrationRecord.run_id.in_(ids))
+        .group_by(DemonstrationRecord.run_id, rejected)
+    ):
+        if is_rejected:
+            out[rid].demonstrations_rejected = int(n)
+        else:
+            out[rid].demonstrations = int(n)
+    return out
 
 
 def feedback_tally(session: Session, run_id: int) -> FeedbackTally:
-    by_status = dict(
-        session.execute(
-            select(QueryRecord.status, func.count()).where(QueryRecord.run_id == run_id).group_by(QueryRecord.status)
-        ).all()
-    )
-    ready = session.scalar(
-        select(func.count()).where(
-            QueryRecord.run_id == run_id, QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)
-        )
-    )
-    used = session.scalar(select(func.count()).where(standing(run_id), LabelRecord.used_gen.is_not(None)))
-    rejected = DemonstrationRecord.rejected_at.is_not(None)
-    demos = dict(
-        session.execute(
-            select(rejected, func.count()).where(DemonstrationRecord.run_id == run_id).group_by(rejected)
-        ).all()
-    )
-    return FeedbackTally(
-        queries={QueryStatus(k): int(v) for k, v in by_status.items()},
-        queries_ready=int(ready or 0),
-        responses=list(session.scalars(select(LabelRecord.response).where(standing(run_id)))),
-        labels_used=int(used or 0),
-        demonstrations=int(demos.get(False, 0)),
-        demonstrations_rejected=int(demos.get(True, 0)),
-    )
+    return feedback_tallies(session, [run_id])[run_id]
 
 
 @dataclass(frozen=True)

@@ -135,6 +135,11 @@ def tally_key(response: Response) -> str:
     return RESPONSE_KIND[type(response)]
 
 
+def tally_key_of(kind: str, choice: str | None) -> str:
+    """``tally_key`` from the two JSON fields it reads, for counts grouped in the database."""
+    return choice if kind == RESPONSE_KIND[PreferenceResponse] and choice is not None else kind
+
+
 @dataclass(frozen=True)
 class Query:
     query_id: int

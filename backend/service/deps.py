@@ -208,6 +208,9 @@ BoundedId = Annotated[int, Field(ge=0, le=MAX_ID), BeforeValidator(_integer_text
 """A row id that is compared, not looked up (an event cursor, a pair to leave out)."""
 EnvStepsParam = Annotated[int, Field(ge=-1, le=MAX_INT), BeforeValidator(_integer_text)]
 UnixTimeParam = Annotated[int, Field(ge=0, le=2**63 - 1), BeforeValidator(_integer_text)]
+MAX_RUNS_PAGE = 200
+RunsPageLimit = Annotated[int, Field(ge=1, le=MAX_RUNS_PAGE), BeforeValidator(_integer_text)]
+"""Runs per page of the runs list."""
 IdText = Annotated[int, Field(ge=-(10**30 - 1), le=10**30 - 1), BeforeValidator(_integer_text)]
 """A row id in a query string: any integer of up to 30 digits, as the schema says (one beyond
 MAX_ID names nothing: 404; a longer one is refused before it is converted: 422)."""

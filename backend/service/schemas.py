@@ -258,6 +258,18 @@ class RunOut(BaseModel):
     config: dict[str, Any] | None = None
 
 
+
+RUNS_PAGE = 50
+"""Runs per page of ``GET /api/runs`` unless the caller asks for another size."""
+
+
+class RunPage(BaseModel):
+    """A page of runs, newest first."""
+
+    runs: list[RunOut]
+    next_before: int | None
+    """Pass as ``before`` for the next page; null on the last page."""
+
 class ClipOut(BaseModel):
     trajectory_id: int
     url: str

@@ -4,6 +4,7 @@ import createClient from "openapi-fetch";
 import type { components, paths } from "./api-schema";
 
 export type Run = components["schemas"]["RunOut"];
+export type RunPage = components["schemas"]["RunPage"];
 export type QueryOut = components["schemas"]["QueryOut"];
 export type NextQuery = components["schemas"]["NextQuery"];
 export type LabelProgress = components["schemas"]["LabelProgress"];

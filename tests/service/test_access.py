@@ -28,7 +28,7 @@ def test_teachers_cannot_administer(api: Any) -> None:
 
 def test_teachers_see_only_their_runs(api: Any) -> None:
     rid, other = api.ids["run"], api.ids["other"]
-    assert [r["id"] for r in api.get("/api/runs", "teacher").json()] == [rid]
+    assert [r["id"] for r in api.get("/api/runs", "teacher").json()["runs"]] == [rid]
     assert api.get(f"/api/runs/{other}", "teacher").status_code == 404
     assert api.get("/api/me", "teacher").json()["run_ids"] == [rid]
     # The outsider was invited to the other run only, which has no pairs.

@@ -137,7 +137,7 @@ def test_teachers_see_a_short_error_and_the_admin_the_detail(api: Any) -> None:
     teacher = api.get(f"/api/runs/{api.ids['run']}", "teacher").json()["error"]
     assert "/" not in teacher and "SELECT" not in teacher and teacher.count(".") == 1
     assert api.get(f"/api/runs/{api.ids['run']}").json()["error"] == secret
-    listed = api.get("/api/runs", "teacher").json()
+    listed = api.get("/api/runs", "teacher").json()["runs"]
     assert all(r["error"] is None or "/" not in r["error"] for r in listed)
 
 

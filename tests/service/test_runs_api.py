@@ -23,7 +23,7 @@ def test_create_list_get_and_control_a_run(api: Any) -> None:
     pebble = api.post("/api/runs", json={"task": "button-press", "method": "pebble", "demos": 2, "config": TINY})
     assert pebble.json()["feedback"]["demonstrations_at_start"] == 0  # PEBBLE reads no demonstrations
     rid = run["id"]
-    assert rid in [x["id"] for x in api.get("/api/runs").json()]
+    assert rid in [x["id"] for x in api.get("/api/runs").json()["runs"]]
     assert run["actions"] == ["pause", "stop"]
     assert api.post(f"/api/runs/{rid}/pause").json()["status"] == "paused"
     assert api.post(f"/api/runs/{rid}/resume").json()["status"] == "queued"
@@ -88,12 +88,12 @@ def test_a_run_without_a_seed_takes_one_whose_pretraining_is_ready(api: Any) -> 
     ],
 )
 def test_bad_run_requests_name_the_field(api: Any, body: dict[str, Any], field: str) -> None:
-    before = len(api.get("/api/runs").json())
+    before = len(api.get("/api/runs").json()["runs"])
     r = api.post("/api/runs", json=body)
     assert r.status_code == 422
     (err,) = r.json()["detail"]
     assert err["loc"] == ["body", *field.split(".")], err
-    assert len(api.get("/api/runs").json()) == before  # nothing half-written
+    assert len(api.get("/api/runs").json()["runs"]) == before  # nothing half-written
 
 
 @pytest.mark.parametrize("kind", ["ranking", "rating"])
@@ -131,3 +131,38 @@ def test_the_invited_list_says_how_each_teacher_labels(api: Any) -> None:
     quiet = invited["teacher2"]
     assert (quiet["labels"], quiet["median_seconds"], quiet["skip_rate"]) == (0, None, None)
     assert api.get(f"/api/runs/{rid}/invites", "teacher").status_code == 403
+
+
+def test_the_runs_list_pages_newest_first_with_each_runs_counts(api: Any) -> None:
+    from storage.db import transaction
+    from tests import factories as f
+
+    with transaction(api.factory) as s:
+        admin = s.get(f.User, s.get(f.Run, api.ids["run"]).owner_id)  # type: ignore[union-attr]
+        made = [f.run(s, admin).id for _ in range(5)]
+    q = api.get("/api/queries/next", "teacher", params={"run_id": api.ids["run"]}).json()["query"]
+    api.post(f"/api/queries/{q['id']}/answer", "teacher", json={"response": RESPONSES["left"]})
+    seen, before, pages = [], None, 0
+    while True:
+        params = {"limit": 3} | ({"before": before} if before else {})
+        page = api.get("/api/runs", params=params).json()
+        assert len(page["runs"]) <= 3
+        seen += page["runs"]
+        pages += 1
+        before = page["next_before"]
+        if before is None:
+            break
+    ids = [r["id"] for r in seen]
+    assert ids == sorted(ids, reverse=True) and set(made) <= set(ids) and len(ids) == len(set(ids)) == 7
+    assert pages == 3
+    # Counted in one grouped query per table, the same as the run's own page counts them.
+    listed = next(r for r in seen if r["id"] == api.ids["run"])["feedback"]
+    assert listed == api.get(f"/api/runs/{api.ids['run']}").json()["feedback"]
+    assert listed["labels"] == {"first": 1} and listed["queries_answered"] == 1
+    # A teacher pages through the runs it is invited to only.
+    assert [r["id"] for r in api.get("/api/runs", "teacher", params={"limit": 1}).json()["runs"]] == [api.ids["run"]]
+    for bad in ("0", "201", "1.5", "x"):
+        r = api.get("/api/runs", params={"limit": bad})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "limit"], (bad, r.text)
+    r = api.get("/api/runs", params={"before": "9" * 31})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "before"]

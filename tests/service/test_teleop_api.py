@@ -63,7 +63,7 @@ def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_u
         assert body["command"].endswith(f"--run {ids[0]}")
         session_token = _token_of(body["command"])
         # The session token sees its one run, as a teacher, even though its user sees two.
-        assert [x["id"] for x in client.get("/api/runs", headers=h(session_token)).json()] == [ids[0]]
+        assert [x["id"] for x in client.get("/api/runs", headers=h(session_token)).json()["runs"]] == [ids[0]]
         assert client.get(f"/api/runs/{ids[1]}", headers=h(session_token)).status_code == 404
         assert client.get(f"/api/runs/{ids[0]}/demonstrations", headers=h(session_token)).status_code == 200
         # An admin's session token has a teacher's rights only.

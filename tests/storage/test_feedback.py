@@ -41,7 +41,7 @@ def test_standing_and_untaken_labels_and_the_tally(db: Any, tmp_path: Any) -> No
         assert s.scalar(select(func.count()).where(untaken(run_id))) == 1  # the can't-tell
         assert unused_feedback(s, run_id) == 1
         t = feedback_tally(s, run_id)
-        assert sorted(r["kind"] for r in t.responses) == ["cant_tell", "preference"] and t.labels_used == 1
+        assert t.responses == {("cant_tell", None): 1, ("preference", "first"): 1} and t.labels_used == 1
         assert t.queries.get(QueryStatus.ANSWERED) == 2 and t.queries.get(QueryStatus.LEASED) == 1
         stats = teacher_stats(s, run_id)
         assert (stats[u1].labels, stats[u1].skip_rate) == (1, 0.0) and (stats[u2].labels, stats[u2].skip_rate) == (

@@ -5,9 +5,9 @@ from __future__ import annotations
 import enum
 import json
 from dataclasses import replace
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Request, status
+from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -15,12 +15,14 @@ from backend.compose import check_config
 from backend.envs.goals import goal_of
 from backend.learner.algorithms import method_info
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
-from backend.learner.feedback import response_from_json, tally_key
+from backend.learner.feedback import tally_key_of
 from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
     AdminDep,
+    BoundedId,
     Caller,
     CallerDep,
+    RunsPageLimit,
     SessionDep,
     SettingsDep,
     get_run_for,
@@ -31,6 +33,7 @@ from backend.service.errors import ERROR_RESPONSES, config_error, responses
 from backend.service.run_progress import demonstrations_refused, phase_progress, run_config_of
 from backend.service.schemas import (
     NOT_IN_CONFIG,
+    RUNS_PAGE,
     TOP_LEVEL_FIELDS,
     TOP_LEVEL_OF,
     FeedbackCounts,
@@ -39,11 +42,12 @@ from backend.service.schemas import (
     InviteOut,
     RunCreate,
     RunOut,
+    RunPage,
 )
 from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
 from storage.events import add_event
-from storage.feedback import TeacherStats, feedback_tally, teacher_stats
+from storage.feedback import FeedbackTally, TeacherStats, feedback_tallies, feedback_tally, teacher_stats
 from storage.models import (
     QueryStatus,
     Role,
@@ -110,12 +114,11 @@ def demos_at_start(cfg: RunConfig | None) -> int:
     return cfg.demos if cfg is not None and method_info(cfg.method).uses_demonstrations else 0
 
 
-def feedback_counts(session: Session, run_id: int, at_start: int = 0) -> FeedbackCounts:
-    t = feedback_tally(session, run_id)
+def feedback_counts(t: FeedbackTally, at_start: int = 0) -> FeedbackCounts:
     labels: dict[str, int] = {}
-    for value in t.responses:
-        key = tally_key(response_from_json(value))
-        labels[key] = labels.get(key, 0) + 1
+    for (kind, choice), n in t.responses.items():
+        key = tally_key_of(kind, choice)
+        labels[key] = labels.get(key, 0) + n
     return FeedbackCounts(
         queries_pending=t.queries.get(QueryStatus.PENDING, 0),
         queries_ready=t.queries_ready,
@@ -134,7 +137,9 @@ def public_error(error: str | None) -> str | None:
     return None if error is None else "The run stopped because of an error; the admin can see the details."
 
 
-def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) -> RunOut:
+def run_out(
+    session: Session, run: Run, caller: Caller, detail: bool = False, tally: FeedbackTally | None = None
+) -> RunOut:
     steps = int(run.config.get("steps", 1))
     cfg = run_config_of(run)
     where = phase_progress(run, cfg)
@@ -162,7 +167,7 @@ def run_out(session: Session, run: Run, caller: Caller, detail: bool = False) ->
         updated_at=run.updated_at,
         heartbeat_at=run.heartbeat_at,
         demonstrations_refused=demonstrations_refused(run),
-        feedback=feedback_counts(session, run.id, demos_at_start(cfg)),
+        feedback=feedback_counts(tally or feedback_tally(session, run.id), demos_at_start(cfg)),
         config=run.config if detail else None,
     )
 
@@ -191,13 +196,27 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: 
     return run_out(session, run, admin, detail=True)
 
 
-@router.get("", summary="Runs the caller may see")
-def list_runs(session: SessionDep, caller: CallerDep) -> list[RunOut]:
+@router.get("", summary="Runs the caller may see, newest first, a page at a time")
+def list_runs(
+    session: SessionDep,
+    caller: CallerDep,
+    limit: Annotated[RunsPageLimit, Query(description="Runs per page")] = RUNS_PAGE,
+    before: Annotated[BoundedId | None, Query(description="The `next_before` of the page before")] = None,
+) -> RunPage:
     allowed = visible_run_ids(session, caller)
-    q = select(Run).order_by(Run.id.desc())
+    q = select(Run).order_by(Run.id.desc()).limit(limit + 1)
     if allowed is not None:
         q = q.where(Run.id.in_(allowed))
-    return [run_out(session, r, caller) for r in session.scalars(q)]
+    if before is not None:
+        q = q.where(Run.id < before)
+    runs = list(session.scalars(q))
+    more = len(runs) > limit
+    runs = runs[:limit]
+    tallies = feedback_tallies(session, [r.id for r in runs])
+    return RunPage(
+        runs=[run_out(session, r, caller, tally=tallies[r.id]) for r in runs],
+        next_before=runs[-1].id if more else None,
+    )
 
 
 @router.get("/{run_id:int}", summary="One run: status, progress, feedback counts, config")

@@ -1,4 +1,4 @@
-import { api, errorText, type Run, type Setting } from "../api";
+import { api, errorText, type Run, type RunPage, type Setting } from "../api";
 import { h, mount } from "../dom";
 import { applies, buildBody, ownSections, parseValue } from "../logic/settings";
 import { phaseFraction, phaseText } from "../logic/progress";
@@ -176,11 +176,25 @@ export async function runsPage(root: HTMLElement, isAdmin: boolean): Promise<() 
   const table = h("table", { class: "runs stack", id: "runs-table" },
     h("thead", {}, h("tr", {}, ...["Run", "Task", "Status", "Progress", "Labels", "Success", "Actions"].map((c) => h("th", {}, c)))),
     body);
+  // The list comes a page at a time, newest first; each refresh reloads the pages shown so far.
+  let pages = 1;
+  const more = h("button", { class: "small", id: "runs-more", hidden: true,
+    onclick: () => { pages += 1; void refresh(); } }, "Show older runs");
   const refresh = async () => {
-    const { data } = await api.GET("/api/runs");
-    body.replaceChildren(...(data ?? []).map((r) => runRow(r, isAdmin, refresh)));
+    const rows: Run[] = [];
+    let before: number | null = null;
+    for (let i = 0; i < pages; i++) {
+      const { data }: { data?: RunPage } = await api.GET("/api/runs", { params: { query: { before: before ?? undefined } } });
+      if (!data) break;
+      rows.push(...data.runs);
+      before = data.next_before ?? null;
+      if (before === null) break;
+    }
+    body.replaceChildren(...rows.map((r) => runRow(r, isAdmin, refresh)));
+    more.hidden = before === null;
   };
-  const parts: Node[] = [h("section", { class: "card" }, h("h1", {}, "Runs"), h("div", { class: "table-scroll" }, table))];
+  const parts: Node[] = [h("section", { class: "card" }, h("h1", {}, "Runs"), h("div", { class: "table-scroll" }, table),
+    more)];
   if (isAdmin) parts.unshift(await createForm(refresh));
   mount(root, ...parts);
   await refresh();
