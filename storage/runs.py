@@ -8,11 +8,12 @@ heartbeat and lets go, rather than two workers training one run.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import and_, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from storage.events import add_event
@@ -79,10 +80,28 @@ def heartbeat(session: Session, run_id: int, epoch: int, progress: dict[str, Any
     return status
 
 
+_SEED_CHOICE_LOCK = 0x53454544  # "SEED": the class of PostgreSQL advisory locks, one per task
+
+
 def seeds_in_use(session: Session, task: str) -> set[int]:
     """The seeds of the task's runs, whatever their status (a new run prefers another)."""
     configs = session.scalars(select(Run.config).where(Run.task == task))
     return {int(c["seed"]) for c in configs if isinstance(c, dict) and isinstance(c.get("seed"), int)}
+
+
+def seeds_taken_for_new_run(session: Session, task: str) -> set[int]:
+    """``seeds_in_use``, read by a transaction that will add a run with a seed chosen from it:
+    until it ends, no other such transaction reads them for the same task, so that concurrent
+    creations choose distinct seeds. On PostgreSQL under an advisory lock per task (200
+    concurrent creations got 38 distinct seeds without it); SQLite's transactions are already
+    one at a time (``BEGIN IMMEDIATE``, ``db.py``)."""
+    if session.get_bind().dialect.name == "postgresql":
+        key = zlib.crc32(task.encode())
+        session.execute(
+            text("SELECT pg_advisory_xact_lock(:cls, :key)"),
+            {"cls": _SEED_CHOICE_LOCK, "key": key - 2**32 if key >= 2**31 else key},
+        )
+    return seeds_in_use(session, task)
 
 
 def queued_run_waiting(session: Session) -> bool:

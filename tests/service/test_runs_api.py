@@ -166,3 +166,14 @@ def test_the_runs_list_pages_newest_first_with_each_runs_counts(api: Any) -> Non
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "limit"], (bad, r.text)
     r = api.get("/api/runs", params={"before": "9" * 31})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "before"]
+
+
+def test_concurrent_creations_without_a_seed_choose_distinct_seeds(api: Any) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    body = {"task": "point-reach", "config": TINY}
+    with ThreadPoolExecutor(16) as pool:
+        made = list(pool.map(lambda _: api.post("/api/runs", json=body), range(48)))
+    assert all(r.status_code == 201 for r in made), [r.text for r in made if r.status_code != 201][:1]
+    seeds = [r.json()["config"]["seed"] for r in made]
+    assert len(set(seeds)) == len(seeds), sorted(seeds)

@@ -59,7 +59,7 @@ from storage.models import (
 )
 from storage.queue import release_leases
 from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
-from storage.runs import seeds_in_use
+from storage.runs import seeds_taken_for_new_run
 
 router = APIRouter(prefix="/runs", tags=["runs"], responses=ERROR_RESPONSES)
 
@@ -181,7 +181,7 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: 
     if getattr(body, "seed", None) is None:
         # No seed asked for: one whose pre-training is cached, so that the first pair comes soon.
         on_worker = run_config_for_worker(to_dict(cfg), settings)
-        cfg = replace(cfg, seed=choose_seed(on_worker, seeds_in_use(session, cfg.task)))
+        cfg = replace(cfg, seed=choose_seed(on_worker, seeds_taken_for_new_run(session, cfg.task)))
     run = Run(
         name=body.name or f"{cfg.task}-{cfg.method.value}",
         instructions=body.instructions.strip() if body.instructions and body.instructions.strip() else None,
