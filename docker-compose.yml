@@ -23,6 +23,9 @@ services:
       ARTIFACT_DIR: /data/artifacts
       DATA_DIR: /data
       HOST: 0.0.0.0
+      # Names the API answers to (400 for any other Host): add the server's name when it is
+      # reached by one; keep 127.0.0.1, which the tele-operation viewers use.
+      ALLOWED_HOSTS: ${ALLOWED_HOSTS:-127.0.0.1,localhost}
       PORT: "8000"
       WORKERS: "0"
       ADMIN_TOKEN: ${ADMIN_TOKEN:-}

@@ -6,8 +6,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from backend.learner.config import RunConfig, from_dict
 
@@ -25,6 +25,11 @@ class Settings(BaseSettings):
     """Trajectory arrays, clips and checkpoints (shared by the API and every worker)."""
     host: str = "127.0.0.1"
     """Address the API binds to."""
+    allowed_hosts: Annotated[list[str], NoDecode] = ["127.0.0.1", "localhost"]
+    """Host names the API answers to, comma-separated (a request for another ``Host`` gets 400,
+    so that a page on a foreign name cannot reach the API through DNS rebinding). The default
+    suits the one-machine deployment, which binds to 127.0.0.1; a server reached by a name lists
+    it (``ALLOWED_HOSTS=teach.example.org,localhost``); ``*`` answers any host."""
     port: Annotated[int, Field(ge=0, le=65535)] = 8000
     """Port the API listens on (0: any free port)."""
     workers: Annotated[int, Field(ge=0)] = 1
@@ -101,6 +106,15 @@ class Settings(BaseSettings):
     teleop_public_url: str | None = None
     """The API's URL as a teacher's machine reaches it, for the ``ailp teleop`` command the
     dashboard shows (default: the URL the browser used)."""
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _host_list(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            value = [h.strip() for h in value.split(",")]
+        if isinstance(value, list) and (not value or any(not isinstance(h, str) or not h for h in value)):
+            raise ValueError("a comma-separated list of host names, e.g. teach.example.org,localhost, or *")
+        return value
 
 
 def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:

@@ -9,6 +9,10 @@ from typing import Any
 
 import httpx
 
+LOOPBACK = "http://127.0.0.1"
+"""The base URL of in-process test clients: a host the API answers to by default
+(``Settings.allowed_hosts``), as a browser on the machine reaches it."""
+
 
 def free_port() -> int:
     with socket.socket() as s:

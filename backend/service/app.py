@@ -6,6 +6,7 @@ from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractContextManager, asynccontextmanager, nullcontext
 
 from fastapi import FastAPI
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from backend.service import errors
 from backend.service.auth import ClipSigner, ensure_admin
@@ -51,6 +52,8 @@ def create_app(
     )
     errors.install(app)
     app.add_middleware(SecurityHeaders)
+    # Outermost: a request for a foreign Host is refused before anything else reads it.
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
     install_docs(app, settings.public_docs)
     app.state.settings = settings
     app.state.engine = engine

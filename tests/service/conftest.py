@@ -13,6 +13,7 @@ from storage.artifacts import ArtifactStore
 from storage.db import transaction
 from storage.models import Role, Run
 from tests import factories as f
+from tests.processes import LOOPBACK
 
 ADMIN = "ailp_test-admin-token"
 
@@ -55,7 +56,7 @@ def api(database_url: str, tmp_path: Path, point_clip: Path) -> Any:
         max_upload_bytes=2_000_000,
     )
     app = create_app(settings)
-    with TestClient(app) as client:
+    with TestClient(app, base_url=LOOPBACK) as client:
         a = Api(client, app.state.sessionmaker, app.state.artifacts)
         with transaction(a.factory) as s:
             from sqlalchemy import select

@@ -17,6 +17,7 @@ from backend.settings import Settings
 from storage.db import transaction
 from storage.models import Role, Run, RunAccess, RunStatus
 from tests.factories import FIRST
+from tests.processes import LOOPBACK
 from tests.service.conftest import ADMIN
 
 HUGE = 99999999999999999999999  # beyond 64 bits
@@ -155,15 +156,36 @@ def _app(tmp_path: Path, database_url: str, **settings: Any) -> Any:
     return create_app(s)
 
 
+def test_a_request_for_a_foreign_host_is_refused(tmp_path: Path, database_url: str, monkeypatch: Any) -> None:
+    admin = {"Authorization": f"Bearer {ADMIN}"}
+    with TestClient(_app(tmp_path, database_url), base_url=LOOPBACK) as c:
+        assert c.get("/api/health").status_code == 200
+        assert c.get("/api/health", headers={"Host": "localhost:8000"}).status_code == 200
+        for host in ("evil.example", "127.0.0.1.evil.example", "evil.example:8000"):
+            r = c.get("/api/runs", headers={**admin, "Host": host})
+            assert r.status_code == 400 and "host" in r.text.lower(), (host, r.status_code)
+            assert c.get("/", headers={"Host": host}).status_code == 400  # the UI too
+    # A server reached by a name lists it, from the environment as a comma-separated list.
+    monkeypatch.setenv("ALLOWED_HOSTS", "teach.example.org, localhost")
+    named = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data")
+    assert named.allowed_hosts == ["teach.example.org", "localhost"]
+    with TestClient(create_app(named), base_url="http://teach.example.org") as c:
+        assert c.get("/api/health").status_code == 200
+        assert c.get("/api/health", headers={"Host": "127.0.0.1"}).status_code == 400
+    monkeypatch.setenv("ALLOWED_HOSTS", "a.example,,b.example")
+    with pytest.raises(ValueError, match="allowed_hosts"):
+        Settings()
+
+
 def test_api_docs_are_offline_and_private_unless_a_setting_says_so(tmp_path: Path, database_url: str) -> None:
-    with TestClient(_app(tmp_path, database_url)) as c:
+    with TestClient(_app(tmp_path, database_url), base_url=LOOPBACK) as c:
         assert c.get("/openapi.json").status_code == 401
         assert c.get("/openapi.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()["info"]["title"]
         page = c.get("/docs")
         assert page.status_code == 200 and "cdn" not in page.text and "http" not in page.text.split("<body>")[1]
         assert "/docs-assets/swagger-ui-bundle.js" in page.text
         assert c.get("/redoc").status_code in (404, 405) or "swagger" not in c.get("/redoc").text
-    with TestClient(_app(tmp_path, database_url, public_docs=True)) as c:
+    with TestClient(_app(tmp_path, database_url, public_docs=True), base_url=LOOPBACK) as c:
         assert c.get("/openapi.json").status_code == 200
 
 
@@ -173,7 +195,7 @@ def test_a_revoked_token_is_refused_here_at_once_and_elsewhere_within_the_cache_
     ttl = 1.0
     here, elsewhere = _app(tmp_path, database_url, token_cache_seconds=ttl), _app(tmp_path, database_url)
     elsewhere.state.caller_cache.ttl = ttl
-    with TestClient(here) as a, TestClient(elsewhere) as b:
+    with TestClient(here, base_url=LOOPBACK) as a, TestClient(elsewhere, base_url=LOOPBACK) as b:
         admin = {"Authorization": f"Bearer {ADMIN}"}
         run = a.post("/api/runs", headers=admin, json={"task": "point-reach", "steps": 100}).json()
         invite = a.post(f"/api/runs/{run['id']}/invites", headers=admin, json={"name": "Ada"}).json()

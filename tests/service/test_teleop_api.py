@@ -24,7 +24,7 @@ from backend.settings import Settings
 from storage.db import transaction
 from storage.models import Role, RunStatus, Token, User, utcnow
 from tests import factories as f
-from tests.processes import free_port, wait_healthy, wait_until
+from tests.processes import LOOPBACK, free_port, wait_healthy, wait_until
 
 ADMIN = "ailp_teleop-api-admin"
 
@@ -40,7 +40,7 @@ def test_without_local_viewers_the_command_carries_a_run_scoped_token(database_u
     settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
                         admin_token=ADMIN, teleop_local=False, teleop_public_url="https://teach.example")  # fmt: skip
     app = create_app(settings)
-    with TestClient(app) as client:
+    with TestClient(app, base_url=LOOPBACK) as client:
         with transaction(app.state.sessionmaker) as s:
             admin = s.query(User).filter(User.role == Role.ADMIN).one()
             run, other, done = f.run(s, admin), f.run(s, admin), f.run(s, admin)
@@ -90,7 +90,7 @@ def test_an_expired_session_token_is_refused(database_url: str, tmp_path: Path) 
     settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
                         admin_token=ADMIN)  # fmt: skip
     app = create_app(settings)
-    with TestClient(app) as client:
+    with TestClient(app, base_url=LOOPBACK) as client:
         with transaction(app.state.sessionmaker) as s:
             admin = s.query(User).filter(User.role == Role.ADMIN).one()
             run = f.run(s, admin)
