@@ -258,7 +258,6 @@ class RunOut(BaseModel):
     config: dict[str, Any] | None = None
 
 
-
 RUNS_PAGE = 50
 """Runs per page of ``GET /api/runs`` unless the caller asks for another size."""
 
@@ -269,6 +268,7 @@ class RunPage(BaseModel):
     runs: list[RunOut]
     next_before: int | None
     """Pass as ``before`` for the next page; null on the last page."""
+
 
 class ClipOut(BaseModel):
     trajectory_id: int
