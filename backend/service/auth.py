@@ -97,23 +97,32 @@ class ClipSigner:
                 tmp.unlink(missing_ok=True)
         return cls(path.read_text().strip().encode())
 
-    def sign(self, trajectory_id: int, ttl_seconds: float = 3600.0) -> tuple[int, str]:
+    def sign(self, trajectory_id: int, token_id: int, ttl_seconds: float = 3600.0) -> tuple[int, str]:
         expires = int(time.time() + ttl_seconds)
-        return expires, self._mac(trajectory_id, expires)
+        return expires, self._mac(trajectory_id, expires, token_id)
 
-    def url(self, request: Request, trajectory_id: int) -> str:
-        """The clip's signed URL as a path on this API. Never built from the request's Host
-        header: a forged Host would get a valid signature on a foreign host."""
-        expires, sig = self.sign(trajectory_id)
+    def url(self, request: Request, trajectory_id: int, token_id: int) -> str:
+        """The clip's signed URL as a path on this API, for the caller's token: it plays only
+        while that token lives (``clip_token_live``), so a revocation ends it too. Never built
+        from the request's Host header: a forged Host would get a valid signature on a foreign
+        host."""
+        expires, sig = self.sign(trajectory_id, token_id)
         path = request.scope.get("root_path", "") + request.app.url_path_for("get_clip", trajectory_id=trajectory_id)
-        return f"{path}?{urlencode({'expires': expires, 'sig': sig})}"
+        return f"{path}?{urlencode({'expires': expires, 'tok': token_id, 'sig': sig})}"
 
-    def _mac(self, trajectory_id: int, expires: int) -> str:
-        return hmac.new(self.key, f"{trajectory_id}:{expires}".encode(), hashlib.sha256).hexdigest()[:32]
+    def _mac(self, trajectory_id: int, expires: int, token_id: int) -> str:
+        msg = f"{trajectory_id}:{expires}:{token_id}".encode()
+        return hmac.new(self.key, msg, hashlib.sha256).hexdigest()[:32]
 
-    def verify(self, trajectory_id: int, expires: int, signature: str) -> bool:
-        return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires).encode(),
+    def verify(self, trajectory_id: int, expires: int, token_id: int, signature: str) -> bool:
+        return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires, token_id).encode(),
                                                               signature.encode())  # fmt: skip
+
+
+def token_live(session: Session, token_id: int) -> bool:
+    """Whether the token with this id is neither revoked nor expired (a primary-key read)."""
+    tok = session.get(Token, token_id)
+    return tok is not None and tok.revoked_at is None and (tok.expires_at is None or tok.expires_at > utcnow())
 
 
 def list_tokens(session: Session, include_revoked: bool = True) -> list[TokenOut]:

@@ -75,6 +75,8 @@ class Principal:
 @dataclass(frozen=True)
 class Caller:
     user: Principal
+    token_id: int
+    """The token the request came with: the signed clip URLs it is given stop with it."""
     session_run: int | None = None
     """The one run of a viewer's session token (it acts as a teacher of that run); None for an
     ordinary token."""
@@ -153,8 +155,9 @@ def caller_of(session: Session, token: str) -> tuple[Caller, list[int] | None] |
     user, tok = found
     if tok.run_id is not None:
         # A session token (tele-operation): a teacher of its one run, whoever it was issued to.
-        return Caller(replace(Principal.of(user), role=Role.TEACHER), session_run=tok.run_id), [tok.run_id]
-    caller = Caller(Principal.of(user))
+        caller = Caller(replace(Principal.of(user), role=Role.TEACHER), tok.id, session_run=tok.run_id)
+        return caller, [tok.run_id]
+    caller = Caller(Principal.of(user), tok.id)
     return caller, _run_ids(session, caller)
 
 

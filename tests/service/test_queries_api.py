@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from sqlalchemy import select
@@ -81,6 +82,21 @@ def test_clips_are_signed_and_support_range_requests(api: Any, point_clip: Any) 
     assert api.client.get(f"/api/clips/{tid}", params={"expires": 9999999999, "sig": "0" * 32}).status_code == 401
     assert api.get(f"/api/clips/{tid}", "teacher").status_code == 200
     assert api.get(f"/api/clips/{tid}", "outsider").status_code == 404
+    # The signature covers the token it was issued to: another token's id does not fit it.
+    other = re.sub(r"tok=(\d+)", lambda m: f"tok={int(m.group(1)) + 1}", url)
+    assert other != url and api.client.get(other).status_code == 401
+
+
+def test_a_signed_clip_url_ends_with_its_token(api: Any) -> None:
+    """A URL issued before its token's revocation played on for its hour; now it stops at once."""
+    q = api.get("/api/queries/next", "teacher").json()["query"]
+    url = q["clips"][0]["url"]
+    assert api.client.get(url).status_code == 200
+    (tok,) = [t for t in api.get("/api/tokens").json() if t["user_name"] == "teacher" and t["revoked_at"] is None]
+    assert f"tok={tok['id']}&" in url
+    assert api.post(f"/api/tokens/{tok['id']}/revoke").status_code == 200
+    assert api.client.get(url).status_code == 401
+    assert api.client.get(url, headers={"Range": "bytes=0-9"}).status_code == 401
 
 
 def test_openapi_documents_every_resource(api: Any) -> None:
@@ -194,9 +210,10 @@ def test_the_http_oracle_answers_every_kind_by_the_true_returns(api: Any, point_
 
 
 def test_clip_urls_never_take_their_host_from_the_request(api: Any) -> None:
-    """A forged Host header got a validly signed URL on a foreign host; now every clip URL is a
-    path on this API, and it plays from here."""
-    headers = {**api.h("teacher"), "Host": "evil.example"}
+    """A forged Host header got a validly signed URL on a foreign host; now a foreign host is
+    refused outright, and every clip URL is a path on this API that plays from here."""
+    assert api.client.get("/api/queries/next", headers={**api.h("teacher"), "Host": "evil.example"}).status_code == 400
+    headers = {**api.h("teacher"), "Host": "localhost:8000"}
     q = api.client.get("/api/queries/next", headers=headers).json()["query"]
     for clip in q["clips"]:
         assert clip["url"].startswith("/api/clips/") and "evil" not in clip["url"]

@@ -9,8 +9,10 @@ from fastapi.responses import FileResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
+from backend.service.auth import token_live
 from backend.service.deps import (
     ArtifactsDep,
+    BoundedId,
     SessionDep,
     SignerDep,
     UnixTimeParam,
@@ -56,12 +58,20 @@ def get_clip(
         UnixTimeParam | None,
         Query(description="Expiry of a signed URL (Unix time)"),
     ] = None,
+    tok: Annotated[BoundedId | None, Query(description="The token a signed URL was issued to")] = None,
     sig: Annotated[
         str | None, Query(max_length=64, pattern="^[0-9a-f]+$", description="Signature of a signed URL")
     ] = None,
 ) -> FileResponse:
     rec = session.get(TrajectoryRecord, trajectory_id) if valid_id(trajectory_id) else None
-    signed = expires is not None and sig is not None and signer.verify(trajectory_id, expires, sig)
+    # A signed URL plays while the token it was issued to lives: revoking it ends the URL too.
+    signed = (
+        expires is not None
+        and tok is not None
+        and sig is not None
+        and signer.verify(trajectory_id, expires, tok, sig)
+        and token_live(session, tok)
+    )
     if rec is None or not (signed or _authorised(session, rec, credentials)):
         # One answer for "missing" and "not yours", so ids cannot be probed.
         if credentials is None and not signed:

@@ -76,7 +76,10 @@ def evaluation_clip(
     if rec is None:
         return None  # a run that has not been evaluated yet is not missing
     return EvaluationClip(
-        trajectory_id=rec.id, url=signer.url(request, rec.id), env_steps=rec.env_steps, success=rec.success
+        trajectory_id=rec.id,
+        url=signer.url(request, rec.id, caller.token_id),
+        env_steps=rec.env_steps,
+        success=rec.success,
     )
 
 

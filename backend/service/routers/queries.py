@@ -75,11 +75,11 @@ def _scope(session: Session, caller: Caller, run_id: int | None) -> list[int] | 
     return [run_id]
 
 
-def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, oracle: bool) -> ClipOut:
-    tid = rec.id
+def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, caller: Caller) -> ClipOut:
+    oracle = caller.is_oracle
     return ClipOut(
-        trajectory_id=tid,
-        url=signer.url(request, tid),
+        trajectory_id=rec.id,
+        url=signer.url(request, rec.id, caller.token_id),
         length=rec.length,
         true_return=rec.true_return if oracle else None,
         success=rec.success if oracle else None,
@@ -95,7 +95,7 @@ def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRe
         round=q.round,
         status=q.status,
         kind=FeedbackKind(q.kind),
-        clips=[_clip(request, signer, trajs[tid], caller.is_oracle) for tid in ids],
+        clips=[_clip(request, signer, trajs[tid], caller) for tid in ids],
         rating_scale=list(RATING_SCALE),
         lease_expires_at=q.lease_expires_at if q.leased_to == caller.user.id else None,
     )
