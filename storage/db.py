@@ -70,6 +70,15 @@ def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
 
 
+def no_flush_wait(session: Session) -> None:
+    """This transaction's commit need not wait for the write-ahead log to reach the disk
+    (PostgreSQL's ``synchronous_commit = off``, for this transaction only): for work a crash may
+    lose without harm, such as a lease on a query, which then returns to the queue. Never for a
+    transaction that holds feedback."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text("SET LOCAL synchronous_commit = off"))
+
+
 @contextmanager
 def transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
     """A session whose work is committed on success and rolled back on any error."""

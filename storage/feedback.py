@@ -86,17 +86,18 @@ def teacher_progress(
     if run_ids is not None:
         labels = labels.where(LabelRecord.run_id.in_(run_ids))
     n_labels = int(session.scalar(labels) or 0)
-    latest = None
-    if run_id is not None:
-        latest = session.scalar(select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id))
-    if latest is None:
+    if run_id is None:
         return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
-    size, done = session.execute(
-        select(func.count(), func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1)))).where(
+    # The latest round and its counts in one statement (this runs on every /next).
+    latest = select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id).scalar_subquery()
+    rnd, size, done = session.execute(
+        select(latest, func.count(), func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1)))).where(
             QueryRecord.run_id == run_id, QueryRecord.round == latest
         )
     ).one()
-    return TeacherProgress(labels=n_labels, round=int(latest), round_answered=int(done), round_size=int(size))
+    if rnd is None:
+        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
+    return TeacherProgress(labels=n_labels, round=int(rnd), round_answered=int(done), round_size=int(size))
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from typing import Any
 
 from sqlalchemy import ColumnElement, and_, func, or_, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
 
 from storage.events import add_event
 from storage.feedback import standing
@@ -47,11 +48,20 @@ def lock_open_run(session: Session, run_id: int) -> Run:
     demonstration either reaches the learner's final state or is refused (the run has ended):
     never accepted and then left unused. Raises :class:`RunEnded` for an ended run.
     """
-    run = session.scalars(select(Run).where(Run.id == run_id).with_for_update()).one()
-    session.refresh(run)
+    # populate_existing: the locked row's values, even for a run this session had loaded before.
+    run = session.scalars(
+        select(Run).where(Run.id == run_id).with_for_update().execution_options(populate_existing=True)
+    ).one()
     if run.status in TERMINAL_STATUSES:
         raise RunEnded(f"run {run_id} is {run.status.value}; it takes no more feedback")
     return run
+
+
+def _mirror(obj: QueryRecord, **values: Any) -> None:
+    """The values a conditional UPDATE just wrote, on the loaded object, as committed: setting
+    them as attributes would have the ORM write them a second time at flush."""
+    for key, value in values.items():
+        set_committed_value(obj, key, value)
 
 
 def _available(now: datetime) -> ColumnElement[bool]:
@@ -121,7 +131,7 @@ def lease_next(
             .execution_options(synchronize_session=False)
         )
         if renewed.rowcount == 1:  # type: ignore[attr-defined]
-            q.lease_expires_at = expires
+            _mirror(q, lease_expires_at=expires)
             return q
     live = _live_leases(session, user_id, runs, now)
     runs = [r for r in runs if live.get(r, 0) < MAX_LEASES_PER_TEACHER]
@@ -154,8 +164,8 @@ def lease_next(
             .execution_options(synchronize_session=False)
         )
         if taken.rowcount == 1:  # type: ignore[attr-defined]
-            candidate.status, candidate.leased_to, candidate.lease_expires_at = QueryStatus.LEASED, user_id, expires
-            candidate.shown_at = candidate.shown_at or now
+            _mirror(candidate, status=QueryStatus.LEASED, leased_to=user_id, lease_expires_at=expires,
+                    shown_at=candidate.shown_at or now)  # fmt: skip
             return candidate
     return None
 
@@ -225,7 +235,7 @@ def answer(
     session.add(rec)
     session.flush()
     add_event(session, query.run_id, "label", {"query_id": query.id, "response": response})
-    query.status, query.answered_at = QueryStatus.ANSWERED, now
+    _mirror(query, status=QueryStatus.ANSWERED, answered_at=now)
     return AnswerResult(rec, created=True)
 
 

@@ -33,7 +33,9 @@ def get_session(request: Request) -> Iterator[Session]:
 SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 
 
-def get_settings(request: Request) -> Settings:
+# The app's own objects, read from its state: async, so that FastAPI calls them in the event
+# loop and not through the thread pool (a hop per dependency per request, felt under load).
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
@@ -41,7 +43,7 @@ def get_settings(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 
 
-def get_artifacts(request: Request) -> ArtifactStore:
+async def get_artifacts(request: Request) -> ArtifactStore:
     store: ArtifactStore = request.app.state.artifacts
     return store
 
@@ -49,7 +51,7 @@ def get_artifacts(request: Request) -> ArtifactStore:
 ArtifactsDep = Annotated[ArtifactStore, Depends(get_artifacts)]
 
 
-def get_signer(request: Request) -> ClipSigner:
+async def get_signer(request: Request) -> ClipSigner:
     signer: ClipSigner = request.app.state.signer
     return signer
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
@@ -48,6 +49,8 @@ from backend.service.schemas import (
     ReleaseIn,
     UndoIn,
 )
+from backend.settings import Settings
+from storage.db import no_flush_wait
 from storage.feedback import queue_tally, teacher_progress
 from storage.models import (
     TERMINAL_STATUSES,
@@ -143,6 +146,19 @@ def next_query(
     run_id: RunFilter = None,
     exclude: ExcludeFilter = None,
 ) -> NextQuery:
+    no_flush_wait(session)  # a lease lost in a crash returns to the queue: no fsync to wait for
+    return _next(request, session, caller, settings, signer, run_id, exclude)
+
+
+def _next(
+    request: Request,
+    session: Session,
+    caller: Caller,
+    settings: Settings,
+    signer: ClipSigner,
+    run_id: int | None,
+    exclude: Sequence[int] | None,
+) -> NextQuery:
     allowed = _scope(session, caller, run_id)
     q = lease_next(session, caller.user.id, allowed, settings.lease_seconds, exclude or ())
     return NextQuery(
@@ -216,7 +232,7 @@ def answer_and_next(
     exclude: ExcludeFilter = None,
 ) -> AnsweredNext:
     label = answer_query(query_id, body, session, caller)
-    nxt = next_query(request, session, caller, settings, signer, run_id, exclude)
+    nxt = _next(request, session, caller, settings, signer, run_id, exclude)  # the answer's commit waits
     return AnsweredNext(label=label, next=nxt)
 
 
