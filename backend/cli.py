@@ -63,10 +63,18 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    e = sub.add_parser("eval", help="evaluate the saved policy of a run")
-    e.add_argument("run_dir", metavar="RUN_DIR")
+    e = sub.add_parser("eval", help="evaluate the saved policy of a run, or an exported policy file")
+    e.add_argument("run_dir", metavar="RUN_DIR", nargs="?", help="a run folder (or give --policy)")
+    e.add_argument("--policy", help="a policy file from `ailp export --format policy`")
+    e.add_argument("--task", help="the task to evaluate --policy on (default: the one it was trained on)")
     e.add_argument("--episodes", type=_positive_int, default=10)
     e.add_argument("--seed", type=_nonneg_int, default=12345)
+
+    x = sub.add_parser("export", help="export what a run learned: its policy as a TorchScript file")
+    x.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by `ailp train --out`")
+    x.add_argument("--format", choices=["policy"], default="policy",
+                   help="policy: the trained actor alone, run with torch.jit.load(path)(obs)")  # fmt: skip
+    x.add_argument("--out", required=True, help="the file to write (e.g. policy.pt)")
 
     d = sub.add_parser("demos", help="record demonstrations from the scripted (or degraded) expert")
     d.add_argument("--task", required=True)
@@ -315,7 +323,59 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from backend.policy_files import NoPolicyError, export_run_dir_policy
+
+    try:
+        info = export_run_dir_policy(Path(args.run_dir), Path(args.out))
+    except NoPolicyError as exc:
+        raise ConfigError(f"RUN_DIR: {exc}") from None
+    print(json.dumps(info))
+    return 0
+
+
+def _eval_policy_file(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from backend.demos import expert_mean_return
+    from backend.envs import UnknownTaskError, make_env, validate_task
+    from backend.learner.evaluation import evaluate
+    from backend.learner.policy_export import load_policy
+
+    if args.run_dir is not None:
+        raise ConfigError("--policy: give a run folder or --policy, not both")
+    try:
+        module, meta = load_policy(Path(args.policy))
+    except ValueError as exc:
+        raise ConfigError(f"--policy: {exc}") from None
+    try:
+        task = validate_task(args.task or meta["task"])
+    except UnknownTaskError as exc:
+        raise ConfigError(f"--task: {exc}") from None
+    env = make_env(task, args.seed)
+    try:
+        if env.obs_dim != meta["obs_dim"] or env.act_dim != len(meta["action_low"]):
+            raise ConfigError(f"--task: {task} has {env.obs_dim} observations and {env.act_dim} actions; the policy "
+                              f"takes {meta['obs_dim']} and gives {len(meta['action_low'])}")  # fmt: skip
+
+        def act(obs: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                a = module.normalized(torch.as_tensor(obs, dtype=torch.float32))
+            return a.numpy().astype(np.float64)
+
+        metrics, _ = evaluate(env, act, args.episodes, expert_mean_return(task))
+    finally:
+        env.close()
+    print(json.dumps({"policy": args.policy, "task": task, "env_steps": meta["env_steps"], **metrics}))
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
+    if args.policy is not None:
+        return _eval_policy_file(args)
+    if args.run_dir is None:
+        raise ConfigError("RUN_DIR: give a run folder, or --policy FILE")
     import torch
 
     from backend.compose import config_of_run
@@ -399,8 +459,8 @@ def main(argv: list[str] | None = None) -> int:
     from backend.service_cli import HANDLERS
     from teacher_ui.cli import cmd_teleop
 
-    handlers = {"train": cmd_train, "eval": cmd_eval, "demos": cmd_demos, "grid": cmd_grid, "teleop": cmd_teleop,
-                "pretrain": cmd_pretrain}  # fmt: skip
+    handlers = {"train": cmd_train, "eval": cmd_eval, "export": cmd_export, "demos": cmd_demos, "grid": cmd_grid,
+                "teleop": cmd_teleop, "pretrain": cmd_pretrain}  # fmt: skip
     handlers.update(HANDLERS)
     try:
         return handlers[args.command](args)

@@ -107,6 +107,19 @@ def test_train_then_eval_then_resume(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     ev = json.loads(res.stdout)
     assert 0.0 <= ev["eval/success"] <= 1.0
+    # The policy alone, exported, evaluates as the run folder does (the same actions).
+    res = _run(["export", str(run), "--format", "policy", "--out", str(tmp_path / "policy.pt")], tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["env_id"] == "point-reach" and (tmp_path / "policy.pt").is_file()
+    res = _run(["eval", "--policy", str(tmp_path / "policy.pt"), "--episodes", "3"], tmp_path)
+    assert res.returncode == 0, res.stderr
+    alone = json.loads(res.stdout)
+    assert alone["task"] == "point-reach" and alone["eval/success"] == ev["eval/success"]
+    assert alone["eval/return"] == pytest.approx(ev["eval/return"], rel=1e-4)
+    res = _run(["eval", "--policy", str(tmp_path / "policy.pt"), "--task", "button-press"], tmp_path)
+    assert res.returncode == 2 and "--task" in res.stderr and "observations" in res.stderr
+    res = _run(["eval", "--policy", str(cfg)], tmp_path)
+    assert res.returncode == 2 and "--policy" in res.stderr
     # Training into an existing run folder needs --resume.
     res = _run(["train", "--task", "point-reach", "--config", str(cfg), "--out", str(run)], tmp_path)
     assert res.returncode == 2 and "--resume" in res.stderr
@@ -118,6 +131,8 @@ def test_train_then_eval_then_resume(tmp_path: Path) -> None:
 def test_eval_of_a_non_run_folder_is_an_error(tmp_path: Path) -> None:
     res = _run(["eval", str(tmp_path)], tmp_path)
     assert res.returncode == 2 and "RUN_DIR" in res.stderr
+    res = _run(["export", str(tmp_path), "--out", str(tmp_path / "p.pt")], tmp_path)
+    assert res.returncode == 2 and "RUN_DIR" in res.stderr and not (tmp_path / "p.pt").exists()
 
 
 def test_demos_command_writes_a_loadable_file(tmp_path: Path) -> None:

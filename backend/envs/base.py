@@ -51,6 +51,16 @@ class TaskEnv(abc.ABC):
     @abc.abstractmethod
     def set_rng_state(self, state: dict[str, Any]) -> None: ...
 
+    @property
+    def env_id(self) -> str:
+        """The environment's own id outside this project (a Gymnasium or Meta-World id)."""
+        return self.name
+
+    def native_action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The environment's own action bounds, which [-1, 1] is rescaled to (as an exported
+        policy acts in them)."""
+        return -np.ones(self.act_dim), np.ones(self.act_dim)
+
     def episode_context(self) -> np.ndarray | None:
         """What a reset drew besides the physics state (e.g. object and goal positions placed
         in the model), so that the episode can be re-rendered from its states alone."""

@@ -34,6 +34,9 @@ class GymTaskEnv(TaskEnv):
     def unwrapped(self) -> Any:
         return self._env.unwrapped
 
+    def native_action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._low.copy(), self._high.copy()
+
     def seed(self, seed: int) -> None:
         # Gymnasium seeds only through reset(seed=); remember it for the next reset.
         self._pending_seed = int(seed)

@@ -57,6 +57,14 @@ class MetaWorldTaskEnv(TaskEnv):
         self.seed(seed)
 
     @property
+    def env_id(self) -> str:
+        return f"{self.name}-v3"
+
+    def native_action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        space = self._env.action_space
+        return space.low.astype(np.float64), space.high.astype(np.float64)
+
+    @property
     def unwrapped(self) -> Any:
         return self._env
 

@@ -11,7 +11,18 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 from backend.service import errors
 from backend.service.auth import ClipSigner, ensure_admin
 from backend.service.deps import CallerCache
-from backend.service.routers import clips, demonstrations, health, me, metrics, queries, runs, teleop, tokens
+from backend.service.routers import (
+    clips,
+    demonstrations,
+    exports,
+    health,
+    me,
+    metrics,
+    queries,
+    runs,
+    teleop,
+    tokens,
+)
 from backend.service.teleop import TeleopSessions
 from backend.service.web import SecurityHeaders, install_docs, install_method_errors, install_ui
 from backend.settings import Settings
@@ -66,7 +77,7 @@ def create_app(
         factory, settings.teleop_idle_seconds, settings.teleop_token_seconds,
         lambda token_hash: app.state.caller_cache.evict(token_hash=token_hash),
     )  # fmt: skip
-    for r in (health, me, runs, queries, clips, demonstrations, metrics, tokens, teleop):
+    for r in (health, me, runs, exports, queries, clips, demonstrations, metrics, tokens, teleop):
         app.include_router(r.router, prefix=API_PREFIX)
     install_method_errors(app)
     if (settings.frontend_dir / "index.html").is_file():

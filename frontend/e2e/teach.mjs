@@ -264,6 +264,18 @@ try {
   await axe(page, "dashboard");
   step("dashboard");
 
+  // "Download policy": once the run has a checkpoint, the button saves the TorchScript file.
+  const exportReady = async () => (await fetch(`${BASE}/api/runs/${result.run_id}/export?format=policy`,
+    { headers: { Authorization: `Bearer ${TOKEN}` } })).status === 200;
+  for (let i = 0; i < 120 && !(await exportReady()); i++) await page.waitForTimeout(1000);
+  const [download] = await Promise.all([page.waitForEvent("download", { timeout: 60_000 }),
+    page.click("#policy-download")]);
+  const saved = join(OUT, "policy.pt");
+  await download.saveAs(saved);
+  result.policy = { name: download.suggestedFilename(), bytes: readFileSync(saved).length,
+    note: await page.textContent("#policy-note") };
+  step("downloaded the policy");
+
   // Teachers, from the run's page: invite one (token shown once, copied), see them listed, revoke.
   await page.fill("#invite-name", "ana");
   await page.click("#invite");

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import httpx
@@ -129,6 +130,14 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         }
         assert not any(bad.values()), bad
         assert result["evaluation_clip"], "the dashboard shows the latest evaluation clip"
+        # "Download policy" saved a TorchScript file that plain torch loads and runs.
+        policy = result["policy"]
+        assert policy["name"] == f"run-{result['run_id']}-point-reach-policy.pt" and policy["bytes"] > 1000, policy
+        assert policy["note"].startswith("Saved ") and "torch.jit.load" in policy["note"]
+        loaded = subprocess.run([sys.executable, "-I", "-c", "import sys, torch; p = torch.jit.load(sys.argv[1]); "
+                                 "print(p(torch.zeros(p.obs_dim)).tolist())", str(OUT / "policy.pt")],
+                                capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert loaded.returncode == 0 and len(json.loads(loaded.stdout)) == 2, loaded.stderr
         assert (OUT / "label.png").stat().st_size > 10_000 and (OUT / "dashboard.png").stat().st_size > 10_000
         assert result["csp_violations"] == [] and result["external_requests"] == []  # works under its CSP, offline
         assert result["status_after_pause"] in ("pausing", "paused") and result["resume_offered"]

@@ -1,4 +1,4 @@
-import { api, errorText, streamEvents, type Demonstration, type Run } from "../api";
+import { api, errorText, getToken, streamEvents, type Demonstration, type Run } from "../api";
 import { CHARTS, type Points } from "../logic/chart";
 import { LiveChart } from "./charts";
 import { phaseText } from "../logic/progress";
@@ -150,6 +150,35 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
   return { box, refresh };
 }
 
+/** "Download policy" (admin): the trained actor as a TorchScript file, fetched with the token
+ * (a plain link could not send it) and saved under the name the server gives. */
+function policyDownload(runId: number): HTMLElement {
+  const note = h("span", { class: "muted", id: "policy-note", role: "status" });
+  const button = h("button", { type: "button", class: "small", id: "policy-download", onclick: async () => {
+    button.disabled = true;
+    note.textContent = "Exporting…";
+    try {
+      const r = await fetch(`/api/runs/${runId}/export?format=policy`,
+        { headers: { Authorization: `Bearer ${getToken() ?? ""}` } });
+      if (!r.ok) {
+        note.textContent = `Not exported: ${errorText(await r.json().catch(() => null))}`;
+        return;
+      }
+      const name = /filename="?([^";]+)"?/.exec(r.headers.get("content-disposition") ?? "")?.[1] ?? `run-${runId}-policy.pt`;
+      const url = URL.createObjectURL(await r.blob());
+      const a = h("a", { href: url, download: name });
+      document.body.append(a);
+      a.click();
+      a.remove();
+      window.setTimeout(() => URL.revokeObjectURL(url), 10_000);
+      note.textContent = `Saved ${name}: load it with torch.jit.load(path); policy(obs) gives the action.`;
+    } finally {
+      button.disabled = false;
+    }
+  } }, "Download policy");
+  return h("p", {}, button, " ", note);
+}
+
 export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = false): Promise<() => void> {
   const head = h("div", { class: "card" });
   const demoList = h("div", {});
@@ -159,6 +188,7 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
   const teachers = isAdmin ? teachersBox(runId) : null;
+  const download = policyDownload(runId); // made once: a refresh must not drop its note
   mount(root, head, teleop.box, ...(teachers ? [teachers.box] : []), h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
     h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
   let clipId = -1;
@@ -182,7 +212,8 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
     if (run.data) head.replaceChildren(h("h1", {}, `#${run.data.id} ${run.data.name}`), summary(run.data),
       ...(run.data.error ? [h("p", { class: "warning", id: "dash-error" }, run.data.error)] : []),
       ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
-      h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")));
+      h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")),
+      ...(isAdmin ? [download] : []));
     if (demos.data) demoList.replaceChildren(demoTable(demos.data));
     if (run.data) teleop.show(run.data.demonstrations_refused ?? null);
     if (metrics.data) for (const c of live) c.update(metrics.data.series as Record<string, Points>);
