@@ -20,6 +20,7 @@ from backend.learner.config import (
     merge_config,
 )
 from backend.learner.config_schema import ConfigField, leaf_fields
+from backend.learner.snapshots import PolicyChoice
 
 DEFAULT_STEPS = 20_000
 """Default learning budget of ``ailp train``: a short run that shows the loop working."""
@@ -75,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--format", choices=["policy"], default="policy",
                    help="policy: the trained actor alone, run with torch.jit.load(path)(obs)")  # fmt: skip
     x.add_argument("--out", required=True, help="the file to write (e.g. policy.pt)")
+    x.add_argument(
+        "--which",
+        choices=[c.value for c in PolicyChoice],
+        default=PolicyChoice.LATEST.value,
+        help="latest: the actor at the latest evaluation; best: at the best one (success, then return)",
+    )
 
     d = sub.add_parser("demos", help="record demonstrations from the scripted (or degraded) expert")
     d.add_argument("--task", required=True)
@@ -327,7 +334,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from backend.policy_files import NoPolicyError, export_run_dir_policy
 
     try:
-        info = export_run_dir_policy(Path(args.run_dir), Path(args.out))
+        info = export_run_dir_policy(Path(args.run_dir), Path(args.out), PolicyChoice(args.which))
     except NoPolicyError as exc:
         raise ConfigError(f"RUN_DIR: {exc}") from None
     print(json.dumps(info))

@@ -38,6 +38,7 @@ from backend.learner.replay import ReplayBuffer, Transitions
 from backend.learner.rewards import StateEntropyReward
 from backend.learner.rollout import TrajectoryRecorder
 from backend.learner.sac import SAC, Batch
+from backend.learner.snapshots import SnapshotKeeper
 from backend.learner.trajectory import Trajectory
 from backend.learner.trajectory_store import TrajectoryStore
 
@@ -108,6 +109,7 @@ class Trainer:
         self.averager = Averager()
         self.recent_success: deque[float] = deque(maxlen=10)
         self.last_eval_success: float | None = None
+        self.snapshots = SnapshotKeeper()
         self._recorder: TrajectoryRecorder | None = None
         self.stopped = False
         """The last ``train`` call ended on request, not because the budget was spent."""
@@ -339,6 +341,9 @@ class Trainer:
             return
         metrics, trajs = evaluate(self.eval_env, self.policy_fn(), self.cfg.eval.episodes, self.expert_return)
         self.last_eval_success = metrics["eval/success"]
+        best = self.snapshots.offer(self.sac.actor, self.env_steps, self.learning_steps, metrics["eval/success"],
+                                    metrics["eval/return"])  # fmt: skip
+        metrics["eval/new_best"] = float(best)  # 1 where this evaluation became the best so far
         if self.on_evaluation is not None:
             self.on_evaluation(trajs)
         self.log.write({**self.base_record(), **metrics})
@@ -397,6 +402,7 @@ class Trainer:
             "next_eval_at": self.next_eval_at,
             "averager": (dict(self.averager.sums), dict(self.averager.counts)),
             "last_eval_success": self.last_eval_success,
+            "snapshots": self.snapshots.state_dict(),
         }
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
@@ -410,6 +416,7 @@ class Trainer:
         self.next_eval_at = int(s["next_eval_at"])
         self.averager.sums, self.averager.counts = dict(s["averager"][0]), dict(s["averager"][1])
         self.last_eval_success = s["last_eval_success"]
+        self.snapshots.load_state_dict(s.get("snapshots"))
 
 
 class RecentRate:

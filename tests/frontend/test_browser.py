@@ -132,7 +132,8 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert result["evaluation_clip"], "the dashboard shows the latest evaluation clip"
         # "Download policy" saved a TorchScript file that plain torch loads and runs.
         policy = result["policy"]
-        assert policy["name"] == f"run-{result['run_id']}-point-reach-policy.pt" and policy["bytes"] > 1000, policy
+        assert policy["name"] == f"run-{result['run_id']}-point-reach-latest-policy.pt", policy
+        assert policy["bytes"] > 1000, policy
         assert policy["note"].startswith("Saved ") and "torch.jit.load" in policy["note"]
         loaded = subprocess.run([sys.executable, "-I", "-c", "import sys, torch; p = torch.jit.load(sys.argv[1]); "
                                  "print(p(torch.zeros(p.obs_dim)).tolist())", str(OUT / "policy.pt")],

@@ -31,13 +31,16 @@ def test_the_admin_downloads_the_policy_a_run_learned(api: Any, tmp_path: Path) 
     trainer.train()
     r = api.get(f"/api/runs/{rid}/export", params={"format": "policy"})
     assert r.status_code == 200, r.text
-    assert f"run-{rid}-point-reach-policy.pt" in r.headers["content-disposition"]
+    assert f"run-{rid}-point-reach-latest-policy.pt" in r.headers["content-disposition"]
     policy = torch.jit.load(io.BytesIO(r.content))
     obs = torch.as_tensor(np.random.default_rng(1).normal(size=(100, trainer.env.obs_dim)), dtype=torch.float32)
     with torch.no_grad():
         ours = trainer.sac.actor.mean_action(obs)
         np.testing.assert_allclose(policy.normalized(obs).numpy(), ours.numpy(), atol=1e-6)
     assert '"env_steps": ' in policy.metadata() and f"service run {rid}" in policy.metadata()
+    best = api.get(f"/api/runs/{rid}/export", params={"format": "policy", "which": "best"})
+    assert best.status_code == 200, best.text
+    assert "best policy" in torch.jit.load(io.BytesIO(best.content)).metadata()
     assert api.get(f"/api/runs/{rid}/export", "teacher").status_code == 403
     r = api.get(f"/api/runs/{rid}/export", params={"format": "pickle"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "format"]

@@ -12,6 +12,7 @@ from typing import Annotated
 from fastapi import APIRouter, BackgroundTasks, HTTPException, Query, status
 from fastapi.responses import FileResponse
 
+from backend.learner.snapshots import PolicyChoice
 from backend.service.deps import AdminDep, ArtifactsDep, SessionDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES, responses
 from backend.service.run_progress import run_config_of
@@ -37,6 +38,9 @@ def export_run(
     artifacts: ArtifactsDep,
     background: BackgroundTasks,
     format: Annotated[ExportFormat, Query(description="What to export")] = ExportFormat.POLICY,
+    which: Annotated[PolicyChoice, Query(description="Which policy: the latest or the best evaluation's")] = (
+        PolicyChoice.LATEST
+    ),
 ) -> FileResponse:
     from backend.policy_files import NoPolicyError, export_service_policy
 
@@ -45,9 +49,9 @@ def export_run(
     if cfg is None:
         raise HTTPException(status.HTTP_409_CONFLICT, f"run {run_id} has a config this version cannot read")
     folder = Path(tempfile.mkdtemp(prefix="ailp-export-"))
-    out = folder / f"run-{run_id}-{cfg.task}-policy.pt"
+    out = folder / f"run-{run_id}-{cfg.task}-{which.value}-policy.pt"
     try:
-        export_service_policy(cfg, artifacts.run_dir(run_id), run_id, out)
+        export_service_policy(cfg, artifacts.run_dir(run_id), run_id, out, which)
     except NoPolicyError as exc:
         shutil.rmtree(folder, ignore_errors=True)
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None

@@ -154,11 +154,19 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
  * (a plain link could not send it) and saved under the name the server gives. */
 function policyDownload(runId: number): HTMLElement {
   const note = h("span", { class: "muted", id: "policy-note", role: "status" });
-  const button = h("button", { type: "button", class: "small", id: "policy-download", onclick: async () => {
+  const buttons = (["latest", "best"] as const).map((which) => {
+    const label = which === "latest" ? "Download policy (latest evaluation)" : "Download best policy";
+    const id = which === "latest" ? "policy-download" : "policy-best";
+    const button: HTMLButtonElement = h("button", { type: "button", class: "small", id,
+      title: which === "best" ? "The actor at the evaluation with the highest success rate (then return)" : undefined,
+      onclick: () => void save(which, button) }, label);
+    return button;
+  });
+  const save = async (which: "latest" | "best", button: HTMLButtonElement) => {
     button.disabled = true;
     note.textContent = "Exporting…";
     try {
-      const r = await fetch(`/api/runs/${runId}/export?format=policy`,
+      const r = await fetch(`/api/runs/${runId}/export?format=policy&which=${which}`,
         { headers: { Authorization: `Bearer ${getToken() ?? ""}` } });
       if (!r.ok) {
         note.textContent = `Not exported: ${errorText(await r.json().catch(() => null))}`;
@@ -175,8 +183,8 @@ function policyDownload(runId: number): HTMLElement {
     } finally {
       button.disabled = false;
     }
-  } }, "Download policy");
-  return h("p", {}, button, " ", note);
+  };
+  return h("p", {}, ...buttons, " ", note);
 }
 
 export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = false): Promise<() => void> {
