@@ -27,6 +27,7 @@ from sqlalchemy import create_engine, text
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.machine import machine_info  # noqa: E402
 from storage.artifacts import ArtifactStore  # noqa: E402
 from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
 from storage.models import QueryItem, QueryRecord, Role, RunAccess  # noqa: E402
@@ -173,7 +174,7 @@ def main() -> None:
                         c.execute(text(f"DROP SCHEMA {schema} CASCADE"))
                     admin.dispose()
         print(json.dumps(results[-1]))
-    Path(args.out).write_text(json.dumps({"results": results}, indent=2) + "\n")
+    Path(args.out).write_text(json.dumps({"machine": machine_info(), "results": results}, indent=2) + "\n")
 
 
 if __name__ == "__main__":
