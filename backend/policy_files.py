@@ -27,6 +27,8 @@ def _chosen(state: dict[str, Any], which: PolicyChoice) -> tuple[dict[str, Any] 
     snaps = trainer.get("snapshots") or {}
     snap = snaps.get(which.value)
     if snap is None:
+        if which is PolicyChoice.BEST and "snapshots" not in trainer:
+            raise NoPolicyError("this checkpoint is from before evaluations kept their policies: only the latest")
         if which is PolicyChoice.BEST:
             raise NoPolicyError("no evaluation yet, so there is no best policy to export")
         return None, int(trainer["env_steps"]), {"which": which.value, "evaluated": False}
