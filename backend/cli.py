@@ -72,7 +72,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=_nonneg_int, default=12345)
 
     x = sub.add_parser("export", help="export what a run learned: its policy as a TorchScript file")
-    x.add_argument("run_dir", metavar="RUN_DIR", help="a run folder written by `ailp train --out`")
+    x.add_argument("run_dir", metavar="RUN_DIR", nargs="?", help="a run folder written by `ailp train --out`")
+    x.add_argument("--api", help="or a service run: the service's base URL, e.g. http://127.0.0.1:8000")
+    x.add_argument("--token", help="with --api: the admin's token")
+    x.add_argument("--run", type=_positive_int, help="with --api: the run's id")
     x.add_argument("--format", choices=["policy"], default="policy",
                    help="policy: the trained actor alone, run with torch.jit.load(path)(obs)")  # fmt: skip
     x.add_argument("--out", required=True, help="the file to write (e.g. policy.pt)")
@@ -330,9 +333,47 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_from_service(args: argparse.Namespace) -> int:
+    import httpx
+
+    if args.run_dir is not None:
+        raise ConfigError("--api: give a run folder or --api, not both")
+    for flag in ("token", "run"):
+        if getattr(args, flag) is None:
+            raise ConfigError(f"--{flag}: needed with --api")
+    out = Path(args.out)
+    tmp = out.with_name(out.name + ".part")
+    params = {"format": args.format, "which": args.which}
+    try:
+        with httpx.stream("GET", f"{args.api.rstrip('/')}/api/runs/{args.run}/export", params=params,
+                          headers={"Authorization": f"Bearer {args.token}"}, timeout=120) as r:  # fmt: skip
+            if r.status_code != 200:
+                r.read()
+                try:
+                    detail = r.json().get("detail")
+                except ValueError:
+                    detail = r.text[:200]
+                flag = "--token" if r.status_code in (401, 403) else "--run" if r.status_code in (404, 409) else "--api"
+                raise ConfigError(f"{flag}: the service said {r.status_code}: {detail}")
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with tmp.open("wb") as f:
+                for chunk in r.iter_bytes():
+                    f.write(chunk)
+    except httpx.HTTPError as exc:
+        tmp.unlink(missing_ok=True)
+        raise ConfigError(f"--api: {exc}") from None
+    tmp.replace(out)
+    print(json.dumps({"path": str(out), "bytes": out.stat().st_size, "run": args.run, "which": args.which}))
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from backend.policy_files import NoPolicyError, export_run_dir_policy
 
+    if args.api is not None:
+        return _export_from_service(args)
+    if args.run_dir is None:
+        raise ConfigError("RUN_DIR: give a run folder, or --api with --token and --run")
     try:
         info = export_run_dir_policy(Path(args.run_dir), Path(args.out), PolicyChoice(args.which))
     except NoPolicyError as exc:

@@ -123,6 +123,19 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
         assert len(metrics["train/ldre_pref_loss"]) >= 1  # the LDRE trained on the labels
         counts = http.get(f"/api/runs/{rid}").json()["feedback"]
         assert counts["labels_used"] == len(labels) - len(unused)
+        # The taught policy leaves the service: its best evaluation's, exported over HTTP and evaluated.
+        policy = tmp_path / "best.pt"
+        cli = [sys.executable, "-m", "backend.cli"]
+        got = subprocess.run([*cli, "export", "--api", api, "--token", ADMIN, "--run", str(rid), "--which", "best",
+                              "--out", str(policy)], env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert got.returncode == 0 and policy.is_file(), got.stderr
+        ev = subprocess.run([*cli, "eval", "--policy", str(policy), "--episodes", "2"], env=env, capture_output=True,
+                            text=True, timeout=300)  # fmt: skip
+        assert ev.returncode == 0 and '"task": "point-reach"' in ev.stdout, ev.stderr
+        refused = subprocess.run([*cli, "export", "--api", api, "--token", "ailp_nobody", "--run", str(rid),
+                                  "--out", str(tmp_path / "no.pt")], env=env, capture_output=True, text=True,
+                                 timeout=120)  # fmt: skip
+        assert refused.returncode == 2 and "--token" in refused.stderr and not (tmp_path / "no.pt").exists()
     finally:
         for p in reversed(procs):
             _kill(p, signal.SIGTERM)
