@@ -344,6 +344,7 @@ class Trainer:
         best = self.snapshots.offer(self.sac.actor, self.env_steps, self.learning_steps, metrics["eval/success"],
                                     metrics["eval/return"])  # fmt: skip
         metrics["eval/new_best"] = float(best)  # 1 where this evaluation became the best so far
+        metrics["eval/best_success"] = self.snapshots.best.success if self.snapshots.best else metrics["eval/success"]
         if self.on_evaluation is not None:
             self.on_evaluation(trajs)
         self.log.write({**self.base_record(), **metrics})

@@ -272,8 +272,10 @@ try {
     page.click("#policy-download")]);
   const saved = join(OUT, "policy.pt");
   await download.saveAs(saved);
+  await page.waitForFunction(() => !document.querySelector("#policy-best").disabled, null, { timeout: 30_000 })
+    .catch(() => undefined);
   result.policy = { name: download.suggestedFilename(), bytes: readFileSync(saved).length,
-    note: await page.textContent("#policy-note") };
+    note: await page.textContent("#policy-note"), best: await page.textContent("#policy-best") };
   step("downloaded the policy");
 
   // Teachers, from the run's page: invite one (token shown once, copied), see them listed, revoke.

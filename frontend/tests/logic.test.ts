@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { CHARTS, align, fmt, showPoints } from "../src/logic/chart";
+import { CHARTS, align, bestText, fmt, showPoints } from "../src/logic/chart";
 import { SyncClock, type Media } from "../src/logic/clock";
 import { ANSWER_LABEL, actionForKey, isAnswer, keyDecision, shortcutsFor, type Mode } from "../src/logic/keys";
 import { RankingDraft, RatingDraft } from "../src/logic/drafts";
@@ -205,6 +205,17 @@ describe("LabelRate", () => {
     expect(waitingMessage({ rendering: 0, rendering_now: 0 }, { ...run, status: "completed" })).toContain("ended");
     expect(waitingMessage({ rendering: 0, rendering_now: 0 }, { ...run, pretraining: "explores" })).toBe("explores");
     expect(waitingMessage({ rendering: 0, rendering_now: 0 }, null)).toContain("your runs");
+  });
+});
+
+describe("the best policy kept", () => {
+  it("is the last evaluation marked as a new best", () => {
+    expect(bestText({})).toBeNull();
+    const series = {
+      "eval/success": [{ step: 1000, value: 0.5 }, { step: 2000, value: 1 }, { step: 3000, value: 0 }],
+      "eval/new_best": [{ step: 1000, value: 1 }, { step: 2000, value: 1 }, { step: 3000, value: 0 }],
+    };
+    expect(bestText(series)).toBe("success 100 % at 2,000 learning steps");
   });
 });
 

@@ -135,6 +135,7 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         assert policy["name"] == f"run-{result['run_id']}-point-reach-latest-policy.pt", policy
         assert policy["bytes"] > 1000, policy
         assert policy["note"].startswith("Saved ") and "torch.jit.load" in policy["note"]
+        assert re.fullmatch(r"Download best policy \(success \d+ % at [\d,]+ learning steps\)", policy["best"]), policy
         loaded = subprocess.run([sys.executable, "-I", "-c", "import sys, torch; p = torch.jit.load(sys.argv[1]); "
                                  "print(p(torch.zeros(p.obs_dim)).tolist())", str(OUT / "policy.pt")],
                                 capture_output=True, text=True, timeout=120)  # fmt: skip

@@ -19,7 +19,9 @@ export interface ChartSpec {
 
 export const CHARTS: ChartSpec[] = [
   { title: "Evaluation success rate", yLabel: "success rate (0-1)", yRange: [0, 1],
-    lines: [{ metric: "eval/success", label: "success", color: "#1f6fd1" }] },
+    lines: [{ metric: "eval/success", label: "success", color: "#1f6fd1" },
+      // The best evaluation so far: the policy "Download best policy" gives.
+      { metric: "eval/best_success", label: "best kept", color: "#ff7f0e" }] },
   { title: "Normalised return", yLabel: "return / expert's", lines: [{ metric: "eval/normalized_return", label: "normalised return", color: "#2ca02c" }],
     fallback: { spec: { yLabel: "return", lines: [{ metric: "eval/return", label: "return (no expert to normalise by)", color: "#5a6375" }] } } },
   { title: "Feedback", yLabel: "count", lines: [
@@ -60,4 +62,15 @@ export function fmt(v: number | null | undefined): string {
   if (a >= 1e3) return `${(v / 1e3).toFixed(1)}k`;
   if (a >= 10 || v === 0) return v.toFixed(0);
   return v.toFixed(2);
+}
+
+/** The best evaluation so far, from the learner's eval/new_best marks: "success 100 % at 12,000
+ * steps", or null before any. */
+export function bestText(series: Record<string, Points>): string | null {
+  const marks = (series["eval/new_best"] ?? []).filter((p) => p.value === 1);
+  const last = marks[marks.length - 1];
+  if (!last) return null;
+  const success = (series["eval/success"] ?? []).find((p) => p.step === last.step);
+  const rate = success ? `success ${Math.round(success.value * 100)} %` : "the best evaluation";
+  return `${rate} at ${last.step.toLocaleString("en")} learning steps`;
 }

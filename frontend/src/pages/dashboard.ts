@@ -1,5 +1,5 @@
 import { api, errorText, getToken, streamEvents, type Demonstration, type Run } from "../api";
-import { CHARTS, type Points } from "../logic/chart";
+import { bestText, CHARTS, type Points } from "../logic/chart";
 import { LiveChart } from "./charts";
 import { phaseText } from "../logic/progress";
 import { h, mount } from "../dom";
@@ -152,7 +152,7 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
 
 /** "Download policy" (admin): the trained actor as a TorchScript file, fetched with the token
  * (a plain link could not send it) and saved under the name the server gives. */
-function policyDownload(runId: number): HTMLElement {
+function policyDownload(runId: number): { box: HTMLElement; showBest(text: string | null): void } {
   const note = h("span", { class: "muted", id: "policy-note", role: "status" });
   const buttons = (["latest", "best"] as const).map((which) => {
     const label = which === "latest" ? "Download policy (latest evaluation)" : "Download best policy";
@@ -184,7 +184,13 @@ function policyDownload(runId: number): HTMLElement {
       button.disabled = false;
     }
   };
-  return h("p", {}, ...buttons, " ", note);
+  return {
+    box: h("p", {}, ...buttons, " ", note),
+    showBest: (text) => {
+      buttons[1].textContent = text ? `Download best policy (${text})` : "Download best policy";
+      buttons[1].disabled = text === null; // nothing evaluated yet: there is no best
+    },
+  };
 }
 
 export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = false): Promise<() => void> {
@@ -221,10 +227,14 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
       ...(run.data.error ? [h("p", { class: "warning", id: "dash-error" }, run.data.error)] : []),
       ...[rejectedDemos(demos.data ?? [])].filter((x): x is HTMLElement => x !== null),
       h("p", {}, h("a", { href: `#/label/${runId}`, class: "button" }, "Label this run")),
-      ...(isAdmin ? [download] : []));
+      ...(isAdmin ? [download.box] : []));
     if (demos.data) demoList.replaceChildren(demoTable(demos.data));
     if (run.data) teleop.show(run.data.demonstrations_refused ?? null);
-    if (metrics.data) for (const c of live) c.update(metrics.data.series as Record<string, Points>);
+    if (metrics.data) {
+      const series = metrics.data.series as Record<string, Points>;
+      for (const c of live) c.update(series);
+      download.showBest(bestText(series));
+    }
     if (clip.data && clip.data.trajectory_id !== clipId) {
       clipId = clip.data.trajectory_id;
       video.src = clip.data.url;
