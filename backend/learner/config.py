@@ -171,7 +171,8 @@ class LDREConfig:
     margin: float = bounded(0.1, ge=0, le=1000)
     """Hinge margin m, on the per-step mean scale of R (see ``preferences.py``)."""
     max_preferences: int = bounded(300, ge=1, le=1_000_000)
-    """Only the most recent this many (non-skipped) preferences are used (section 5)."""
+    """Only the most recent this many (non-skipped) answers are used (section 5), each with all
+    the comparisons it expanded to (a pair's answer is one; a ranking of k, k(k-1)/2)."""
     action_clip: float = bounded(1.0 - 1e-4, gt=0, lt=1)
     """Stored actions are clipped to +-this before atanh in log pi (experts act at exactly +-1)."""
     updates_per_interval: int = bounded(1, ge=1, le=1000)
@@ -196,7 +197,8 @@ class PebbleConfig:
     """Look for new labels every this many environment steps; the reward is trained only when
     some arrived (the paper's schedule), and the replay is relabelled by it."""
     max_preferences: int = bounded(10_000, ge=1, le=1_000_000)
-    """The most recent this many (non-skipped) labels train the reward (B-Pref keeps them all)."""
+    """The most recent this many (non-skipped) answers, with all their comparisons, train the
+    reward (B-Pref keeps them all)."""
 
 
 @dataclass(frozen=True)

@@ -74,12 +74,17 @@ _LEGACY_LABELS: dict[str, Response] = {
 
 class PreferenceBuffer:
     """Every response taken (for counting and checkpoints), the comparisons they expanded to,
-    and the window of the most recent ``max_preferences`` comparisons the losses read."""
+    and the window the losses read: the comparisons of the most recent ``max_preferences``
+    answers that made any (the paper's 300 most recent preferences, where an answer to a pair
+    is one). A window of comparisons instead would keep only the last 50 rankings of 4 clips,
+    or a few ratings, at the budget where it keeps 300 pairs."""
 
     def __init__(self, max_preferences: int) -> None:
         self.max_preferences = max_preferences
         self.answers: list[TakenAnswer] = []
         self.comparisons: list[Comparison] = []
+        self._made: list[int] = []
+        """How many comparisons each answer that made any expanded to, in order."""
         self._rated: dict[int, list[tuple[int, int]]] = {}
         """Per round, (trajectory id, score) of every clip rated so far."""
 
@@ -91,10 +96,13 @@ class PreferenceBuffer:
             rated.extend(zip(answer.ids, answer.response.scores, strict=True))
         self.answers.append(answer)
         self.comparisons.extend(made)
+        if made:
+            self._made.append(len(made))
         return made
 
     def window(self) -> list[Comparison]:
-        return self.comparisons[-self.max_preferences :]
+        n = sum(self._made[-self.max_preferences :])
+        return self.comparisons[len(self.comparisons) - n :]
 
     def sample(self, n: int, rng: np.random.Generator) -> list[Comparison]:
         win = self.window()
@@ -129,7 +137,7 @@ class PreferenceBuffer:
         return {"answers": [(a.query_id, list(a.ids), response_to_json(a.response), a.round) for a in self.answers]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.answers, self.comparisons, self._rated = [], [], {}
+        self.answers, self.comparisons, self._rated, self._made = [], [], {}, []
         if "all" in state:  # a checkpoint of labelled pairs
             for a, b, label, qid in state["all"]:
                 self.add(TakenAnswer(int(qid), (int(a), int(b)), _LEGACY_LABELS[label]))

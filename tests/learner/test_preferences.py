@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from backend.learner.config import PrefLoss
-from backend.learner.feedback import CantTell, Choice, PreferenceResponse
+from backend.learner.feedback import CantTell, Choice, PreferenceResponse, RankingResponse
 from backend.learner.preferences import PreferenceBuffer, TakenAnswer, preference_loss
 
 FIRST, SECOND, EQUAL = 1.0, 0.0, 0.5
@@ -41,6 +41,22 @@ def test_cant_tell_never_enters_the_loss_nor_the_window() -> None:
     counts = buf.counts()
     assert counts["feedback/skip"] == 5 and counts["feedback/first"] == 5 and counts["feedback/in_window"] == 3
     assert counts["feedback/answers"] == counts["feedback/labels"] == 10 and counts["feedback/comparisons"] == 5
+
+
+def test_the_window_holds_the_latest_answers_with_all_their_comparisons() -> None:
+    """The paper's 300 most recent preferences are answers: a ranking of 4 keeps its 6
+    comparisons (a window of 300 comparisons kept only the last 50 rankings, a few ratings)."""
+    buf = PreferenceBuffer(max_preferences=2)
+    for i in range(3):
+        ids = tuple(range(10 * i, 10 * i + 4))
+        buf.add(TakenAnswer(i, ids, RankingResponse(((0,), (1,), (2,), (3,)))))
+        buf.add(TakenAnswer(100 + i, ids[:2], CantTell()))  # takes no place in the window
+    win = buf.window()
+    assert len(win) == 12 and {c.first // 10 for c in win} == {1, 2}  # the last two rankings, whole
+    assert buf.counts()["feedback/in_window"] == 12 and buf.counts()["feedback/comparisons"] == 18
+    again = PreferenceBuffer(max_preferences=2)
+    again.load_state_dict(buf.state_dict())
+    assert again.window() == win
 
 
 def test_sigmoid_is_bradley_terry() -> None:
