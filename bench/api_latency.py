@@ -16,17 +16,16 @@ import sys
 import tempfile
 import threading
 import time
-import uuid
 from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
-from sqlalchemy import create_engine, text
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.databases import scratch_database  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from storage.artifacts import ArtifactStore  # noqa: E402
 from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
@@ -35,7 +34,6 @@ from tests import factories as f  # noqa: E402
 from tests.processes import free_port, wait_healthy  # noqa: E402
 
 ADMIN = "ailp_bench-admin"
-PG = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 
 
 def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int) -> list[str]:
@@ -155,24 +153,8 @@ def main() -> None:
     results = []
     grid = [(k, t, c) for k in args.databases for t in args.think_ms for c in (False, True)]
     for kind, think, combined in grid:
-        with tempfile.TemporaryDirectory() as d:
-            tmp = Path(d)
-            if kind == "sqlite":
-                results.append(
-                    measure(kind, f"sqlite:///{tmp / 'ailp.db'}", args.teachers, args.rounds, think, combined, tmp)
-                )
-            else:
-                schema = f"bench_{uuid.uuid4().hex[:8]}"
-                admin = create_engine(PG, isolation_level="AUTOCOMMIT")
-                with admin.connect() as c:
-                    c.execute(text(f"CREATE SCHEMA {schema}"))
-                try:
-                    url = f"{PG}?options=-csearch_path%3D{schema}"
-                    results.append(measure(kind, url, args.teachers, args.rounds, think, combined, tmp))
-                finally:
-                    with admin.connect() as c:
-                        c.execute(text(f"DROP SCHEMA {schema} CASCADE"))
-                    admin.dispose()
+        with tempfile.TemporaryDirectory() as d, scratch_database(kind, Path(d)) as url:
+            results.append(measure(kind, url, args.teachers, args.rounds, think, combined, Path(d)))
         print(json.dumps(results[-1]))
     Path(args.out).write_text(json.dumps({"machine": machine_info(), "results": results}, indent=2) + "\n")
 

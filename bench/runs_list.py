@@ -17,17 +17,16 @@ import subprocess
 import sys
 import tempfile
 import time
-import uuid
 from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
-from sqlalchemy import create_engine, text
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.databases import scratch_database  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from storage.artifacts import ArtifactStore  # noqa: E402
 from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
@@ -36,7 +35,6 @@ from tests import factories as f  # noqa: E402
 from tests.processes import free_port, wait_healthy  # noqa: E402
 
 ADMIN = "ailp_bench-admin"
-PG = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 STATES = (QueryStatus.PENDING, QueryStatus.LEASED, QueryStatus.ANSWERED, QueryStatus.ANSWERED)
 
 
@@ -112,22 +110,8 @@ def main() -> None:
     results = []
     for kind in args.databases:
         for limit in args.limits:
-            with tempfile.TemporaryDirectory() as d:
-                tmp = Path(d)
-                if kind == "sqlite":
-                    results.append(measure(kind, f"sqlite:///{tmp / 'ailp.db'}", args.runs, args.requests, limit, tmp))
-                else:
-                    schema = f"bench_{uuid.uuid4().hex[:8]}"
-                    admin = create_engine(PG, isolation_level="AUTOCOMMIT")
-                    with admin.connect() as c:
-                        c.execute(text(f"CREATE SCHEMA {schema}"))
-                    try:
-                        url = f"{PG}?options=-csearch_path%3D{schema}"
-                        results.append(measure(kind, url, args.runs, args.requests, limit, tmp))
-                    finally:
-                        with admin.connect() as c:
-                            c.execute(text(f"DROP SCHEMA {schema} CASCADE"))
-                        admin.dispose()
+            with tempfile.TemporaryDirectory() as d, scratch_database(kind, Path(d)) as url:
+                results.append(measure(kind, url, args.runs, args.requests, limit, Path(d)))
             print(json.dumps(results[-1]), flush=True)
     Path(args.out).write_text(json.dumps({"machine": machine_info(), "results": results}, indent=2) + "\n")
 

@@ -2,31 +2,12 @@
 // clips by keyboard alone, and ranks 4 clips on a phone by tapping them. Each run is created
 // through the create form. What each step showed goes to OUT_DIR/result.json; the answers stored
 // are checked by tests/frontend/test_browser_kinds.py.
-import { chromium } from "playwright-core";
-import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
-import { createRequire } from "node:module";
+import { writeFileSync } from "node:fs";
 import { join } from "node:path";
+import { BASE, CONFIG, OUT, TOKEN, launch, recorder } from "./harness.mjs";
 
-const AXE = readFileSync(createRequire(import.meta.url).resolve("axe-core/axe.min.js"), "utf8");
-const BASE = process.env.BASE_URL;
-const TOKEN = process.env.ADMIN_TOKEN;
-const OUT = process.env.OUT_DIR;
-const CONFIG = process.env.RUN_CONFIG ?? "";
-mkdirSync(OUT, { recursive: true });
-
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
-  headless: true,
-  args: ["--no-sandbox", "--autoplay-policy=no-user-gesture-required"],
-});
-const result = { steps: [], axe: {}, runs: {} };
-const step = (name) => { result.steps.push(name); console.log("step:", name); };
-const axe = async (page, name) => {
-  await page.evaluate(AXE);
-  result.axe[name] = await page.evaluate(async () =>
-    (await window.axe.run(document, { resultTypes: ["violations"] })).violations.map((v) =>
-      ({ id: v.id, impact: v.impact, nodes: v.nodes.length, first: v.nodes[0]?.target?.join(" ") })));
-};
+const browser = await launch();
+const { result, step, axe } = recorder({ runs: {} });
 
 // A run made through the create form, as a person makes it.
 const createRun = async (page, name, kind, clips) => {

@@ -1,36 +1,12 @@
 // The browser test: a real Chromium (Debian's), driven by playwright-core, teaches a run through
 // the UI: sign in, create a run, wait for a pair, label with the mouse and the keyboard, undo one,
 // watch the counts; screenshots and timings go to OUT_DIR. Started by tests/frontend/test_browser.py.
-import { chromium } from "playwright-core";
 import { mkdirSync, readFileSync, writeFileSync } from "node:fs";
-import { createRequire } from "node:module";
 import { join } from "node:path";
+import { BASE, CONFIG, OUT, TOKEN, launch, recorder } from "./harness.mjs";
 
-// axe-core from node_modules, evaluated in the page (CDP evaluation is outside the page's CSP).
-const AXE = readFileSync(createRequire(import.meta.url).resolve("axe-core/axe.min.js"), "utf8");
-
-const BASE = process.env.BASE_URL;
-const TOKEN = process.env.ADMIN_TOKEN;
-const OUT = process.env.OUT_DIR;
-const CONFIG = process.env.RUN_CONFIG ?? "";
-mkdirSync(OUT, { recursive: true });
-
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM ?? "/usr/bin/chromium",
-  headless: true,
-  args: ["--no-sandbox", "--autoplay-policy=no-user-gesture-required"],
-});
-const result = { steps: [], axe: {} };
-const step = (name) => { result.steps.push(name); console.log("step:", name); };
-// Accessibility of the page as shown now: each rule broken, its impact and how many elements.
-const axe = async (page, name) => {
-  await page.evaluate(AXE);
-  const found = await page.evaluate(async () =>
-    (await window.axe.run(document, { resultTypes: ["violations"] })).violations.map((v) =>
-      ({ id: v.id, impact: v.impact, nodes: v.nodes.length, first: v.nodes[0]?.target?.join(" ") })));
-  result.axe[name] = found;
-  if (found.length) console.log(`axe ${name}:`, JSON.stringify(found));
-};
+const browser = await launch();
+const { result, step, axe } = recorder();
 try {
   const page = await browser.newPage({ viewport: { width: 1280, height: 800 },
     permissions: ["clipboard-read", "clipboard-write"] });
