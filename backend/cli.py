@@ -19,8 +19,9 @@ from backend.learner.config import (
     load_config_file,
     merge_config,
 )
-from backend.learner.config_schema import ConfigField, leaf_fields
+from backend.learner.config_schema import ConfigField, field_docs, leaf_fields
 from backend.learner.snapshots import PolicyChoice
+from backend.teaching_data.formats import ExportFormat
 
 DEFAULT_STEPS = 20_000
 """Default learning budget of ``ailp train``: a short run that shows the loop working."""
@@ -71,14 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=_positive_int, default=10)
     e.add_argument("--seed", type=_nonneg_int, default=12345)
 
-    x = sub.add_parser("export", help="export what a run learned: its policy as a TorchScript file")
+    x = sub.add_parser("export", help="export what a run was taught (its dataset) or learned (its policy)")
     x.add_argument("run_dir", metavar="RUN_DIR", nargs="?", help="a run folder written by `ailp train --out`")
     x.add_argument("--api", help="or a service run: the service's base URL, e.g. http://127.0.0.1:8000")
     x.add_argument("--token", help="with --api: the admin's token")
     x.add_argument("--run", type=_positive_int, help="with --api: the run's id")
-    x.add_argument("--format", choices=["policy"], default="policy",
-                   help="policy: the trained actor alone, run with torch.jit.load(path)(obs)")  # fmt: skip
-    x.add_argument("--out", required=True, help="the file to write (e.g. policy.pt)")
+    x.add_argument("--format", choices=[f.value for f in ExportFormat], default=ExportFormat.POLICY.value,
+                   help="; ".join(f"{f.value}: {field_docs(ExportFormat)[f.name]}" for f in ExportFormat))  # fmt: skip
+    x.add_argument("--out", required=True, help="the file (policy) or the new folder (datasets) to write")
+    x.add_argument("--licence", default="unknown", help="the dataset card's licence (a Hugging Face licence id)")
     x.add_argument(
         "--which",
         choices=[c.value for c in PolicyChoice],
@@ -265,14 +267,15 @@ def _fresh_run_dir(base: Path) -> Path:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from backend.compose import build_trainer, resume_trainer
+    from backend.compose import build_trainer, check_config, check_init_from, resume_trainer
 
     if args.resume:
         if not args.out:
             raise ConfigError("--resume needs --out RUN_DIR")
         trainer = resume_trainer(Path(args.out), steps=args.steps)
     else:
-        cfg = _run_config(args)
+        cfg = check_config(_run_config(args))
+        check_init_from(cfg.init_from, cfg.task)
         if args.out:
             out = Path(args.out)
             if (out / "checkpoint.pt").exists():

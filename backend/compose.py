@@ -27,11 +27,13 @@ from backend.learner.config import (
     validate,
 )
 from backend.learner.feedback import FeedbackSource
+from backend.learner.imported import ImportedFeedback
 from backend.learner.metrics import MetricsLog, MetricsSink
 from backend.learner.query import DisagreementSelector, EntropySelector, QuerySelector, UniformSelector
 from backend.learner.trainer import PretrainCache, Trainer
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
 from backend.teachers import TEACHER_PRESETS, make_teacher
+from backend.teaching_data.records import TeachingData
 
 SELECTORS: dict[QuerySelection, type[QuerySelector]] = {
     QuerySelection.ENTROPY: EntropySelector,
@@ -65,6 +67,46 @@ def check_config(cfg: RunConfig) -> RunConfig:
     if cfg.demo_file is not None and not Path(cfg.demo_file).is_file():
         raise ConfigError(f"demo-file: no such file {cfg.demo_file}")
     return replace(cfg, task=task)
+
+
+SERVICE_DATASET = "run:"
+"""``init_from`` of a service run: ``run:ID``, another run of the same service (its worker reads it)."""
+
+
+def check_init_from(init_from: str | None, task: str) -> None:
+    """A new run's dataset folder is an export whose card names this task (its tables are checked
+    whole when the run starts; a resumed run never reads it again); the service checks its own."""
+    from backend.teaching_data.hf import DatasetError, read_card
+
+    if init_from is None or init_from.startswith(SERVICE_DATASET):
+        return
+    try:
+        card = read_card(Path(init_from))
+    except DatasetError as exc:
+        raise ConfigError(f"init-from: {exc}") from None
+    if card["task"] != task:
+        raise ConfigError(f"init-from: the dataset teaches {card['task']}, this run's task is {task}")
+
+
+def dataset_loader(
+    cfg: RunConfig, obs_dim: int, act_dim: int, reader: Callable[[str], TeachingData] | None = None
+) -> Callable[[], ImportedFeedback]:
+    """What the trainer calls, once, to take ``cfg.init_from``: the whole dataset read and checked
+    (an hf folder, or through ``reader``: the service's runs), or a ConfigError naming the problem."""
+    from backend.teaching_data.hf import DatasetError, read_hf
+    from backend.teaching_data.importing import imported_feedback
+
+    ref = cfg.init_from
+    assert ref is not None
+
+    def load() -> ImportedFeedback:
+        try:
+            data = reader(ref) if reader is not None else read_hf(Path(ref))
+            return imported_feedback(data, cfg.task, obs_dim, act_dim)
+        except DatasetError as exc:
+            raise ConfigError(f"init-from: {exc}") from None
+
+    return load
 
 
 def check_device(device: str) -> None:
@@ -139,10 +181,11 @@ def build_trainer(
     selector: QuerySelector | None = None,
     metrics_sink: MetricsSink | None = None,
     on_checkpoint: Callable[[Trainer, Path], None] | None = None,
+    dataset_reader: Callable[[str], TeachingData] | None = None,
 ) -> Trainer:
     """The one place where a run's parts are chosen. The CLI passes a simulated teacher (or
-    none: the config's), the service's worker its database feedback source, metrics sink and
-    a hook that records each checkpoint."""
+    none: the config's), the service's worker its database feedback source, metrics sink, a
+    hook that records each checkpoint and the reader of its own runs' datasets (``init_from``)."""
     cfg = check_config(cfg)
     demos, file_expert_return = load_demos(cfg)
     expert_return = expert_mean_return(cfg.task) or file_expert_return
@@ -168,7 +211,10 @@ def build_trainer(
     cache = PretrainCache(pretrain_cache_path(cfg)) if shares_pretraining(cfg) else None
     log = MetricsLog(run_dir / METRICS_NAME if run_dir is not None else None, metrics_sink)
     algorithm = ALGORITHMS[cfg.method]
-    return Trainer(cfg, env, eval_env, feedback, selector, algorithm, demos, expert_return, log, checkpoint, cache)
+    trainer = Trainer(cfg, env, eval_env, feedback, selector, algorithm, demos, expert_return, log, checkpoint, cache)
+    if cfg.init_from is not None:
+        trainer.init_from = dataset_loader(cfg, env.obs_dim, env.act_dim, dataset_reader)
+    return trainer
 
 
 def config_of_run(run_dir: Path) -> RunConfig:

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import tempfile
 from pathlib import Path
 
 from backend.learner.config import ConfigError
 from backend.learner.snapshots import PolicyChoice
+from backend.teaching_data.formats import ExportFormat
 
 
 def _export_from_service(args: argparse.Namespace) -> int:
@@ -21,6 +24,8 @@ def _export_from_service(args: argparse.Namespace) -> int:
             raise ConfigError(f"--{flag}: needed with --api")
     out = Path(args.out)
     tmp = out.with_name(out.name + ".part")
+    if ExportFormat(args.format).is_dataset:
+        _fresh_folder(out).rmdir()  # checks --out before the download
     params = {"format": args.format, "which": args.which}
     try:
         with httpx.stream("GET", f"{args.api.rstrip('/')}/api/runs/{args.run}/export", params=params,
@@ -40,8 +45,73 @@ def _export_from_service(args: argparse.Namespace) -> int:
     except httpx.HTTPError as exc:
         tmp.unlink(missing_ok=True)
         raise ConfigError(f"--api: {exc}") from None
-    tmp.replace(out)
-    print(json.dumps({"path": str(out), "bytes": out.stat().st_size, "run": args.run, "which": args.which}))
+    if not ExportFormat(args.format).is_dataset:
+        tmp.replace(out)
+        print(json.dumps({"path": str(out), "bytes": out.stat().st_size, "run": args.run, "which": args.which}))
+        return 0
+    size = tmp.stat().st_size
+    folder = _fresh_folder(out)
+    try:
+        _unzip(tmp, folder)
+        if out.exists():
+            out.rmdir()
+        folder.replace(out)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    finally:
+        tmp.unlink(missing_ok=True)
+    print(json.dumps({"path": str(out), "zip_bytes": size, "run": args.run, "format": args.format}))
+    return 0
+
+
+def _unzip(archive: Path, into: Path) -> None:
+    import zipfile
+
+    # The service's zip holds one folder (named after the run); its contents become --out.
+    with zipfile.ZipFile(archive) as z:
+        for info in z.infolist():
+            inner = info.filename.split("/", 1)[1] if "/" in info.filename else ""
+            target = (into / inner).resolve()
+            if not inner or into.resolve() not in target.parents:
+                raise ConfigError(f"--api: the export holds a path outside its folder: {info.filename!r}")
+            if info.is_dir():
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with z.open(info) as src, target.open("wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+
+
+def _fresh_folder(out: Path) -> Path:
+    """A new folder beside ``out`` to write into, renamed to ``out`` once complete, so that a
+    failed export leaves nothing behind."""
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ConfigError(f"--out: {out} exists and is not an empty folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+
+
+def _export_dataset(args: argparse.Namespace, fmt: ExportFormat) -> int:
+    from backend.teaching_data.formats import write_dataset
+    from backend.teaching_data.sources import RunFolderData
+
+    run_dir, out = Path(args.run_dir), Path(args.out)
+    from backend.compose import config_of_run
+    from backend.learner.checkpoint import CHECKPOINT_NAME
+
+    config_of_run(run_dir)  # a ConfigError naming RUN_DIR if it is not a run folder
+    if not (run_dir / CHECKPOINT_NAME).is_file():
+        raise ConfigError(f"RUN_DIR: {run_dir} has no checkpoint yet: nothing to export")
+    tmp = _fresh_folder(out)
+    try:
+        written = write_dataset(RunFolderData(run_dir, args.licence), fmt, tmp)
+        if out.exists():
+            out.rmdir()
+        tmp.replace(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    print(json.dumps({**written, "path": str(out)}))
     return 0
 
 
@@ -52,6 +122,9 @@ def cmd_export(args: argparse.Namespace) -> int:
         return _export_from_service(args)
     if args.run_dir is None:
         raise ConfigError("RUN_DIR: give a run folder, or --api with --token and --run")
+    fmt = ExportFormat(args.format)
+    if fmt.is_dataset:
+        return _export_dataset(args, fmt)
     try:
         info = export_run_dir_policy(Path(args.run_dir), Path(args.out), PolicyChoice(args.which))
     except NoPolicyError as exc:

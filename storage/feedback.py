@@ -298,3 +298,39 @@ def metric_rows(session: Session, run_id: int, names: Sequence[str] | None, sinc
 
 def series_wanted(name: str, names: Sequence[str]) -> bool:
     return any(name == n or (n.endswith("/") and name.startswith(n)) for n in names)
+
+
+@dataclass(frozen=True)
+class TeachingRows:
+    """What a run's teaching dataset is made of (``backend/teaching_data/service_run.py``): its
+    stored trajectories, demonstrations and standing answers, in id order."""
+
+    trajectories: list[TrajectoryRecord]
+    demonstrations: list[DemonstrationRecord]
+    answers: list[tuple[LabelRecord, QueryRecord]]
+    """Each standing label with its query (whose ``items`` are its clips, in the order shown)."""
+
+
+def teaching_rows(session: Session, run_id: int) -> TeachingRows:
+    """Read in three statements, then detached from the session's identity map by the caller as
+    it likes: a run's rows are metadata (the arrays stay in the artifact store)."""
+    trajectories = list(
+        session.scalars(select(TrajectoryRecord).where(TrajectoryRecord.run_id == run_id).order_by(TrajectoryRecord.id))
+    )
+    demonstrations = list(
+        session.scalars(
+            select(DemonstrationRecord)
+            .where(DemonstrationRecord.run_id == run_id, DemonstrationRecord.rejected_at.is_(None))
+            .order_by(DemonstrationRecord.id)
+        )
+    )
+    answers = [
+        (label, query)
+        for label, query in session.execute(
+            select(LabelRecord, QueryRecord)
+            .join(QueryRecord, QueryRecord.id == LabelRecord.query_id)
+            .where(standing(run_id))
+            .order_by(LabelRecord.id)
+        ).tuples()
+    ]
+    return TeachingRows(trajectories, demonstrations, answers)

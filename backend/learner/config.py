@@ -274,6 +274,10 @@ class RunConfig:
     """Scripted expert or degraded (imperfect) expert."""
     demo_file: str | None = None
     """Load demonstrations from this .npz instead of generating them."""
+    init_from: str | None = None
+    """Start from an exported teaching dataset: its demonstrations and answered queries are the
+    run's at step 0. An hf export folder (``ailp export --format hf``), or in the service
+    ``run:ID``, a run of the same service. Its task must be this run's."""
     teacher: str = "oracle"
     """Simulated teacher: oracle, stochastic, myopic, mistake, skip, equal."""
     checkpoint_interval: int = bounded(10_000, ge=1, le=1_000_000_000)
@@ -308,6 +312,7 @@ COMMON_FIELDS: dict[str, str] = {
     "demos": "demos",
     "demo_kind": "demo_kind",
     "demo_file": "demo_file",
+    "init_from": "init_from",
     "steps": "steps",
     "seed": "seed",
     "teacher": "teacher",

@@ -18,19 +18,21 @@ from backend.learner.config import COMMON_FIELDS, Bounds, to_dict
 
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings (the string right under a field) of a dataclass, by field name."""
+    """Attribute docstrings (the string right under a field) of a dataclass, or of an enum's
+    members, by name."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body  # type: ignore[attr-defined]
     docs: dict[str, str] = {}
     for prev, node in itertools.pairwise(body):
+        target = prev.target if isinstance(prev, ast.AnnAssign) else (
+            prev.targets[0] if isinstance(prev, ast.Assign) and len(prev.targets) == 1 else None)  # fmt: skip
         if (
-            isinstance(prev, ast.AnnAssign)
-            and isinstance(prev.target, ast.Name)
+            isinstance(target, ast.Name)
             and isinstance(node, ast.Expr)
             and isinstance(node.value, ast.Constant)
             and isinstance(node.value.value, str)
         ):
-            docs[prev.target.id] = " ".join(node.value.value.split())
+            docs[target.id] = " ".join(node.value.value.split())
     return docs
 
 

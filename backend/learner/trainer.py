@@ -31,6 +31,7 @@ from backend.learner.config import RunConfig
 from backend.learner.demo_buffer import DemoBuffer
 from backend.learner.evaluation import evaluate
 from backend.learner.feedback import FeedbackSource
+from backend.learner.imported import ImportedFeedback
 from backend.learner.metrics import Averager, MetricsLog
 from backend.learner.precision import dtype_name
 from backend.learner.query import QuerySelector
@@ -110,6 +111,11 @@ class Trainer:
         self.recent_success: deque[float] = deque(maxlen=10)
         self.last_eval_success: float | None = None
         self.snapshots = SnapshotKeeper()
+        self.init_from: Callable[[], ImportedFeedback] | None = None
+        """Reads the dataset a new run starts from (``RunConfig.init_from``); taken once, before
+        the first step, so a resumed run never takes it again (its checkpoint holds it)."""
+        self.imported: dict[str, float] = {}
+        """What the run took from that dataset (``feedback/imported_*``)."""
         self._recorder: TrajectoryRecorder | None = None
         self.stopped = False
         """The last ``train`` call ended on request, not because the budget was spent."""
@@ -165,6 +171,9 @@ class Trainer:
         if self.pretraining and self.env_steps == 0 and self.pretrain_cache is not None:
             self.pretrain_cache.load_into(self)
         if not self.started:
+            if self.init_from is not None:
+                self.imported = self.algo.take_import(self.init_from())
+                self.log.write({**self.base_record(), "phase": "imported", **self.imported})
             self.algo.on_start()
             self.started = True
         self._recorder = None
@@ -331,6 +340,7 @@ class Trainer:
             rec["train/episode_success"] = float(np.mean(self.recent_success))
         rec.update(self.algo.metrics())
         rec["feedback/demonstrations"] = len(self.demos)
+        rec.update(self.imported)
         self.log.write(rec)
 
     def policy_fn(self) -> Callable[[np.ndarray], np.ndarray]:
@@ -361,12 +371,13 @@ class Trainer:
         )
 
     # ----- state ------------------------------------------------------------------------
-    def pretrain_state(self) -> dict[str, Any]:
-        """What pre-training produces; shared by every run of the same (task, seed, settings)."""
+    def pretrain_state(self, shared: bool = False) -> dict[str, Any]:
+        """What pre-training produces; shared by every run of the same (task, seed, settings), so
+        the cache (``shared``) leaves out what the run imported."""
         return {
             "sac": self.sac.state_dict(),
             "replay": self.replay.state_dict(),
-            "store": self.store.state_dict(),
+            "store": self.store.state_dict(own_only=shared),
             "entropy_reward": self.entropy_reward.state_dict(),
             "rng": self.rng.bit_generator.state,
             "env_rng": self.env.get_rng_state(),
@@ -404,6 +415,7 @@ class Trainer:
             "averager": (dict(self.averager.sums), dict(self.averager.counts)),
             "last_eval_success": self.last_eval_success,
             "snapshots": self.snapshots.state_dict(),
+            "imported": dict(self.imported),
         }
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
@@ -418,6 +430,7 @@ class Trainer:
         self.averager.sums, self.averager.counts = dict(s["averager"][0]), dict(s["averager"][1])
         self.last_eval_success = s["last_eval_success"]
         self.snapshots.load_state_dict(s.get("snapshots"))
+        self.imported = dict(s.get("imported", {}))
 
 
 class RecentRate:
@@ -474,5 +487,5 @@ class PretrainCache:
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")  # concurrent writers (a grid)
-        torch.save(trainer.pretrain_state(), tmp)
+        torch.save(trainer.pretrain_state(shared=True), tmp)
         tmp.replace(self.path)

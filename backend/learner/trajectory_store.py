@@ -6,6 +6,7 @@ from typing import Any
 
 import torch
 
+from backend.learner.imported import IMPORTED
 from backend.learner.trajectory import Trajectory
 
 
@@ -30,7 +31,14 @@ class TrajectoryStore:
         return self.trajectories[traj_id]
 
     def recent_ids(self, n: int) -> list[int]:
-        return list(range(max(0, len(self) - n), len(self)))
+        """The ``n`` most recent of the run's own trajectories (imported ones are never asked about)."""
+        out: list[int] = []
+        for i in range(len(self) - 1, -1, -1):
+            if len(out) == n:
+                break
+            if IMPORTED not in self.trajectories[i].meta:
+                out.append(i)
+        return out[::-1]
 
     def gather(self, ids: list[int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Concatenated steps of the given trajectories, each step's segment index, lengths."""
@@ -40,7 +48,10 @@ class TrajectoryStore:
         segments = torch.repeat_interleave(torch.arange(len(ids), device=self.device), lengths)
         return obs, act, segments, lengths.to(torch.float32)
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self, own_only: bool = False) -> dict[str, Any]:
+        """``own_only``: without the imported trajectories (what a shared pre-training cache holds)."""
+        if own_only:
+            return {"trajectories": [t for t in self.trajectories if IMPORTED not in t.meta]}
         return {"trajectories": self.trajectories}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:

@@ -110,6 +110,11 @@ class ClipSigner:
         path = request.scope.get("root_path", "") + request.app.url_path_for("get_clip", trajectory_id=trajectory_id)
         return f"{path}?{urlencode({'expires': expires, 'tok': token_id, 'sig': sig})}"
 
+    def pseudonym(self, user_id: int) -> str:
+        """A teacher's id in exported datasets: stable across this service's exports, so answers
+        of one teacher can be told apart and joined, and no name or token leaves."""
+        return "teacher-" + hmac.new(self.key, f"teacher:{user_id}".encode(), hashlib.sha256).hexdigest()[:12]
+
     def _mac(self, trajectory_id: int, expires: int, token_id: int) -> str:
         msg = f"{trajectory_id}:{expires}:{token_id}".encode()
         return hmac.new(self.key, msg, hashlib.sha256).hexdigest()[:32]

@@ -80,9 +80,10 @@ ResponseIn = Annotated[PreferenceIn | RankingIn | RatingIn | CantTellIn, Field(d
 JSON is stored, sent back in ``LabelOut`` and in the event stream."""
 
 
-SERVER_OWNED_FIELDS = ("demo_file", "data_dir", "threads", "device", "teacher")
-"""Config fields the service decides: paths and resources of the worker machines, and the
-teacher (the service's teachers are the people and oracles invited to the run)."""
+SERVER_OWNED_FIELDS = ("demo_file", "init_from", "data_dir", "threads", "device", "teacher")
+"""Config fields the service decides: paths and resources of the worker machines, the teacher
+(the service's teachers are the people and oracles invited to the run), and where a run starts
+from (RunCreate's ``init_from`` names a run of the service, never a path)."""
 TOP_LEVEL_FIELDS = {short: path for path, short in COMMON_FIELDS.items() if path not in SERVER_OWNED_FIELDS}
 """RunCreate's top-level fields (the common ones) -> the RunConfig field each one sets."""
 TOP_LEVEL_OF = {path: name for name, path in TOP_LEVEL_FIELDS.items()}
@@ -199,6 +200,11 @@ class RunCreate(_RunCreateBase):
         max_length=500,
         pattern=PLAIN_TEXT,
         description="What 'better' means for this run, shown to its teachers (default: the task's sentence)",
+    )
+    init_from: Annotated[int, Field(ge=1, le=2**31 - 1), JSON_INTEGER] | None = Field(
+        None,
+        description="A run of this service, of the same task, to start from: its demonstrations and answered "
+        "queries are the new run's at step 0 (RunConfig.init_from)",
     )
     config: dict[str, Any] | None = Field(None, json_schema_extra=_config_schema)
 

@@ -15,11 +15,12 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.compose import build_trainer, check_config, check_device, resume_trainer
+from backend.compose import SERVICE_DATASET, build_trainer, check_config, check_device, resume_trainer
 from backend.learner.checkpoint import CHECKPOINT_NAME
 from backend.learner.config import ConfigError
 from backend.learner.trainer import Trainer
 from backend.settings import Settings, run_config_for_worker
+from backend.teaching_data.records import TeachingData
 from backend.worker.db_feedback import DatabaseFeedback, DatabaseMetrics
 from backend.worker.heartbeat import Heartbeat, progress_values
 from backend.worker.rendering import render_forever
@@ -181,11 +182,24 @@ class Worker:
             # of whichever machine wrote the checkpoint).
             trainer = resume_trainer(run_dir, feedback=feedback, metrics_sink=sink, on_checkpoint=hook, config=cfg)
         else:
-            trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=sink, on_checkpoint=hook)
+            trainer = build_trainer(cfg, run_dir, feedback, metrics_sink=sink, on_checkpoint=hook,
+                                    dataset_reader=self._read_dataset)  # fmt: skip
             # A first attempt that died before its first checkpoint: its records, in the
             # database and in the run folder's metrics.jsonl, are recomputed now.
             trainer.log.truncate_after(-1)
         return trainer, feedback
+
+    def _read_dataset(self, ref: str) -> TeachingData:
+        """``init_from`` of a service run: ``run:ID``, read from this service's database."""
+        from backend.teaching_data.hf import DatasetError
+        from backend.teaching_data.service_run import read_service_run
+
+        run_id = ref.removeprefix(SERVICE_DATASET)
+        if not ref.startswith(SERVICE_DATASET) or not run_id.isdigit():
+            raise DatasetError(f"init_from: {ref!r} is not run:ID (a service run starts only from its own runs)")
+        with self.factory() as session:
+            return read_service_run(session, int(run_id), self.artifacts, lambda uid: f"teacher-{uid}",
+                                    str(self.settings.data_dir))  # fmt: skip
 
     def _checkpoint_hook(self, claim: Claim, feedback: DatabaseFeedback, beats: Heartbeat) -> Any:
         def on_checkpoint(trainer: Trainer, path: Path) -> None:

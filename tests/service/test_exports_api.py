@@ -45,3 +45,53 @@ def test_the_admin_downloads_the_policy_a_run_learned(api: Any, tmp_path: Path) 
     r = api.get(f"/api/runs/{rid}/export", params={"format": "pickle"})
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "format"]
     assert api.get("/api/runs/99999/export").status_code == 404
+
+
+def test_the_admin_downloads_the_teaching_dataset_as_a_zip_and_a_new_run_starts_from_it(
+    api: Any, tmp_path: Path
+) -> None:
+    import json
+    import zipfile
+
+    from storage.models import LabelRecord
+
+    rid = api.ids["run"]
+    with transaction(api.factory) as s:
+        from sqlalchemy import select
+
+        from storage.models import QueryRecord, User
+
+        teacher = s.scalars(select(User).where(User.name == "teacher")).one()
+        qs = list(s.scalars(select(QueryRecord).where(QueryRecord.run_id == rid).order_by(QueryRecord.id)))
+        for q, response in zip(qs, (f.FIRST, f.SECOND, f.CANT_TELL), strict=True):
+            s.add(LabelRecord(query_id=q.id, run_id=rid, user_id=teacher.id, response=response, response_version=1,
+                              time_taken_ms=1200))  # fmt: skip
+    assert api.get(f"/api/runs/{rid}/export", "teacher", params={"format": "hf"}).status_code == 403
+    r = api.get(f"/api/runs/{rid}/export", params={"format": "hf"})
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "application/zip" and f"run-{rid}-point-reach-hf.zip" in r.headers[
+        "content-disposition"]  # fmt: skip
+    with zipfile.ZipFile(io.BytesIO(r.content)) as z:
+        names = set(z.namelist())
+        prefix = f"run-{rid}-point-reach-hf"
+        assert {f"{prefix}/dataset.json", f"{prefix}/README.md", f"{prefix}/steps/steps.parquet"} <= names
+        z.extractall(tmp_path / "zip")
+    from backend.learner.feedback import response_from_json
+    from backend.teaching_data.hf import read_hf
+
+    data = read_hf(tmp_path / "zip" / prefix)
+    got = data.queries()
+    assert [q.response for q in got] == [response_from_json(x) for x in (f.FIRST, f.SECOND, f.CANT_TELL)]
+    assert {q.teacher for q in got} == {got[0].teacher} and got[0].teacher.startswith("teacher-")
+    assert "teacher" not in got[0].teacher.removeprefix("teacher-") and got[0].response_time_ms == 1200
+    assert json.loads((tmp_path / "zip" / prefix / "dataset.json").read_text())["counts"]["queries"] == 3
+    assert api.get("/api/runs/99999/export", params={"format": "hf"}).status_code == 404
+    # A new run of the same task starts from it; another task, or no such run, is refused by name.
+    created = api.post("/api/runs", json={"task": "point-reach", "method": "ailp", "demos": 0, "init_from": rid})
+    assert created.status_code == 201, created.text
+    assert created.json()["config"]["init_from"] == f"run:{rid}"
+    for body, says in (({"task": "point-reach", "init_from": 99999}, "run 99999 does not exist"),
+                       ({"task": "door-close", "init_from": rid}, f"run {rid} teaches point-reach")):  # fmt: skip
+        r = api.post("/api/runs", json={"method": "ailp", "demos": 0, **body})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "init_from"], r.text
+        assert says in r.json()["detail"][0]["msg"]

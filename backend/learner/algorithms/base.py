@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import torch
 
 from backend.learner.config import Method, PretrainConfig
+from backend.learner.imported import ImportedFeedback
 from backend.learner.replay import Transitions
 
 if TYPE_CHECKING:
@@ -97,6 +98,14 @@ class Algorithm:
         demos = self.t.feedback.collect_demonstrations()
         self.t.demos.add(demos)
         return len(demos)
+
+    def take_import(self, imported: ImportedFeedback) -> dict[str, float]:
+        """Adopt a dataset's teaching data before the first step; returns the counts it took
+        (``feedback/imported_*``). The demonstrations join what a method that reads them trains on;
+        a method that asks takes the answers too (``AsksPreferences``)."""
+        demos = list(imported.demonstrations) if self.info.uses_demonstrations else []
+        self.t.demos.add(demos)
+        return {"feedback/imported_demonstrations": float(len(demos))}
 
     def reward(self, batch: Transitions) -> torch.Tensor:
         """(B,) rewards of sampled transitions after pre-training."""

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from backend.learner.algorithms.base import Algorithm, DemoReading
 from backend.learner.feedback import Query
+from backend.learner.imported import IMPORTED, ImportedFeedback
 from backend.learner.preferences import PreferenceBuffer, TakenAnswer
 from backend.learner.query import ScoreFn, UniformSelector
 
@@ -31,6 +32,8 @@ class PreferenceRounds:
         """Query id -> its round, for pending queries (ratings compare within a round)."""
         self.rounds_asked = 0
         self.asked: set[tuple[int, ...]] = set()
+        self.imported = 0
+        """Answers adopted from a dataset at the start (``init_from``)."""
         self.fresh = 0
         """Labels taken since the method last asked (``take_fresh``): a round's own pull may
         bring some, so the count, not a pull's return value, says whether any arrived."""
@@ -85,13 +88,39 @@ class PreferenceRounds:
         self.fresh += new
         return new
 
+    def adopt(self, imported: ImportedFeedback) -> int:
+        """An exported run's answers, as if they had been this run's first rounds: their
+        trajectories join the store (never asked about again), their rounds come before the
+        run's own, and the first reward update reads them. Returns the answers taken."""
+        t = self.t
+        ids = []
+        for traj in imported.trajectories:
+            traj.meta[IMPORTED] = imported.source
+            ids.append(t.store.add(traj))
+        rounds = sorted({a.round for a in imported.answers if a.round >= 0})
+        renumbered = {r: i for i, r in enumerate(rounds)}
+        for a in imported.answers:
+            qid = self.next_query_id
+            self.next_query_id += 1
+            clips = tuple(ids[c] for c in a.clips)
+            self.asked.add(tuple(sorted(clips)))
+            self.prefs.add(TakenAnswer(qid, clips, a.response, renumbered.get(a.round, -1)))
+        self.rounds_asked += len(rounds)
+        self.imported += len(imported.answers)
+        self.fresh += len(imported.answers)
+        return len(imported.answers)
+
     def take_fresh(self) -> int:
         """Responses taken since the last call."""
         n, self.fresh = self.fresh, 0
         return n
 
     def metrics(self) -> dict[str, float]:
-        return {**{k: float(v) for k, v in self.prefs.counts().items()}, "feedback/pending": float(len(self.pending))}
+        return {
+            **{k: float(v) for k, v in self.prefs.counts().items()},
+            "feedback/pending": float(len(self.pending)),
+            "feedback/imported_answers": float(self.imported),
+        }
 
     def state_dict(self) -> dict[str, Any]:
         # The keys of checkpoints written before methods were plug-ins: they still resume.
@@ -104,6 +133,7 @@ class PreferenceRounds:
             "rounds_asked": self.rounds_asked,
             "asked": sorted(self.asked),
             "fresh_labels": self.fresh,
+            "imported_answers": self.imported,
         }
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
@@ -115,6 +145,7 @@ class PreferenceRounds:
         self.rounds_asked = int(s.get("rounds_asked", 0))
         self.asked = {tuple(int(i) for i in ids) for ids in s["asked"]}
         self.fresh = int(s.get("fresh_labels", 0))
+        self.imported = int(s.get("imported_answers", 0))
 
 
 class AsksPreferences(Algorithm):
@@ -129,6 +160,11 @@ class AsksPreferences(Algorithm):
 
     def on_finish(self) -> None:
         self.rounds.pull()
+
+    def take_import(self, imported: ImportedFeedback) -> dict[str, float]:
+        counts = super().take_import(imported)
+        taken = self.rounds.adopt(imported) if self.info.uses_preferences else 0
+        return {**counts, "feedback/imported_answers": float(taken)}
 
     def labels(self) -> int:
         return len(self.rounds.prefs.answers)

@@ -11,7 +11,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.compose import check_config
+from backend.compose import SERVICE_DATASET, check_config
 from backend.envs.goals import goal_of
 from backend.learner.algorithms import method_info
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
@@ -29,7 +29,7 @@ from backend.service.deps import (
     valid_id,
     visible_run_ids,
 )
-from backend.service.errors import ERROR_RESPONSES, config_error, responses
+from backend.service.errors import ERROR_RESPONSES, config_error, responses, unprocessable
 from backend.service.run_progress import demonstrations_refused, phase_progress, run_config_of
 from backend.service.schemas import (
     NOT_IN_CONFIG,
@@ -178,6 +178,15 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: 
         cfg = build_config(body)
     except ConfigError as exc:
         raise config_error_loc(exc) from None
+    if body.init_from is not None:
+        source = session.get(Run, body.init_from)
+        if source is None:
+            raise unprocessable(("body", "init_from"), f"run {body.init_from} does not exist")
+        if source.task != cfg.task:
+            raise unprocessable(
+                ("body", "init_from"), f"run {body.init_from} teaches {source.task}, this run's task is {cfg.task}"
+            )
+        cfg = replace(cfg, init_from=f"{SERVICE_DATASET}{body.init_from}")
     if getattr(body, "seed", None) is None:
         # No seed asked for: one whose pre-training is cached, so that the first pair comes soon.
         on_worker = run_config_for_worker(to_dict(cfg), settings)

@@ -150,6 +150,12 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
   return { box, refresh };
 }
 
+const DATASET_TITLES = {
+  hf: "parquet tables of episodes, steps and answers: datasets.load_dataset reads it, ailp train --init-from starts from it",
+  minari: "a Minari dataset (hdf5) with the answers in queries.parquet beside it",
+  lerobot: "the LeRobot v3.0 layout (meta/, data/)",
+} as const;
+
 /** "Download policy" (admin): the trained actor as a TorchScript file, fetched with the token
  * (a plain link could not send it) and saved under the name the server gives. */
 function policyDownload(runId: number): { box: HTMLElement; showBest(text: string | null): void } {
@@ -162,11 +168,16 @@ function policyDownload(runId: number): { box: HTMLElement; showBest(text: strin
       onclick: () => void save(which, button) }, label);
     return button;
   });
-  const save = async (which: "latest" | "best", button: HTMLButtonElement) => {
+  const datasets = (["hf", "minari", "lerobot"] as const).map((format) => {
+    const button: HTMLButtonElement = h("button", { type: "button", class: "small", id: `dataset-${format}`,
+      title: DATASET_TITLES[format], onclick: () => void save("latest", button, format) }, `Download dataset (${format})`);
+    return button;
+  });
+  const save = async (which: "latest" | "best", button: HTMLButtonElement, format = "policy") => {
     button.disabled = true;
     note.textContent = "Exporting…";
     try {
-      const r = await fetch(`/api/runs/${runId}/export?format=policy&which=${which}`,
+      const r = await fetch(`/api/runs/${runId}/export?format=${format}&which=${which}`,
         { headers: { Authorization: `Bearer ${getToken() ?? ""}` } });
       if (!r.ok) {
         note.textContent = `Not exported: ${errorText(await r.json().catch(() => null))}`;
@@ -179,13 +190,15 @@ function policyDownload(runId: number): { box: HTMLElement; showBest(text: strin
       a.click();
       a.remove();
       window.setTimeout(() => URL.revokeObjectURL(url), 10_000);
-      note.textContent = `Saved ${name}: load it with torch.jit.load(path); policy(obs) gives the action.`;
+      note.textContent = format === "policy"
+        ? `Saved ${name}: load it with torch.jit.load(path); policy(obs) gives the action.`
+        : `Saved ${name}: unzip it; ${DATASET_TITLES[format as keyof typeof DATASET_TITLES]}.`;
     } finally {
       button.disabled = false;
     }
   };
   return {
-    box: h("p", {}, ...buttons, " ", note),
+    box: h("p", {}, ...buttons, ...datasets, " ", note),
     showBest: (text) => {
       buttons[1].textContent = text ? `Download best policy (${text})` : "Download best policy";
       buttons[1].disabled = text === null; // nothing evaluated yet: there is no best
