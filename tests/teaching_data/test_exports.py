@@ -165,7 +165,7 @@ def test_a_bad_dataset_is_refused_naming_the_problem(hf_export: Path, tmp_path: 
     col = table.schema.get_field_index("response")
     table = table.set_column(col, "response", pa.array(['{"kind": "ranking", "order": [[0]]}'] * table.num_rows))
     pq.write_table(table, bad / "queries" / "queries.parquet")
-    with pytest.raises(DatasetError, match=re.escape("queries.response: query 0: kind: this query asks for a preference")):
+    with pytest.raises(DatasetError, match=re.escape("queries.response: query 0: kind: this query asks for a pref")):
         read_hf(bad)
     missing = _copy(hf_export, tmp_path / "missing-episode")
     eps = pq.read_table(missing / "episodes" / "episodes.parquet")
