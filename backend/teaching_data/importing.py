@@ -10,9 +10,9 @@ from backend.teaching_data.records import TeachingData
 
 def check_task(data_task: str, obs_dim: int, act_dim: int, task: str, task_obs: int, task_act: int) -> None:
     if data_task != task:
-        raise DatasetError(f"init_from: the dataset teaches {data_task}, this run's task is {task}")
+        raise DatasetError(f"the dataset teaches {data_task}, this run's task is {task}")
     if (obs_dim, act_dim) != (task_obs, task_act):
-        raise DatasetError(f"init_from: the dataset has {obs_dim} observations and {act_dim} actions; "
+        raise DatasetError(f"the dataset has {obs_dim} observations and {act_dim} actions; "
                            f"{task} has {task_obs} and {task_act}")  # fmt: skip
 
 

@@ -118,7 +118,7 @@ def read_service_run(
 
     run = session.get(Run, run_id)
     if run is None:
-        raise DatasetError(f"init_from: run {run_id} does not exist")
+        raise DatasetError(f"run {run_id} does not exist")
     cfg = replace(from_dict(RunConfig, run.config), data_dir=data_dir)
     scripted = load_demos(cfg)[0] if cfg.demo_file is None else []
     return ServiceRunData(cfg, to_dict(cfg) | {"data_dir": None}, run_id, run.name, teaching_rows(session, run_id),

@@ -196,7 +196,7 @@ class Worker:
 
         run_id = ref.removeprefix(SERVICE_DATASET)
         if not ref.startswith(SERVICE_DATASET) or not run_id.isdigit():
-            raise DatasetError(f"init_from: {ref!r} is not run:ID (a service run starts only from its own runs)")
+            raise DatasetError(f"{ref!r} is not run:ID (a service run starts only from its own runs)")
         with self.factory() as session:
             return read_service_run(session, int(run_id), self.artifacts, lambda uid: f"teacher-{uid}",
                                     str(self.settings.data_dir))  # fmt: skip

@@ -187,3 +187,51 @@ def test_a_run_completes_only_with_every_label_in_its_final_checkpoint(
     assert labels and labels >= 8 and unused == 0
     state = torch.load(tmp_path / "art" / "runs" / str(rid) / "checkpoint.pt", weights_only=False)
     assert len(state["trainer"]["prefs"]["answers"]) == labels
+
+
+def test_a_run_started_from_another_run_takes_its_labels_and_demonstrations(
+    db: Any, database_url: str, tmp_path: Path
+) -> None:
+    from backend.learner.checkpoint import load_checkpoint
+    from backend.learner.trajectory import save_trajectories
+    from storage.artifacts import ArtifactStore
+    from storage.models import DemonstrationRecord, LabelRecord
+
+    _, factory = db
+    settings = Settings(database_url=database_url, artifact_dir=tmp_path / "art", data_dir=tmp_path / "data",
+                        heartbeat_seconds=0.2, worker_threads=1)  # fmt: skip
+    artifacts = ArtifactStore(settings.artifact_dir)
+    with transaction(factory) as s:
+        admin, _ = f.user(s, Role.ADMIN)
+        teacher, _ = f.user(s, Role.TEACHER, "t")
+        source = f.run(s, admin)
+        source.config = to_dict(tiny_config(tmp_path, steps=300, demos=0))
+        for i, response in enumerate((FIRST, f.SECOND, f.CANT_TELL)):
+            q = f.query(s, artifacts, source, i)
+            s.add(LabelRecord(query_id=q.id, run_id=source.id, user_id=teacher.id, response=response,
+                              response_version=1))  # fmt: skip
+        demo = DemonstrationRecord(run_id=source.id, user_id=teacher.id, name="take", length=40, true_return=0.0,
+                                   success=False, array_path=f"runs/{source.id}/demonstrations/1.npz")  # fmt: skip
+        s.add(demo)
+        save_trajectories(artifacts.path(demo.array_path), [f.point_reach_trajectory(7)], {"task": "point-reach"})
+        new = f.run(s, admin)
+        new.config = to_dict(tiny_config(tmp_path, steps=200, demos=0, init_from=f"run:{source.id}"))
+        gone = f.run(s, admin)
+        gone.config = to_dict(tiny_config(tmp_path, steps=200, demos=0, init_from="run:99999"))
+        # Only the two new runs are for this worker to train.
+        request(s, source, RunAction.STOP)
+        assert source.status is RunStatus.STOPPED
+        ids = new.id, gone.id
+    worker = Worker(settings, "w")
+    worker.run_forever(render=False, once=True)
+    worker.run_forever(render=False, once=True)
+    with factory() as s:
+        done, failed = s.get(Run, ids[0]), s.get(Run, ids[1])
+        assert done is not None and done.status is RunStatus.COMPLETED, done.error
+        assert failed is not None and failed.status is RunStatus.FAILED
+        assert "init-from: run 99999 does not exist" in (failed.error or "")
+    state = load_checkpoint(artifacts.run_dir(ids[0]))["trainer"]
+    assert state["imported"] == {"feedback/imported_demonstrations": 1.0, "feedback/imported_answers": 3.0}
+    taken = [a[2] for a in state["prefs"]["answers"][:3]]
+    assert taken == [FIRST, f.SECOND, f.CANT_TELL]
+    assert len(state["demos"]["trajectories"]) == 1
