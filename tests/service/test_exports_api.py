@@ -95,3 +95,54 @@ def test_the_admin_downloads_the_teaching_dataset_as_a_zip_and_a_new_run_starts_
         r = api.post("/api/runs", json={"method": "ailp", "demos": 0, **body})
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "init_from"], r.text
         assert says in r.json()["detail"][0]["msg"]
+
+
+def _rss_kb(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    raise AssertionError(field)
+
+
+def test_a_long_run_streams_out_in_bounded_memory(api: Any, tmp_path: Path) -> None:
+    """10,000 steps and more, 200 labels: the export holds one episode and one row group of steps
+    at a time and sends the zip in pieces, so its peak memory is far below the run's arrays."""
+    import gc
+
+    from backend.learner.trajectory import load_trajectories
+    from storage.models import LabelRecord, Role
+
+    with transaction(api.factory) as s:
+        owner = s.get(f.User, s.get(f.Run, api.ids["run"]).owner_id)  # type: ignore[union-attr]
+        assert owner is not None
+        run = f.run(s, owner)
+        run.config = to_dict(replace(tiny_config(tmp_path), demos=0))
+        teacher, _ = f.user(s, Role.TEACHER, "long")
+        for i in range(200):
+            q = f.query(s, api.artifacts, run, 1000 + i)
+            s.add(LabelRecord(query_id=q.id, run_id=run.id, user_id=teacher.id, response=f.FIRST, response_version=1))
+        rid = run.id
+    arrays = sum(
+        sum(a.nbytes for t in load_trajectories(p)[0] for a in (t.obs, t.actions, t.next_obs, t.qpos, t.qvel))
+        for p in (api.artifacts.run_dir(rid) / "trajectories").glob("*.npz")
+    )
+
+    def export() -> int:
+        sent = 0
+        with api.client.stream("GET", f"/api/runs/{rid}/export", params={"format": "hf"},
+                               headers=api.h("admin")) as r:  # fmt: skip
+            assert r.status_code == 200
+            for chunk in r.iter_bytes():
+                sent += len(chunk)
+        return sent
+
+    export()  # the first export imports pyarrow's writers; the second is measured
+    gc.collect()
+    Path("/proc/self/clear_refs").write_text("5")  # resets the peak (VmHWM) to the current RSS
+    before = _rss_kb("VmRSS")
+    sent = export()
+    growth = (_rss_kb("VmHWM") - before) * 1024
+    print(f"hf export of 400 episodes (16,000 steps), 200 labels: {sent / 1e6:.1f} MB sent, "
+          f"peak memory growth {growth / 1e6:.1f} MB; the run's arrays hold {arrays / 1e6:.1f} MB")  # fmt: skip
+    assert sent > 100_000
+    assert growth < 32 * 2**20
