@@ -146,3 +146,25 @@ def test_a_long_run_streams_out_in_bounded_memory(api: Any, tmp_path: Path) -> N
           f"peak memory growth {growth / 1e6:.1f} MB; the run's arrays hold {arrays / 1e6:.1f} MB")  # fmt: skip
     assert sent > 100_000
     assert growth < 32 * 2**20
+
+
+def test_the_best_evaluations_clip_is_served_beside_the_latest(api: Any, point_clip: Path) -> None:
+    from storage.models import MetricRecord, TrajectoryKind
+
+    rid = api.ids["run"]
+    assert api.get(f"/api/runs/{rid}/evaluation-clip", "teacher", params={"which": "best"}).json() is None
+    with transaction(api.factory) as s:
+        run = s.get(f.Run, rid)
+        assert run is not None
+        ids = {}
+        for env_steps, best in ((1000, 1.0), (2000, 0.0)):
+            rec = f.trajectory(s, api.artifacts, run, env_steps, clip=point_clip)
+            rec.kind, rec.env_steps = TrajectoryKind.EVALUATION, env_steps
+            s.add(MetricRecord(run_id=rid, name="eval/new_best", env_steps=env_steps, step=env_steps, value=best))
+            s.flush()
+            ids[env_steps] = rec.id
+    latest = api.get(f"/api/runs/{rid}/evaluation-clip", "teacher").json()
+    best = api.get(f"/api/runs/{rid}/evaluation-clip", "teacher", params={"which": "best"}).json()
+    assert latest["trajectory_id"] == ids[2000] and latest["env_steps"] == 2000
+    assert best["trajectory_id"] == ids[1000] and best["env_steps"] == 1000
+    assert api.client.get(best["url"]).status_code == 200

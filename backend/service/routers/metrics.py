@@ -14,13 +14,17 @@ from pydantic import Field
 from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 
+from backend.learner.snapshots import PolicyChoice
 from backend.service.deps import BoundedId, CallerDep, EnvStepsParam, SessionDep, SignerDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
 from storage.feedback import labels_given_over, metric_rows, series_wanted
-from storage.models import ClipStatus, EventRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
+from storage.models import ClipStatus, EventRecord, MetricRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
 
 router = APIRouter(prefix="/runs/{run_id:int}", tags=["metrics"], responses=ERROR_RESPONSES)
+
+NEW_BEST = "eval/new_best"
+"""1 at each evaluation that became the run's best (``learner/snapshots.py``)."""
 
 LABELS_GIVEN = "feedback/labels_given"
 """The series the server adds: labels the teachers have given (less those undone), counted from
@@ -58,21 +62,39 @@ def get_metrics(
     return MetricsOut(run_id=run_id, series=series)
 
 
-@router.get("/evaluation-clip", summary="The clip of the policy's latest rendered evaluation rollout (null: none yet)")
+@router.get(
+    "/evaluation-clip",
+    summary="The clip of the policy's latest (or best) rendered evaluation rollout (null: none yet)",
+)
 def evaluation_clip(
-    run_id: int, request: Request, session: SessionDep, caller: CallerDep, signer: SignerDep
+    run_id: int,
+    request: Request,
+    session: SessionDep,
+    caller: CallerDep,
+    signer: SignerDep,
+    which: Annotated[PolicyChoice, Query(description="The latest evaluation's, or the best one's")] = (
+        PolicyChoice.LATEST
+    ),
 ) -> EvaluationClip | None:
     get_run_for(session, caller, run_id)
-    rec = session.scalars(
-        select(TrajectoryRecord)
-        .where(
-            TrajectoryRecord.run_id == run_id,
-            TrajectoryRecord.kind == TrajectoryKind.EVALUATION,
-            TrajectoryRecord.clip_status == ClipStatus.READY,
+    q = select(TrajectoryRecord).where(
+        TrajectoryRecord.run_id == run_id,
+        TrajectoryRecord.kind == TrajectoryKind.EVALUATION,
+        TrajectoryRecord.clip_status == ClipStatus.READY,
+    )
+    if which is PolicyChoice.BEST:
+        # The evaluation the learner last marked the best (eval/new_best), whose policy
+        # "Download best policy" exports.
+        best_at = session.scalar(
+            select(MetricRecord.env_steps)
+            .where(MetricRecord.run_id == run_id, MetricRecord.name == NEW_BEST, MetricRecord.value == 1.0)
+            .order_by(MetricRecord.env_steps.desc())
+            .limit(1)
         )
-        .order_by(TrajectoryRecord.id.desc())
-        .limit(1)
-    ).first()
+        if best_at is None:
+            return None
+        q = q.where(TrajectoryRecord.env_steps == best_at)
+    rec = session.scalars(q.order_by(TrajectoryRecord.id.desc()).limit(1)).first()
     if rec is None:
         return None  # a run that has not been evaluated yet is not missing
     return EvaluationClip(

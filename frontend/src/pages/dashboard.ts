@@ -214,18 +214,24 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
   const grid = h("div", { class: "charts" }, ...live.map((c) => c.box));
   const video = h("video", { class: "eval-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const clipNote = h("p", { class: "muted", id: "eval-note" }, "No evaluation rendered yet.");
+  // The best evaluation's clip (what "Download best policy" exports), once it differs from the latest.
+  const bestVideo = h("video", { class: "eval-clip", id: "best-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
+  const bestNote = h("p", { class: "muted", id: "best-note" });
+  const bestBox = h("div", { class: "clip-box eval", hidden: true }, h("h3", {}, "Best evaluation"), bestVideo, bestNote);
   const teachers = isAdmin ? teachersBox(runId) : null;
   const download = policyDownload(runId); // made once: a refresh must not drop its note
   mount(root, head, teleop.box, ...(teachers ? [teachers.box] : []), h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
-    h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote));
+    h("section", { class: "card" }, h("h2", {}, "Latest evaluation of the policy"), h("div", { class: "clip-box eval" }, video), clipNote, bestBox));
+  let bestId = -1;
   let clipId = -1;
   let refused = false;
   const refresh = async () => {
     if (refused) return;
-    const [run, metrics, clip, demos] = await Promise.all([
+    const [run, metrics, clip, best, demos] = await Promise.all([
       api.GET("/api/runs/{run_id}", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/metrics", { params: { path: { run_id: runId } } }),
       api.GET("/api/runs/{run_id}/evaluation-clip", { params: { path: { run_id: runId } } }),
+      api.GET("/api/runs/{run_id}/evaluation-clip", { params: { path: { run_id: runId }, query: { which: "best" } } }),
       api.GET("/api/runs/{run_id}/demonstrations", { params: { path: { run_id: runId } } }),
     ]);
     if (run.response.status === 404 || run.response.status === 403) {
@@ -252,6 +258,13 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
       clipId = clip.data.trajectory_id;
       video.src = clip.data.url;
       clipNote.textContent = `After ${clip.data.env_steps} environment steps: ${clip.data.success ? "success" : "not yet successful"}.`;
+    }
+    const bestClip = best.data ?? null;
+    bestBox.hidden = bestClip === null || bestClip.trajectory_id === clip.data?.trajectory_id;
+    if (bestClip && bestClip.trajectory_id !== bestId) {
+      bestId = bestClip.trajectory_id;
+      bestVideo.src = bestClip.url;
+      bestNote.textContent = `The policy kept as the best, after ${bestClip.env_steps} environment steps: ${bestClip.success ? "success" : "not successful"} in this rollout.`;
     }
   };
   await refresh();
