@@ -71,6 +71,8 @@ def check_config(cfg: RunConfig) -> RunConfig:
 
 SERVICE_DATASET = "run:"
 """``init_from`` of a service run: ``run:ID``, another run of the same service (its worker reads it)."""
+SERVICE_UPLOAD = "dataset:"
+"""``init_from`` of a service run: ``dataset:ID``, an hf export uploaded to the service."""
 
 
 def check_init_from(init_from: str | None, task: str) -> None:
@@ -78,7 +80,7 @@ def check_init_from(init_from: str | None, task: str) -> None:
     whole when the run starts; a resumed run never reads it again); the service checks its own."""
     from backend.teaching_data.hf import DatasetError, read_card
 
-    if init_from is None or init_from.startswith(SERVICE_DATASET):
+    if init_from is None or init_from.startswith((SERVICE_DATASET, SERVICE_UPLOAD)):
         return
     try:
         card = read_card(Path(init_from))

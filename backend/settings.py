@@ -74,6 +74,9 @@ class Settings(BaseSettings):
     """Largest total size of an upload's arrays once decompressed, read from the zip directory
     and the .npy headers before anything is decompressed (a 250-step Meta-World episode holds
     about 0.3 MB, so the default admits some 200 of them)."""
+    max_dataset_upload_bytes: Annotated[int, Field(gt=0)] = 1024 * 1024 * 1024
+    """Largest accepted teaching dataset (an hf export, zipped), and the largest its files may
+    add up to once unzipped (read from the zip directory before anything is unzipped)."""
     worker_threads: Annotated[int, Field(ge=0)] = 0
     """Torch threads of a training worker; 0 (default): chosen from the machine's load at every
     heartbeat, 2 while nothing else keeps a core busy and 1 beside other work

@@ -22,6 +22,10 @@ class ArtifactStore:
     def run_dir(self, run_id: int) -> Path:
         return self.root / "runs" / str(run_id)
 
+    def datasets_dir(self) -> Path:
+        """Uploaded teaching datasets (hf exports), one folder each, named by its id."""
+        return self.root / "datasets"
+
     @staticmethod
     def trajectory_key(run_id: int, trajectory_id: int) -> str:
         return f"runs/{run_id}/trajectories/{trajectory_id}.npz"

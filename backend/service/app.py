@@ -13,6 +13,7 @@ from backend.service.auth import ClipSigner, ensure_admin
 from backend.service.deps import CallerCache
 from backend.service.routers import (
     clips,
+    datasets,
     demonstrations,
     exports,
     health,
@@ -77,7 +78,7 @@ def create_app(
         factory, settings.teleop_idle_seconds, settings.teleop_token_seconds,
         lambda token_hash: app.state.caller_cache.evict(token_hash=token_hash),
     )  # fmt: skip
-    for r in (health, me, runs, exports, queries, clips, demonstrations, metrics, tokens, teleop):
+    for r in (health, me, runs, exports, datasets, queries, clips, demonstrations, metrics, tokens, teleop):
         app.include_router(r.router, prefix=API_PREFIX)
     install_method_errors(app)
     if (settings.frontend_dir / "index.html").is_file():

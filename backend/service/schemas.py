@@ -13,6 +13,7 @@ from backend.learner.algorithms import ALGORITHMS
 from backend.learner.config import COMMON_FIELDS, FeedbackKind, Method, QuerySelection, RunConfig, pydantic_bounds
 from backend.learner.config_schema import ConfigField, config_json_schema, leaf_fields
 from backend.learner.feedback import RATING_SCALE, Choice
+from backend.teaching_data.upload import DATASET_ID_PATTERN
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
 
@@ -205,6 +206,11 @@ class RunCreate(_RunCreateBase):
         None,
         description="A run of this service, of the same task, to start from: its demonstrations and answered "
         "queries are the new run's at step 0 (RunConfig.init_from)",
+    )
+    init_from_dataset: str | None = Field(
+        None,
+        pattern=DATASET_ID_PATTERN,
+        description="Or a dataset uploaded to POST /api/datasets, of the same task, to start from",
     )
     config: dict[str, Any] | None = Field(None, json_schema_extra=_config_schema)
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from backend.compose import SERVICE_DATASET, build_trainer, check_config, check_device, resume_trainer
+from backend.compose import SERVICE_DATASET, SERVICE_UPLOAD, build_trainer, check_config, check_device, resume_trainer
 from backend.learner.checkpoint import CHECKPOINT_NAME
 from backend.learner.config import ConfigError
 from backend.learner.trainer import Trainer
@@ -190,10 +190,16 @@ class Worker:
         return trainer, feedback
 
     def _read_dataset(self, ref: str) -> TeachingData:
-        """``init_from`` of a service run: ``run:ID``, read from this service's database."""
-        from backend.teaching_data.hf import DatasetError
+        """``init_from`` of a service run: ``run:ID``, read from this service's database, or
+        ``dataset:ID``, an upload in the artifact store."""
+        from backend.teaching_data.hf import DatasetError, read_hf
         from backend.teaching_data.service_run import read_service_run
 
+        if ref.startswith(SERVICE_UPLOAD):
+            folder = self.artifacts.datasets_dir() / ref.removeprefix(SERVICE_UPLOAD)
+            if not folder.resolve().is_relative_to(self.artifacts.datasets_dir().resolve()):
+                raise DatasetError(f"{ref!r} names no uploaded dataset")
+            return read_hf(folder)
         run_id = ref.removeprefix(SERVICE_DATASET)
         if not ref.startswith(SERVICE_DATASET) or not run_id.isdigit():
             raise DatasetError(f"{ref!r} is not run:ID (a service run starts only from its own runs)")

@@ -168,3 +168,53 @@ def test_the_best_evaluations_clip_is_served_beside_the_latest(api: Any, point_c
     assert latest["trajectory_id"] == ids[2000] and latest["env_steps"] == 2000
     assert best["trajectory_id"] == ids[1000] and best["env_steps"] == 1000
     assert api.client.get(best["url"]).status_code == 200
+
+
+def test_an_uploaded_export_is_checked_whole_and_a_new_run_starts_from_it(api: Any, tmp_path: Path) -> None:
+    import zipfile
+
+    from backend.teaching_data.formats import ExportFormat, write_dataset
+    from backend.teaching_data.sources import RunFolderData
+
+    cfg = replace(tiny_config(tmp_path), steps=200)
+    build_trainer(cfg, tmp_path / "run").train()
+    write_dataset(RunFolderData(tmp_path / "run"), ExportFormat.HF, tmp_path / "hf")
+
+    def zipped(folder: Path, name: str, skip: str = "", corrupt: str = "") -> bytes:
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w") as z:
+            for p in sorted(folder.rglob("*")):
+                rel = p.relative_to(folder).as_posix()
+                if p.is_file() and rel != skip:
+                    z.writestr(f"{name}/{rel}", b"PAR1 broken" if rel == corrupt else p.read_bytes())
+        return buf.getvalue()
+
+    datasets_dir = api.artifacts.datasets_dir()
+    for bad, says in (
+        (b"not a zip", "not a readable zip"),
+        (zipped(tmp_path / "hf", "x", skip="dataset.json"), "not an hf export"),
+        (zipped(tmp_path / "hf", "x", corrupt="steps/steps.parquet"), "steps: not a readable parquet file"),
+    ):
+        r = api.post("/api/datasets", files={"file": ("d.zip", bad, "application/zip")})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"], r.text
+        assert says in r.json()["detail"][0]["msg"]
+        assert not datasets_dir.exists() or not any(datasets_dir.iterdir())  # nothing half-imported
+    good = zipped(tmp_path / "hf", "taught")
+    assert api.post("/api/datasets", "teacher", files={"file": ("d.zip", good)}).status_code == 403
+    r = api.post("/api/datasets", files={"file": ("d.zip", good, "application/zip")})
+    assert r.status_code == 201, r.text
+    dataset = r.json()
+    assert dataset["task"] == "point-reach" and dataset["counts"]["queries"] > 0
+    created = api.post(
+        "/api/runs", json={"task": "point-reach", "demos": 0, "init_from_dataset": dataset["dataset_id"]}
+    )
+    assert created.status_code == 201, created.text
+    assert created.json()["config"]["init_from"] == f"dataset:{dataset['dataset_id']}"
+    for body, says in (
+        ({"task": "door-close", "init_from_dataset": dataset["dataset_id"]}, "teaches point-reach"),
+        ({"task": "point-reach", "init_from_dataset": "0" * 16}, "does not exist"),
+        ({"task": "point-reach", "init_from_dataset": dataset["dataset_id"], "init_from": 1}, "not both"),
+    ):
+        r = api.post("/api/runs", json={"demos": 0, **body})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "init_from_dataset"], r.text
+        assert says in r.json()["detail"][0]["msg"]

@@ -11,7 +11,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.compose import SERVICE_DATASET, check_config
+from backend.compose import SERVICE_DATASET, SERVICE_UPLOAD, check_config
 from backend.envs.goals import goal_of
 from backend.learner.algorithms import method_info
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
@@ -19,6 +19,7 @@ from backend.learner.feedback import tally_key_of
 from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
     AdminDep,
+    ArtifactsDep,
     BoundedId,
     Caller,
     CallerDep,
@@ -46,6 +47,7 @@ from backend.service.schemas import (
 )
 from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
+from storage.artifacts import ArtifactStore
 from storage.events import add_event
 from storage.feedback import FeedbackTally, TeacherStats, feedback_tallies, feedback_tally, teacher_stats
 from storage.models import (
@@ -172,8 +174,26 @@ def run_out(
     )
 
 
+def _uploaded_dataset(dataset_id: str, task: str, body: RunCreate, artifacts: ArtifactStore) -> str:
+    """``init_from`` for a dataset uploaded to the service, whose card names this task."""
+    from backend.teaching_data.hf import DatasetError, read_card
+
+    loc = ("body", "init_from_dataset")
+    if body.init_from is not None:
+        raise unprocessable(loc, "give init_from (a run) or init_from_dataset, not both")
+    try:
+        card = read_card(artifacts.datasets_dir() / dataset_id)
+    except DatasetError:
+        raise unprocessable(loc, f"dataset {dataset_id} does not exist") from None
+    if card["task"] != task:
+        raise unprocessable(loc, f"dataset {dataset_id} teaches {card['task']}, this run's task is {task}")
+    return f"{SERVICE_UPLOAD}{dataset_id}"
+
+
 @router.post("", status_code=status.HTTP_201_CREATED, summary="Create a run (queued for a worker)")
-def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: SettingsDep) -> RunOut:
+def create_run(
+    body: RunCreate, session: SessionDep, admin: AdminDep, settings: SettingsDep, artifacts: ArtifactsDep
+) -> RunOut:
     try:
         cfg = build_config(body)
     except ConfigError as exc:
@@ -187,6 +207,8 @@ def create_run(body: RunCreate, session: SessionDep, admin: AdminDep, settings: 
                 ("body", "init_from"), f"run {body.init_from} teaches {source.task}, this run's task is {cfg.task}"
             )
         cfg = replace(cfg, init_from=f"{SERVICE_DATASET}{body.init_from}")
+    if body.init_from_dataset is not None:
+        cfg = replace(cfg, init_from=_uploaded_dataset(body.init_from_dataset, cfg.task, body, artifacts))
     if getattr(body, "seed", None) is None:
         # No seed asked for: one whose pre-training is cached, so that the first pair comes soon.
         on_worker = run_config_for_worker(to_dict(cfg), settings)
