@@ -118,6 +118,10 @@ def _run_rules(schema: dict[str, Any]) -> None:
     cloning = _methods(lambda i: i.behaviour_cloning)
     ensembles = _methods(lambda i: i.reward_ensemble)
     schema["allOf"] = [
+        {   # A run starts from one dataset at most: another run's, or an upload.
+            "not": {"properties": {"init_from": {"type": "integer"}, "init_from_dataset": {"type": "string"}},
+                    "required": ["init_from", "init_from_dataset"]},
+        },
         {   # A preference compares two clips (the default kind, so also when no kind is given).
             "if": {"properties": {"feedback_kind": {"const": FeedbackKind.PREFERENCE.value}}},
             "then": {"properties": {"clips_per_query": {"const": 2}}},

@@ -90,11 +90,12 @@ def test_the_admin_downloads_the_teaching_dataset_as_a_zip_and_a_new_run_starts_
     created = api.post("/api/runs", json={"task": "point-reach", "method": "ailp", "demos": 0, "init_from": rid})
     assert created.status_code == 201, created.text
     assert created.json()["config"]["init_from"] == f"run:{rid}"
-    for body, says in (({"task": "point-reach", "init_from": 99999}, "run 99999 does not exist"),
-                       ({"task": "door-close", "init_from": rid}, f"run {rid} teaches point-reach")):  # fmt: skip
+    for body, code, says in (
+        ({"task": "point-reach", "init_from": 99999}, 404, "init_from: run 99999 does not exist"),
+        ({"task": "door-close", "init_from": rid}, 409, f"init_from: run {rid} teaches point-reach"),
+    ):
         r = api.post("/api/runs", json={"method": "ailp", "demos": 0, **body})
-        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "init_from"], r.text
-        assert says in r.json()["detail"][0]["msg"]
+        assert r.status_code == code and says in r.json()["detail"], r.text
 
 
 def _rss_kb(field: str) -> int:
@@ -210,11 +211,12 @@ def test_an_uploaded_export_is_checked_whole_and_a_new_run_starts_from_it(api: A
     )
     assert created.status_code == 201, created.text
     assert created.json()["config"]["init_from"] == f"dataset:{dataset['dataset_id']}"
-    for body, says in (
-        ({"task": "door-close", "init_from_dataset": dataset["dataset_id"]}, "teaches point-reach"),
-        ({"task": "point-reach", "init_from_dataset": "0" * 16}, "does not exist"),
-        ({"task": "point-reach", "init_from_dataset": dataset["dataset_id"], "init_from": 1}, "not both"),
+    for body, code, says in (
+        ({"task": "door-close", "init_from_dataset": dataset["dataset_id"]}, 409, "teaches point-reach"),
+        ({"task": "point-reach", "init_from_dataset": "0" * 16}, 404, "init_from_dataset: 0000000000000000 does"),
     ):
         r = api.post("/api/runs", json={"demos": 0, **body})
-        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "init_from_dataset"], r.text
-        assert says in r.json()["detail"][0]["msg"]
+        assert r.status_code == code and says in r.json()["detail"], r.text
+    r = api.post("/api/runs", json={"task": "point-reach", "init_from_dataset": dataset["dataset_id"], "init_from": 1})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "init_from_dataset"], r.text
+    assert "not both" in r.json()["detail"][0]["msg"]

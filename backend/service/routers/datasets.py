@@ -11,11 +11,11 @@ from fastapi import APIRouter, File, HTTPException, UploadFile, status
 from pydantic import BaseModel
 
 from backend.service.deps import AdminDep, ArtifactsDep, SettingsDep
-from backend.service.errors import responses, unprocessable
+from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
 from backend.teaching_data.hf import DatasetError
 from backend.teaching_data.upload import store_upload
 
-router = APIRouter(prefix="/datasets", tags=["datasets"])
+router = APIRouter(prefix="/datasets", tags=["datasets"], responses=ERROR_RESPONSES)
 
 _FORMAT = ("A zip of an hf export (`ailp export --format hf`, or the zip `GET /api/runs/{id}/export?format=hf` "
            "sends): its dataset.json at the top or in one folder, and its three tables")  # fmt: skip

@@ -178,19 +178,23 @@ def _uploaded_dataset(dataset_id: str, task: str, body: RunCreate, artifacts: Ar
     """``init_from`` for a dataset uploaded to the service, whose card names this task."""
     from backend.teaching_data.hf import DatasetError, read_card
 
-    loc = ("body", "init_from_dataset")
     if body.init_from is not None:
-        raise unprocessable(loc, "give init_from (a run) or init_from_dataset, not both")
+        raise unprocessable(("body", "init_from_dataset"), "give init_from (a run) or init_from_dataset, not both")
     try:
         card = read_card(artifacts.datasets_dir() / dataset_id)
     except DatasetError:
-        raise unprocessable(loc, f"dataset {dataset_id} does not exist") from None
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"init_from_dataset: {dataset_id} does not exist") from None
     if card["task"] != task:
-        raise unprocessable(loc, f"dataset {dataset_id} teaches {card['task']}, this run's task is {task}")
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            f"init_from_dataset: {dataset_id} teaches {card['task']}, this run's task is {task}",
+        )
     return f"{SERVICE_UPLOAD}{dataset_id}"
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, summary="Create a run (queued for a worker)")
+@router.post(
+    "", status_code=status.HTTP_201_CREATED, summary="Create a run (queued for a worker)", responses=responses(409)
+)
 def create_run(
     body: RunCreate, session: SessionDep, admin: AdminDep, settings: SettingsDep, artifacts: ArtifactsDep
 ) -> RunOut:
@@ -199,12 +203,15 @@ def create_run(
     except ConfigError as exc:
         raise config_error_loc(exc) from None
     if body.init_from is not None:
+        # What the field names is missing (404) or teaches another task (409): the request
+        # itself is well-formed, the service's state decides.
         source = session.get(Run, body.init_from)
         if source is None:
-            raise unprocessable(("body", "init_from"), f"run {body.init_from} does not exist")
+            raise HTTPException(status.HTTP_404_NOT_FOUND, f"init_from: run {body.init_from} does not exist")
         if source.task != cfg.task:
-            raise unprocessable(
-                ("body", "init_from"), f"run {body.init_from} teaches {source.task}, this run's task is {cfg.task}"
+            raise HTTPException(
+                status.HTTP_409_CONFLICT,
+                f"init_from: run {body.init_from} teaches {source.task}, this run's task is {cfg.task}",
             )
         cfg = replace(cfg, init_from=f"{SERVICE_DATASET}{body.init_from}")
     if body.init_from_dataset is not None:
