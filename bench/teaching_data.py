@@ -50,7 +50,7 @@ def source_config(args: argparse.Namespace, seed: int) -> RunConfig:
         threads=1,
         data_dir=str(args.work / "data"),
         sac=SACConfig(hidden_sizes=(args.hidden, args.hidden)),
-        feedback=FeedbackConfig(prefs_per_round=args.per_round, query_interval=args.steps // rounds),
+        feedback=FeedbackConfig(prefs_per_round=args.per_round, query_interval=args.steps // rounds + 1),
     )
 
 

@@ -39,6 +39,7 @@ def write_minari(data: TeachingData, out: Path) -> dict[str, Any]:
 
     info = data.info
     did = dataset_id(data)
+    out = out.resolve()  # minari joins the storage's path to itself when it is relative
     out.mkdir(parents=True, exist_ok=True)
     path = out / did / "data"
     obs_space = gym.spaces.Box(-np.inf, np.inf, (info.obs_dim,), np.float32)
