@@ -86,6 +86,11 @@ def test_the_admin_downloads_the_teaching_dataset_as_a_zip_and_a_new_run_starts_
     assert "teacher" not in got[0].teacher.removeprefix("teacher-") and got[0].response_time_ms == 1200
     assert json.loads((tmp_path / "zip" / prefix / "dataset.json").read_text())["counts"]["queries"] == 3
     assert api.get("/api/runs/99999/export", params={"format": "hf"}).status_code == 404
+    for fmt, inner in (("minari", "ailp-teach/point-reach/r-v0/data/main_data.hdf5"), ("lerobot", "meta/info.json")):
+        r = api.get(f"/api/runs/{rid}/export", params={"format": fmt})
+        assert r.status_code == 200, r.text
+        with zipfile.ZipFile(io.BytesIO(r.content)) as z:
+            assert f"run-{rid}-point-reach-{fmt}/{inner}" in z.namelist(), z.namelist()
     # A new run of the same task starts from it; another task, or no such run, is refused by name.
     created = api.post("/api/runs", json={"task": "point-reach", "method": "ailp", "demos": 0, "init_from": rid})
     assert created.status_code == 201, created.text
