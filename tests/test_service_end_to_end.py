@@ -132,6 +132,15 @@ def test_teach_kill_resume_over_http(database_url: str, tmp_path: Path) -> None:
         ev = subprocess.run([*cli, "eval", "--policy", str(policy), "--episodes", "2"], env=env, capture_output=True,
                             text=True, timeout=300)  # fmt: skip
         assert ev.returncode == 0 and '"task": "point-reach"' in ev.stdout, ev.stderr
+        # And what it was taught: every label, with the episodes they judge, as an hf dataset.
+        taught = tmp_path / "taught"
+        got = subprocess.run([*cli, "export", "--api", api, "--token", ADMIN, "--run", str(rid), "--format", "hf",
+                              "--out", str(taught)], env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert got.returncode == 0, got.stderr
+        from backend.teaching_data.hf import read_hf
+
+        exported = read_hf(taught)
+        assert len(exported.queries()) == len(labels) and exported.info.task == "point-reach"
         refused = subprocess.run([*cli, "export", "--api", api, "--token", "ailp_nobody", "--run", str(rid),
                                   "--out", str(tmp_path / "no.pt")], env=env, capture_output=True, text=True,
                                  timeout=120)  # fmt: skip
