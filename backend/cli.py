@@ -82,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("--out", required=True, help="the file (policy) or the new folder (datasets) to write")
     x.add_argument("--licence", default="unknown", help="the dataset card's licence (a Hugging Face licence id)")
     x.add_argument(
+        "--videos", action="store_true", help="lerobot: render every episode into videos/ (minutes for long runs)"
+    )
+    x.add_argument(
         "--which",
         choices=[c.value for c in PolicyChoice],
         default=PolicyChoice.LATEST.value,

@@ -102,9 +102,15 @@ def _export_dataset(args: argparse.Namespace, fmt: ExportFormat) -> int:
     config_of_run(run_dir)  # a ConfigError naming RUN_DIR if it is not a run folder
     if not (run_dir / CHECKPOINT_NAME).is_file():
         raise ConfigError(f"RUN_DIR: {run_dir} has no checkpoint yet: nothing to export")
+    if args.videos and fmt is not ExportFormat.LEROBOT:
+        raise ConfigError("--videos: only the lerobot format holds videos")
+    if args.videos:
+        from backend.teaching_data.formats import choose_gl_for_videos
+
+        choose_gl_for_videos()
     tmp = _fresh_folder(out)
     try:
-        written = write_dataset(RunFolderData(run_dir, args.licence), fmt, tmp)
+        written = write_dataset(RunFolderData(run_dir, args.licence), fmt, tmp, videos=args.videos)
         if out.exists():
             out.rmdir()
         tmp.replace(out)
@@ -119,6 +125,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     from backend.policy_files import NoPolicyError, export_run_dir_policy
 
     if args.api is not None:
+        if args.videos:
+            raise ConfigError("--videos: a service export has none; export the run folder, or render them here")
         return _export_from_service(args)
     if args.run_dir is None:
         raise ConfigError("RUN_DIR: give a run folder, or --api with --token and --run")

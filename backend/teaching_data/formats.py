@@ -26,8 +26,9 @@ class ExportFormat(enum.StrEnum):
         return self is not ExportFormat.POLICY
 
 
-def write_dataset(data: TeachingData, fmt: ExportFormat, out: Path) -> dict[str, Any]:
-    """Writes ``data`` into the folder ``out``; returns what was written (counts, ids)."""
+def write_dataset(data: TeachingData, fmt: ExportFormat, out: Path, videos: bool = False) -> dict[str, Any]:
+    """Writes ``data`` into the folder ``out``; returns what was written (counts, ids).
+    ``videos``: lerobot only, every episode rendered (minutes for a long run: the CLI's choice)."""
     if fmt is ExportFormat.HF:
         from backend.teaching_data.hf import write_hf
 
@@ -40,5 +41,19 @@ def write_dataset(data: TeachingData, fmt: ExportFormat, out: Path) -> dict[str,
     if fmt is ExportFormat.LEROBOT:
         from backend.teaching_data.lerobot import write_lerobot
 
-        return {"format": fmt.value, "path": str(out), **write_lerobot(data, out)}
+        return {"format": fmt.value, "path": str(out), **write_lerobot(data, out, videos)}
     raise ValueError(f"format: {fmt.value} is not a dataset format")
+
+
+def choose_gl_for_videos() -> None:
+    """MuJoCo reads its GL backend at import: choose it before anything imports mujoco."""
+    import os
+    import sys
+
+    if "mujoco" in sys.modules:
+        if not os.environ.get("MUJOCO_GL"):
+            raise RuntimeError("videos: mujoco was imported before a GL backend was chosen")
+        return
+    from backend.render.gl import choose_gl_backend
+
+    choose_gl_backend(os.environ.get("MUJOCO_GL", "auto") or "auto")

@@ -9,8 +9,13 @@ pyarrow because the ``lerobot`` package pins a torch older than this project's::
                                                  next.reward, next.done, timestamp, frame_index,
                                                  episode_index, index, task_index
 
-Rendered clips exist only for the episodes a teacher was shown, and a LeRobot video feature must
-cover every episode, so this export holds no ``videos/`` yet (``info.json`` says so).
+    videos/observation.images.main/chunk-000/file-000.mp4   with ``videos``: every episode
+                                                 rendered (MuJoCo, off-screen), one frame per step
+
+A LeRobot video feature must cover every episode, and the service renders clips only of the
+episodes a teacher is shown (and at fewer frames than steps), so the videos are rendered at
+export time, when asked (``ailp export --format lerobot --videos``); without them the layout
+holds no ``videos/`` (``info.json`` says so).
 """
 
 from __future__ import annotations
@@ -95,9 +100,67 @@ def _tasks_table(task: str) -> pa.Table:
     return table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
 
 
-def write_lerobot(data: TeachingData, out: Path) -> dict[str, Any]:
+VIDEO_KEY = "observation.images.main"
+
+
+class _Video:
+    """One MP4 of every episode's frames in a row (H.264, yuv420p), one frame per step."""
+
+    def __init__(self, task: str, path: Path, width: int, height: int, fps: int) -> None:
+        import shutil
+        import subprocess
+
+        from backend.render.frames import make_frame_renderer
+
+        ffmpeg = shutil.which("ffmpeg")
+        if ffmpeg is None:
+            raise RuntimeError("ffmpeg is not installed (scripts/setup.sh installs it)")
+        self.renderer = make_frame_renderer(task, width, height)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.proc = subprocess.Popen(
+            [ffmpeg, "-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24",
+             "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-c:v", "libx264", "-preset", "veryfast",
+             "-pix_fmt", "yuv420p", "-g", "2", str(path)],
+            stdin=subprocess.PIPE, stderr=subprocess.PIPE,
+        )  # fmt: skip
+        self.frames = 0
+
+    def add(self, traj: Any) -> tuple[int, int]:
+        """Its frames: the state before each step (the last state, after the last action, is no row)."""
+        assert self.proc.stdin is not None
+        start = self.frames
+        for i, frame in enumerate(self.renderer.frames(traj, 1)):
+            if i < len(traj):
+                self.proc.stdin.write(frame.tobytes())
+                self.frames += 1
+        return start, self.frames
+
+    def close(self, ok: bool) -> None:
+        self.renderer.close()
+        if not ok:
+            self.proc.kill()
+            self.proc.wait()
+            return
+        _, err = self.proc.communicate()
+        if self.proc.returncode != 0:
+            raise RuntimeError(f"ffmpeg failed: {err.decode(errors='replace').strip()}")
+
+
+def write_lerobot(
+    data: TeachingData, out: Path, videos: bool = False, width: int = 320, height: int = 240
+) -> dict[str, Any]:
+    """``videos``: render every episode into ``videos/`` (MuJoCo's GL backend chosen first)."""
     info = data.info
-    feats = features(info.obs_dim, info.act_dim)
+    feats: dict[str, dict[str, Any]] = features(info.obs_dim, info.act_dim)
+    video = None
+    if videos:
+        feats[VIDEO_KEY] = {
+            "dtype": "video", "shape": [height, width, 3], "names": ["height", "width", "channels"],
+            "info": {"video.height": height, "video.width": width, "video.codec": "h264", "video.pix_fmt": "yuv420p",
+                     "video.is_depth_map": False, "video.fps": info.fps, "video.channels": 3, "has_audio": False},
+        }  # fmt: skip
+        video = _Video(info.task, out / VIDEO_PATH.format(video_key=VIDEO_KEY, chunk_index=0, file_index=0),
+                       width, height, info.fps)  # fmt: skip
     schema = pa.schema(
         [
             ("observation.state", pa.list_(pa.float32(), info.obs_dim)),
@@ -113,10 +176,11 @@ def write_lerobot(data: TeachingData, out: Path) -> dict[str, Any]:
     )
     (out / "data" / "chunk-000").mkdir(parents=True, exist_ok=True)
     (out / "meta" / "episodes" / "chunk-000").mkdir(parents=True, exist_ok=True)
-    stats = {k: _Stats() for k in feats}
+    stats = {k: _Stats() for k in features(info.obs_dim, info.act_dim)}
     episodes: list[dict[str, Any]] = []
     frames = 0
     writer = pq.ParquetWriter(out / "data" / "chunk-000" / "file-000.parquet", schema, compression="zstd")
+    ok = False
     try:
         for ep in data.episodes():
             t, n = ep.trajectory, len(ep.trajectory)
@@ -140,7 +204,14 @@ def write_lerobot(data: TeachingData, out: Path) -> dict[str, Any]:
             writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
             for k, v in cols.items():
                 stats[k].add(v)
+            shown: dict[str, Any] = {}
+            if video is not None:
+                first, last = video.add(t)
+                key = f"videos/{VIDEO_KEY}"
+                shown = {f"{key}/chunk_index": 0, f"{key}/file_index": 0,
+                         f"{key}/from_timestamp": first / info.fps, f"{key}/to_timestamp": last / info.fps}  # fmt: skip
             episodes.append({
+                **shown,
                 "episode_index": ep.info.index, "tasks": [info.task], "length": n,
                 "data/chunk_index": 0, "data/file_index": 0,
                 "dataset_from_index": frames, "dataset_to_index": frames + n,
@@ -148,8 +219,11 @@ def write_lerobot(data: TeachingData, out: Path) -> dict[str, Any]:
                 "source": ep.info.source.value, "success": ep.info.success,
             })  # fmt: skip
             frames += n
+        ok = True
     finally:
         writer.close()
+        if video is not None:
+            video.close(ok)
     pq.write_table(pa.Table.from_pylist(episodes), out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
     pq.write_table(_tasks_table(info.task), out / "meta" / "tasks.parquet")
     meta = {
@@ -164,13 +238,14 @@ def write_lerobot(data: TeachingData, out: Path) -> dict[str, Any]:
         "fps": info.fps,
         "splits": {"train": f"0:{len(episodes)}"},
         "data_path": DATA_PATH,
-        "video_path": None,
+        "video_path": VIDEO_PATH if videos else None,
         "features": feats,
         "ailp_teach": {"task": info.task, "method": info.method, "source": info.source,
-                       "videos": "none: a LeRobot video feature must cover every episode, and only the episodes "
-                                 "shown to a teacher have rendered clips"},
+                       "videos": f"{VIDEO_KEY}: every episode, rendered at export" if videos else
+                                 "none (ailp export --format lerobot --videos renders them)"},
     }  # fmt: skip
     (out / "meta" / "info.json").write_text(json.dumps(meta, indent=2) + "\n")
     stats_out = {k: s.out() for k, s in stats.items() if s.n}
     (out / "meta" / "stats.json").write_text(json.dumps(stats_out, indent=2) + "\n")
-    return {"episodes": len(episodes), "frames": frames, "codebase_version": CODEBASE_VERSION}
+    return {"episodes": len(episodes), "frames": frames, "codebase_version": CODEBASE_VERSION,
+            "videos": video.frames if video is not None else 0}  # fmt: skip

@@ -178,3 +178,25 @@ def test_a_bad_dataset_is_refused_naming_the_problem(hf_export: Path, tmp_path: 
     with pytest.raises(ConfigError, match=re.escape("init-from: steps: not a readable parquet file")):
         trainer.train()
     assert trainer.env_steps == 0 and not trainer.store.trajectories and not trainer.imported
+
+
+def test_the_lerobot_export_renders_a_frame_per_step_when_asked(taught: Path, tmp_path: Path) -> None:
+    import subprocess
+
+    out = tmp_path / "lerobot"
+    written = write_dataset(RunFolderData(taught), ExportFormat.LEROBOT, out, videos=True)
+    info = json.loads((out / "meta" / "info.json").read_text())
+    feature = info["features"]["observation.images.main"]
+    assert feature["dtype"] == "video" and feature["shape"] == [240, 320, 3] and info["video_path"]
+    video = out / info["video_path"].format(video_key="observation.images.main", chunk_index=0, file_index=0)
+    probe = subprocess.run(["ffprobe", "-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries",
+                            "stream=nb_read_frames,codec_name,width", "-of", "json", str(video)],
+                           capture_output=True, text=True, check=True)  # fmt: skip
+    stream = json.loads(probe.stdout)["streams"][0]
+    assert int(stream["nb_read_frames"]) == info["total_frames"] == written["videos"]
+    assert stream["codec_name"] == "h264" and stream["width"] == 320
+    eps = pq.read_table(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
+    key = "videos/observation.images.main"
+    for ep in eps:  # each episode's frames follow the last one's, one per step
+        assert ep[f"{key}/from_timestamp"] * info["fps"] == pytest.approx(ep["dataset_from_index"])
+        assert ep[f"{key}/to_timestamp"] * info["fps"] == pytest.approx(ep["dataset_to_index"])
