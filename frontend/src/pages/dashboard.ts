@@ -217,7 +217,8 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
   // The best evaluation's clip (what "Download best policy" exports), once it differs from the latest.
   const bestVideo = h("video", { class: "eval-clip", id: "best-clip", muted: true, loop: true, autoplay: true, playsinline: true, width: 320, height: 240 });
   const bestNote = h("p", { class: "muted", id: "best-note" });
-  const bestBox = h("div", { class: "clip-box eval", hidden: true }, h("h3", {}, "Best evaluation"), bestVideo, bestNote);
+  const bestBox = h("div", { id: "best-box", hidden: true }, h("h3", {}, "Best evaluation"),
+    h("div", { class: "clip-box eval" }, bestVideo), bestNote);
   const teachers = isAdmin ? teachersBox(runId) : null;
   const download = policyDownload(runId); // made once: a refresh must not drop its note
   mount(root, head, teleop.box, ...(teachers ? [teachers.box] : []), h("section", { class: "card" }, h("h2", {}, "Learning"), grid),
