@@ -36,7 +36,9 @@ def test_the_cli_has_a_flag_for_every_field_and_every_method() -> None:
 def test_the_api_schema_and_methods_endpoint_offer_the_registry(api: Any) -> None:
     schema = api.get("/openapi.json").json()["components"]["schemas"]
     body = schema["RunCreate"]["properties"]
-    assert set(body) == set(TOP_LEVEL_FIELDS) | {"name", "instructions", "config"}
+    # Besides the settings: a run's name, its instructions, and what it starts from (a run or an
+    # uploaded dataset of this service, never a path: RunConfig.init_from is the server's).
+    assert set(body) == set(TOP_LEVEL_FIELDS) | {"name", "instructions", "config", "init_from", "init_from_dataset"}
     method_schema = body["method"]
     enum = method_schema.get("enum") or schema[method_schema["$ref"].rsplit("/", 1)[1]]["enum"]
     assert sorted(enum) == METHODS
