@@ -11,9 +11,12 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import fields
 from typing import Any
 
 from backend.learner.config import ConfigError
+from backend.learner.config_schema import field_docs
+from backend.teachers.simulated import TEACHER_PRESETS, TeacherParams
 
 
 def add_parsers(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
@@ -33,7 +36,10 @@ def add_parsers(sub: Any, positive_int: Any, nonneg_int: Any) -> None:
     o = sub.add_parser("oracle", help="a simulated teacher that answers queries through the HTTP API")
     o.add_argument("--api", required=True, help="base URL of the service, e.g. http://127.0.0.1:8000")
     o.add_argument("--token", required=True, help="an oracle token (an invitation with role 'oracle')")
-    o.add_argument("--teacher", default="oracle", help="oracle, stochastic, mistake, skip or equal")
+    o.add_argument("--teacher", default="oracle", help=f"a preset: {', '.join(TEACHER_PRESETS)}")
+    for name, doc in field_docs(TeacherParams).items():  # each overrides the preset's value
+        help_ = f"{doc} (default: the preset's)"
+        o.add_argument(_teacher_flag(name), type=float, dest=f"teacher_{name}", metavar="X", help=help_)
     o.add_argument("--run", type=positive_int, help="only this run (and stop when it ends)")
     o.add_argument("--max-labels", type=positive_int, help="stop after this many answers")
     o.add_argument("--idle-exit", type=float, help="stop after this many seconds without a pair")
@@ -119,14 +125,21 @@ def cmd_worker(args: argparse.Namespace) -> int:
     return 0
 
 
+def _teacher_flag(field_name: str) -> str:
+    return "--" + field_name.replace("_", "-")
+
+
 def cmd_oracle(args: argparse.Namespace) -> int:
     from backend.teachers import make_teacher
     from backend.teachers.http_teacher import HttpTeacher, TeacherError
 
+    overrides = {f.name: v for f in fields(TeacherParams) if (v := getattr(args, f"teacher_{f.name}")) is not None}
     try:
-        teacher = HttpTeacher(args.api, args.token, make_teacher(args.teacher, args.seed), args.run)
-    except ValueError as exc:
-        raise ConfigError(f"--teacher: {exc}") from None
+        teacher = HttpTeacher(args.api, args.token, make_teacher(args.teacher, args.seed, **overrides), args.run)
+    except ValueError as exc:  # a bad preset, or a field out of its range (its name comes first)
+        name = str(exc).split()[0]
+        flag = _teacher_flag(name) if name in overrides else "--teacher"
+        raise ConfigError(f"{flag}: {exc}") from None
     except TeacherError as exc:
         raise ConfigError(str(exc)) from None
     try:

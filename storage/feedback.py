@@ -16,14 +16,16 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import ColumnElement, and_, case, delete, func, select, true
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from storage.models import (
+    PREFERENCE_KIND,
     ClipStatus,
     DemonstrationRecord,
     EventRecord,
     LabelRecord,
     MetricRecord,
+    QueryItem,
     QueryRecord,
     QueryStatus,
     TrajectoryRecord,
@@ -134,6 +136,28 @@ def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
             skip_rate=sum(r.get("kind") == "cant_tell" for r, _ in labels) / n,
             equal_rate=sum(r.get("choice") == "equal" for r, _ in labels) / n,
         )
+    return out
+
+
+def judged_pairs(session: Session, run_id: int) -> dict[int, list[tuple[float, dict[str, Any]]]]:
+    """Per teacher (user id), their standing answers to the run's pairs, as (true return of the
+    first clip minus the second's, the response's JSON) in the order given: what a fit of the
+    teacher's noise reads. Only the two-clip preference queries; one statement."""
+    first, second = aliased(QueryItem), aliased(QueryItem)
+    r1, r2 = aliased(TrajectoryRecord), aliased(TrajectoryRecord)
+    rows = session.execute(
+        select(LabelRecord.user_id, r1.true_return - r2.true_return, LabelRecord.response)
+        .join(QueryRecord, QueryRecord.id == LabelRecord.query_id)
+        .join(first, and_(first.query_id == QueryRecord.id, first.position == 0))
+        .join(second, and_(second.query_id == QueryRecord.id, second.position == 1))
+        .join(r1, r1.id == first.trajectory_id)
+        .join(r2, r2.id == second.trajectory_id)
+        .where(standing(run_id), QueryRecord.kind == PREFERENCE_KIND)
+        .order_by(LabelRecord.id)
+    ).all()
+    out: dict[int, list[tuple[float, dict[str, Any]]]] = {}
+    for user_id, margin, response in rows:
+        out.setdefault(int(user_id), []).append((float(margin), response))
     return out
 
 

@@ -67,6 +67,9 @@ class RunStatus(enum.StrEnum):
 
 TERMINAL_STATUSES = (RunStatus.COMPLETED, RunStatus.STOPPED, RunStatus.FAILED)
 
+PREFERENCE_KIND = "preference"
+"""``queries.kind`` of a two-clip preference (the learner's ``FeedbackKind.PREFERENCE``)."""
+
 
 class QueryStatus(enum.StrEnum):
     PENDING = "pending"
@@ -188,7 +191,7 @@ class QueryRecord(Base):
     __tablename__ = "queries"
     id: Mapped[int] = mapped_column(primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
-    kind: Mapped[str] = mapped_column(String(16), default="preference")
+    kind: Mapped[str] = mapped_column(String(16), default=PREFERENCE_KIND)
     """What the teacher is asked: a ``FeedbackKind`` of the learner (preference, ranking, rating)."""
     items: Mapped[list[QueryItem]] = relationship(
         order_by="QueryItem.position", lazy="selectin", cascade="all, delete-orphan", passive_deletes=True

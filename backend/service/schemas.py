@@ -13,6 +13,7 @@ from backend.learner.algorithms import ALGORITHMS
 from backend.learner.config import COMMON_FIELDS, FeedbackKind, Method, QuerySelection, RunConfig, pydantic_bounds
 from backend.learner.config_schema import ConfigField, config_json_schema, leaf_fields
 from backend.learner.feedback import RATING_SCALE, Choice
+from backend.service.teacher_fits import TeacherFitOut
 from backend.teaching_data.upload import DATASET_ID_PATTERN
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
@@ -546,3 +547,6 @@ class InvitedOut(BaseModel):
     """Share of their labels that are "can't tell"; null before any label."""
     equal_rate: float | None
     """Share of their labels that are "equal"."""
+    fit: TeacherFitOut | None = None
+    """Their answered pairs against the true returns: agreement with the oracle and B-Pref's
+    teacher model fitted (beta, epsilon, position bias); null before any answered pair."""

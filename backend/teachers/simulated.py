@@ -7,8 +7,10 @@ query (``learner/feedback.py``). For a preference, B-Pref's order:
    the teacher can't tell;
 3. equal: if two returns are closer than ``equal_quantile`` in rank among the returns recently
    seen, they are equal;
-4. stochastic: P(first) = sigmoid(beta * (R1 - R2)); beta = inf is a deterministic choice;
+4. stochastic: P(first) = sigmoid(beta * (R1 - R2) + position_bias); beta = inf is a
+   deterministic choice;
 5. mistake: the strict label is flipped with probability ``epsilon``.
+``backend/teachers/noise_fit.py`` fits beta, epsilon and position_bias back from answers.
 A ranking is Plackett-Luce on the judged returns with the same beta (sorting by return plus
 Gumbel noise of scale 1/beta), equal neighbours tied as in 3., then each pair of neighbouring
 ranks swapped with probability epsilon. A rating bins the judged return, normalised to the
@@ -24,6 +26,7 @@ rates follow: a skip teacher can't tell a pair with probability skip_quantile **
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -63,6 +66,23 @@ class TeacherParams:
     """Can't tell when the best clip's return is below this quantile of the returns seen."""
     equal_quantile: float = 0.0
     """Two returns are equal when their ranks among the returns seen differ by less than this."""
+    position_bias: float = 0.0
+    """Log-odds added in favour of the first (left) clip of a preference; needs a finite beta."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "beta": (self.beta > 0, "> 0 (inf: always by return)"),
+            "gamma": (0 < self.gamma <= 1, "in (0, 1]"),
+            "epsilon": (0 <= self.epsilon <= 0.5, "in [0, 0.5]"),
+            "skip_quantile": (0 <= self.skip_quantile < 1, "in [0, 1)"),
+            "equal_quantile": (0 <= self.equal_quantile < 1, "in [0, 1)"),
+            "position_bias": (abs(self.position_bias) <= 10, "in [-10, 10]"),
+        }
+        for name, (ok, allowed) in checks.items():
+            if not ok:  # NaN fails every comparison, so it lands here too
+                raise ValueError(f"{name} must be {allowed}, got {getattr(self, name)}")
+        if self.position_bias and math.isinf(self.beta):
+            raise ValueError("position_bias needs a finite beta (a teacher with beta = inf always goes by return)")
 
 
 TEACHER_PRESETS: dict[str, TeacherParams] = {
@@ -140,7 +160,7 @@ class SimulatedTeacher:
         if math.isinf(p.beta):
             first_better = r1 > r2
         else:
-            z = float(np.clip(p.beta * (r1 - r2), -500.0, 500.0))
+            z = float(np.clip(p.beta * (r1 - r2) + p.position_bias, -500.0, 500.0))
             first_better = bool(self.rng.random() < 1.0 / (1.0 + math.exp(-z)))
         if self._mistake():
             first_better = not first_better
@@ -198,7 +218,9 @@ class SimulatedTeacher:
         self.seen = deque(state.get("seen", []), maxlen=HISTORY)
 
 
-def make_teacher(name: str, seed: int, params: TeacherParams | None = None) -> SimulatedTeacher:
+def make_teacher(name: str, seed: int, params: TeacherParams | None = None, **overrides: float) -> SimulatedTeacher:
+    """The preset ``name`` (or ``params``), with any of its fields overridden; a bad value raises
+    ValueError naming the field."""
     if name not in TEACHER_PRESETS:
         raise ValueError(f"unknown teacher {name!r}; known: {', '.join(TEACHER_PRESETS)}")
-    return SimulatedTeacher(params or TEACHER_PRESETS[name], seed)
+    return SimulatedTeacher(dataclasses.replace(params or TEACHER_PRESETS[name], **overrides), seed)

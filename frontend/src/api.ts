@@ -17,6 +17,8 @@ export type Methods = components["schemas"]["MethodsOut"];
 export type Method = components["schemas"]["MethodOut"];
 export type Setting = components["schemas"]["SettingOut"];
 export type Demonstration = components["schemas"]["DemonstrationOut"];
+export type TeacherFit = components["schemas"]["TeacherFitOut"];
+export type Estimate = components["schemas"]["EstimateOut"];
 
 const TOKEN_KEY = "ailp.token";
 

@@ -6,6 +6,7 @@ import { RankingDraft, RatingDraft } from "../src/logic/drafts";
 import { LabelRate, rateText, roundText, waitingMessage } from "../src/logic/stats";
 import { duration, phaseFraction, phaseText, pretrainingWait } from "../src/logic/progress";
 import { applies, buildBody, ownSections, parseValue } from "../src/logic/settings";
+import { estimateText, fitText } from "../src/logic/teachers";
 import type { Method, Setting } from "../src/api";
 
 class FakeMedia implements Media {
@@ -302,5 +303,29 @@ describe("a run's wait", () => {
     expect(duration(600)).toBe("about 10 min");
     expect(duration(4800)).toBe("about 1 h 20 min");
     expect(duration(7200)).toBe("about 2 h");
+  });
+});
+
+describe("teachers", () => {
+  const est = (value: number | null, low: number | null, high: number | null) => ({ value, low, high });
+  const fit = {
+    answers: 160, strict: 150, level: 0.95,
+    agreement: est(0.92, 0.87, 0.95),
+    beta: est(0.0512, 0.0296, 0.102), epsilon: est(0.0858, 0.0319, 0.152), position_bias: est(1.05, 0.351, 2.6),
+    equal_rate: est(0.05, 0.02, 0.1), cant_tell_rate: est(0.01, 0, 0.04),
+    by_margin: [{ margin_low: 0.4, margin_high: 31, answers: 53, equal: est(0.1, 0.04, 0.2), cant_tell: est(0, 0, 0.07) }],
+  };
+  it("writes a fit as values with their intervals, infinite ends as ∞", () => {
+    const t = fitText(fit);
+    expect(t.agreement).toBe("92% [87–95%]");
+    expect(t.model).toBe("β 0.051 [0.03, 0.1] · ε 0.086 [0.032, 0.15] · left bias 1.1 [0.35, 2.6] (favours left)");
+    expect(t.detail).toContain("|ΔR| 0.4–31 (53): equal 10% [4–20%]");
+    expect(estimateText(est(null, 0.2, null))).toBe("∞ [0.2, ∞]");
+    expect(estimateText(est(-6, null, 0.5))).toBe("−6 [−∞, 0.5]");
+  });
+  it("says when there is nothing to fit yet", () => {
+    expect(fitText(null).model).toBe("no answered pair yet");
+    expect(fitText({ ...fit, beta: null, epsilon: null, position_bias: null, strict: 4 }).model).toBe("too few answers to fit (4 of 10)");
+    expect(fitText({ ...fit, position_bias: est(-0.8, -1.7, -0.5) }).model).toContain("(favours right)");
   });
 });

@@ -45,6 +45,7 @@ from backend.service.schemas import (
     RunOut,
     RunPage,
 )
+from backend.service.teacher_fits import teacher_fits
 from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
 from storage.artifacts import ArtifactStore
@@ -307,7 +308,7 @@ def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[Invi
         select(User, RunAccess.created_at, RunAccess.revoked_at).join(RunAccess, RunAccess.user_id == User.id)
         .where(RunAccess.run_id == run.id).order_by(User.id)
     ).all()  # fmt: skip
-    stats = teacher_stats(session, run.id)
+    stats, fits = teacher_stats(session, run.id), teacher_fits(session, run.id)
     none = TeacherStats(labels=0, median_ms=None, skip_rate=None, equal_rate=None)
     out = []
     for u, at, revoked in rows:
@@ -315,7 +316,7 @@ def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[Invi
         median = None if st.median_ms is None else round(st.median_ms / 1000, 2)
         out.append(InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at, revoked_at=revoked,
                               labels=st.labels, median_seconds=median, skip_rate=st.skip_rate,
-                              equal_rate=st.equal_rate))  # fmt: skip
+                              equal_rate=st.equal_rate, fit=fits.get(u.id)))  # fmt: skip
     return out
 
 

@@ -1,7 +1,8 @@
-import { api, errorText, getToken, streamEvents, type Demonstration, type Run } from "../api";
+import { api, errorText, getToken, streamEvents, type Demonstration, type Run, type TeacherFit } from "../api";
 import { bestText, CHARTS, type Points } from "../logic/chart";
 import { LiveChart } from "./charts";
 import { phaseText } from "../logic/progress";
+import { fitText } from "../logic/teachers";
 import { h, mount } from "../dom";
 
 /** The learner's count (what its feedback/demonstrations metric says): those it started with
@@ -89,6 +90,14 @@ function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
     h("ul", {}, ...bad.map((d) => h("li", {}, `${d.name}: ${d.rejected_reason ?? "not usable"}`))));
 }
 
+/** Each teacher's answers against the true returns: agreement with the oracle, and B-Pref's
+ * teacher model fitted to them (the rates by margin in the tooltip). */
+function fitCells(fit: TeacherFit | null | undefined): HTMLElement[] {
+  const t = fitText(fit);
+  return [h("td", { class: "num", "data-col": "Agrees with oracle" }, t.agreement),
+    h("td", { class: "wide fit", "data-col": "Noise (B-Pref fit)", title: t.detail }, t.model)];
+}
+
 /** The run's teachers, for its admin: invite one (the token shown once, with a copy button),
  * see how each labels, revoke an invitation (its token is refused from then on). */
 function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<void> } {
@@ -107,13 +116,14 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
     }
     // A withdrawn invitation stays listed, as revoked, with the labels and figures it left.
     list.replaceChildren(h("div", { class: "table-wrap" }, h("table", { class: "runs stack", id: "teachers" },
-      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", ""].map((c) => h("th", {}, c)))),
+      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", "Agrees with oracle", "Noise (B-Pref fit)", ""].map((c) => h("th", {}, c)))),
       h("tbody", {}, ...data.map((t) => h("tr", { "data-user": t.user_id, class: t.revoked_at ? "revoked" : undefined },
         h("td", { class: "wide" }, t.name), h("td", { "data-col": "Role" }, t.role),
         h("td", { class: "num", "data-col": "Labels" }, String(t.labels)),
         h("td", { class: "num", "data-col": "Median time" }, t.median_seconds == null ? "–" : `${t.median_seconds.toFixed(1)} s`),
         h("td", { class: "num", "data-col": "Can't tell" }, pct(t.skip_rate)),
         h("td", { class: "num", "data-col": "Equal" }, pct(t.equal_rate)),
+        ...fitCells(t.fit),
         h("td", { class: "wide" }, t.revoked_at ? h("span", { class: "status revoked", title: `since ${new Date(t.revoked_at).toLocaleString()}` }, "revoked")
           : h("button", { class: "small", "data-action": "revoke", onclick: async (e: Event) => {
             const b = e.currentTarget as HTMLButtonElement;

@@ -1,0 +1,115 @@
+"""Each teacher's answers measured against the true returns, as the Teachers card shows them:
+the fitted noise model (``backend/teachers/noise_fit.py``) in the API's shape.
+
+Infinite ends become null, since JSON has no infinity: a beta of null is a teacher who never went
+against the return by more than the fit can tell from "always".
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel
+from sqlalchemy.orm import Session
+
+from backend.learner.feedback import CantTell, PreferenceResponse, ResponseError, response_from_json
+from backend.teachers.noise_fit import Estimate, Judged, MarginBand, TeacherFit, fit_teacher
+from storage.feedback import judged_pairs
+
+
+class EstimateOut(BaseModel):
+    value: float | None
+    """The maximum-likelihood value (a rate: the observed share); null: infinite."""
+    low: float | None
+    """Lower end of the interval; null: no lower end."""
+    high: float | None
+    """Upper end of the interval; null: no upper end."""
+
+
+class MarginBandOut(BaseModel):
+    margin_low: float
+    """The band's smallest |true return difference| between the two clips."""
+    margin_high: float
+    answers: int
+    equal: EstimateOut
+    cant_tell: EstimateOut
+
+
+class TeacherFitOut(BaseModel):
+    """A teacher's answered pairs against the true returns, fitted with B-Pref's teacher model
+    P(left) = epsilon + (1 - 2 epsilon) sigmoid(beta (R_left - R_right) + position_bias).
+    Intervals are profile-likelihood intervals (rates: Wilson) at ``level``."""
+
+    answers: int
+    """Answered pairs with known returns, can't tell included."""
+    strict: int
+    """Of them, left or right better: what beta, epsilon and the bias are fitted to."""
+    level: float
+    agreement: EstimateOut | None
+    """Share of strict answers that pick the clip of higher true return (the oracle's answer)."""
+    beta: EstimateOut | None
+    """Rationality per unit of return; null below 10 strict answers."""
+    epsilon: EstimateOut | None
+    """Share of answers flipped whatever the margin."""
+    position_bias: EstimateOut | None
+    """Log-odds in favour of the left clip at equal returns (positive: favours the left)."""
+    equal_rate: EstimateOut
+    cant_tell_rate: EstimateOut
+    by_margin: list[MarginBandOut]
+    """Equal and can't-tell rates by tercile of |true return difference|."""
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def estimate_out(e: Estimate) -> EstimateOut:
+    return EstimateOut(value=_finite(e.value), low=_finite(e.low), high=_finite(e.high))
+
+
+def fit_out(fit: TeacherFit) -> TeacherFitOut:
+    def opt(e: Estimate | None) -> EstimateOut | None:
+        return None if e is None else estimate_out(e)
+
+    return TeacherFitOut(
+        answers=fit.answers,
+        strict=fit.strict,
+        level=fit.level,
+        agreement=opt(fit.agreement),
+        beta=opt(fit.beta),
+        epsilon=opt(fit.epsilon),
+        position_bias=opt(fit.position_bias),
+        equal_rate=estimate_out(fit.equal_rate),
+        cant_tell_rate=estimate_out(fit.cant_tell_rate),
+        by_margin=[_band_out(b) for b in fit.by_margin],
+    )
+
+
+def _band_out(b: MarginBand) -> MarginBandOut:
+    return MarginBandOut(
+        margin_low=b.low,
+        margin_high=b.high,
+        answers=b.answers,
+        equal=estimate_out(b.equal),
+        cant_tell=estimate_out(b.cant_tell),
+    )
+
+
+def teacher_fits(session: Session, run_id: int) -> dict[int, TeacherFitOut]:
+    """Per teacher (user id) of the run who answered a pair: their fit."""
+    out = {}
+    for user_id, rows in judged_pairs(session, run_id).items():
+        judged = []
+        for margin, value in rows:
+            try:
+                response = response_from_json(value)
+            except ResponseError:  # checked when it was stored; an unreadable one says nothing here
+                continue
+            if isinstance(response, CantTell):
+                judged.append(Judged(margin, None))
+            elif isinstance(response, PreferenceResponse):
+                judged.append(Judged(margin, response.choice))
+        fit = fit_teacher(judged)
+        if fit is not None:
+            out[user_id] = fit_out(fit)
+    return out

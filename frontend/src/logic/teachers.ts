@@ -1,0 +1,45 @@
+/** A teacher's fitted noise model (GET /api/runs/{id}/invites, `fit`) in words for the
+ * Teachers card. The server fits B-Pref's teacher model to the answers against the true returns:
+ * P(left) = ε + (1 − 2ε) σ(β ΔR + bias). Infinite ends come as null. */
+import type { Estimate, TeacherFit } from "../api";
+
+function num(x: number | null, digits: number, end: "low" | "high" | "value"): string {
+  if (x === null) return end === "low" ? "−∞" : "∞";
+  if (Math.abs(x) >= 100) return x.toFixed(0);
+  return Number(x.toPrecision(digits)).toString().replace("-", "−");
+}
+
+/** "0.05 [0.03, 0.07]": the value and its interval. */
+export function estimateText(e: Estimate, digits = 2): string {
+  return `${num(e.value, digits, "value")} [${num(e.low, digits, "low")}, ${num(e.high, digits, "high")}]`;
+}
+
+/** "92% [85–96%]". */
+export function rateText(e: Estimate): string {
+  const p = (x: number | null) => `${Math.round((x ?? 0) * 100)}`;
+  return `${p(e.value)}% [${p(e.low)}–${p(e.high)}%]`;
+}
+
+export interface FitText {
+  agreement: string;
+  model: string;
+  /** The equal and can't-tell rates by margin, for the cell's tooltip. */
+  detail: string;
+}
+
+export function fitText(fit: TeacherFit | null | undefined): FitText {
+  if (!fit) return { agreement: "–", model: "no answered pair yet", detail: "" };
+  const agreement = fit.agreement ? rateText(fit.agreement) : "–";
+  let model: string;
+  if (!fit.beta || !fit.epsilon || !fit.position_bias) {
+    model = `too few answers to fit (${fit.strict} of 10)`;
+  } else {
+    const bias = fit.position_bias;
+    const side = bias.low !== null && bias.low > 0 ? " (favours left)" : bias.high !== null && bias.high < 0 ? " (favours right)" : "";
+    model = `β ${estimateText(fit.beta)} · ε ${estimateText(fit.epsilon)} · left bias ${estimateText(bias)}${side}`;
+  }
+  const bands = fit.by_margin.map((b) =>
+    `|ΔR| ${num(b.margin_low, 2, "value")}–${num(b.margin_high, 2, "value")} (${b.answers}): equal ${rateText(b.equal)}, can't tell ${rateText(b.cant_tell)}`);
+  const level = `${Math.round(fit.level * 100)}% intervals over ${fit.answers} answered pairs (${fit.strict} left or right)`;
+  return { agreement, model, detail: [level, ...bands].join("\n") };
+}
