@@ -13,21 +13,19 @@ from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import Any
 
 from sqlalchemy import ColumnElement, and_, case, delete, func, select, true
-from sqlalchemy.orm import Session, aliased
+from sqlalchemy.orm import Session
 
 from storage.models import (
-    PREFERENCE_KIND,
     ClipStatus,
     DemonstrationRecord,
     EventRecord,
     LabelRecord,
     MetricRecord,
-    QueryItem,
     QueryRecord,
     QueryStatus,
+    RunAccess,
     TrajectoryRecord,
     utcnow,
 )
@@ -44,9 +42,29 @@ def standing(run_id: int | None = None, user_id: int | None = None) -> ColumnEle
     return cond
 
 
+def held(run_id: int) -> ColumnElement[bool]:
+    """Whether the label's teacher is held back on the run (failed the gold gate, not released)."""
+    return (
+        select(RunAccess.user_id)
+        .where(
+            RunAccess.run_id == run_id,
+            RunAccess.user_id == LabelRecord.user_id,
+            RunAccess.held_at.is_not(None),
+            RunAccess.hold_released_at.is_(None),
+        )
+        .exists()
+    )
+
+
 def untaken(run_id: int) -> ColumnElement[bool]:
-    """The run's standing labels that no learner state holds yet."""
-    return and_(standing(run_id), LabelRecord.used_gen.is_(None))
+    """The run's standing labels that no learner state holds yet and that may go to it: not
+    dropped by the admin, and not of a teacher held back by the gold gate."""
+    return and_(standing(run_id), LabelRecord.used_gen.is_(None), LabelRecord.dropped_at.is_(None), ~held(run_id))
+
+
+def held_back(run_id: int) -> ColumnElement[bool]:
+    """The run's standing labels that wait for the admin: untaken, of a held teacher."""
+    return and_(standing(run_id), LabelRecord.used_gen.is_(None), LabelRecord.dropped_at.is_(None), held(run_id))
 
 
 def untaken_demonstrations(run_id: int) -> ColumnElement[bool]:
@@ -100,65 +118,6 @@ def teacher_progress(
     if rnd is None:
         return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
     return TeacherProgress(labels=n_labels, round=int(rnd), round_answered=int(done), round_size=int(size))
-
-
-@dataclass(frozen=True)
-class TeacherStats:
-    """How one teacher labels a run: what an admin checks before trusting their answers."""
-
-    labels: int
-    """Live (not retracted) labels."""
-    median_ms: float | None
-    """Median time from a pair shown to its answer."""
-    skip_rate: float | None
-    equal_rate: float | None
-
-
-def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
-    """Per teacher (user id) of the run, over their live labels."""
-    rows = session.execute(
-        select(LabelRecord.user_id, LabelRecord.response, LabelRecord.time_taken_ms).where(standing(run_id))
-    ).all()
-    by_user: dict[int, list[tuple[dict[str, Any], int | None]]] = {}
-    for user_id, response, ms in rows:
-        by_user.setdefault(int(user_id), []).append((response, ms))
-    out = {}
-    for user_id, labels in by_user.items():
-        times = sorted(ms for _, ms in labels if ms is not None)
-        n = len(labels)
-        median = None
-        if times:
-            mid = len(times) // 2
-            median = float(times[mid]) if len(times) % 2 else (times[mid - 1] + times[mid]) / 2
-        out[user_id] = TeacherStats(
-            labels=n,
-            median_ms=median,
-            skip_rate=sum(r.get("kind") == "cant_tell" for r, _ in labels) / n,
-            equal_rate=sum(r.get("choice") == "equal" for r, _ in labels) / n,
-        )
-    return out
-
-
-def judged_pairs(session: Session, run_id: int) -> dict[int, list[tuple[float, dict[str, Any]]]]:
-    """Per teacher (user id), their standing answers to the run's pairs, as (true return of the
-    first clip minus the second's, the response's JSON) in the order given: what a fit of the
-    teacher's noise reads. Only the two-clip preference queries; one statement."""
-    first, second = aliased(QueryItem), aliased(QueryItem)
-    r1, r2 = aliased(TrajectoryRecord), aliased(TrajectoryRecord)
-    rows = session.execute(
-        select(LabelRecord.user_id, r1.true_return - r2.true_return, LabelRecord.response)
-        .join(QueryRecord, QueryRecord.id == LabelRecord.query_id)
-        .join(first, and_(first.query_id == QueryRecord.id, first.position == 0))
-        .join(second, and_(second.query_id == QueryRecord.id, second.position == 1))
-        .join(r1, r1.id == first.trajectory_id)
-        .join(r2, r2.id == second.trajectory_id)
-        .where(standing(run_id), QueryRecord.kind == PREFERENCE_KIND)
-        .order_by(LabelRecord.id)
-    ).all()
-    out: dict[int, list[tuple[float, dict[str, Any]]]] = {}
-    for user_id, margin, response in rows:
-        out.setdefault(int(user_id), []).append((float(margin), response))
-    return out
 
 
 def clips_waiting(session: Session, run_id: int) -> int:

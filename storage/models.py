@@ -14,7 +14,7 @@ import enum
 from datetime import UTC, datetime
 from typing import Any, ClassVar
 
-from sqlalchemy import JSON, DateTime, Enum, Float, ForeignKey, Index, Integer, String, Text, TypeDecorator
+from sqlalchemy import JSON, DateTime, Enum, Float, ForeignKey, Index, Integer, String, Text, TypeDecorator, false
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -42,7 +42,9 @@ class UTCDateTime(TypeDecorator[datetime]):
 
 class Role(enum.StrEnum):
     ADMIN = "admin"
-    """Creates runs, invites teachers, sees everything but true returns."""
+    """Creates runs, invites teachers, sees everything but single clips' true returns (the
+    Teachers card shows what they add up to: each teacher's agreement with the oracle, fitted
+    noise and gold score)."""
     TEACHER = "teacher"
     """Answers the queries of the runs they were invited to."""
     ORACLE = "oracle"
@@ -136,6 +138,11 @@ class RunAccess(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     revoked_at: Mapped[datetime | None] = mapped_column(default=None)
     """Withdrawn: the teacher no longer sees the run; the row keeps their place in its record."""
+    held_at: Mapped[datetime | None] = mapped_column(default=None)
+    """Their accuracy on gold queries fell below the run's gate: their labels from then on are
+    held back from the learner until the admin releases them (or drops them)."""
+    hold_released_at: Mapped[datetime | None] = mapped_column(default=None)
+    """The admin released the hold: held labels go to the learner, and the gate no longer applies."""
 
 
 class Run(Base):
@@ -211,6 +218,12 @@ class QueryRecord(Base):
     shown_at: Mapped[datetime | None] = mapped_column(default=None)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     answered_at: Mapped[datetime | None] = mapped_column(default=None)
+    gold: Mapped[bool] = mapped_column(default=False, server_default=false())
+    """A gold query (the learner's ``gold.py``): its answer measures the teacher. Never shown
+    to a teacher as such."""
+    explanation: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    """Why the learner asked it (the learner's ``explanation_to_json``): its reward per step of
+    each clip, its predicted answer, the selection rule and score. Made when asked."""
 
     __table_args__ = (
         Index("ix_queries_queue", "run_id", "status", "ready", "priority"),
@@ -246,6 +259,9 @@ class LabelRecord(Base):
     """Generation in which the learner took this label; NULL while unused (undo is allowed)."""
     retracted_at: Mapped[datetime | None] = mapped_column(default=None)
     """Set by undo; a retracted label is kept for the record but never used."""
+    dropped_at: Mapped[datetime | None] = mapped_column(default=None)
+    """Held back (its teacher failed the gold gate) and dropped by the admin: it stays in the
+    record (the teacher's statistics) but never goes to the learner."""
 
 
 class DemonstrationRecord(Base):

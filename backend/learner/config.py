@@ -235,6 +235,21 @@ class FeedbackConfig:
     """Entropy-based (largest entropy of P(xi1 > xi2)) or uniform query selection."""
     pool_size: int = bounded(40, ge=2, le=10_000)
     """Queries are pairs among the most recent this many trajectories."""
+    gold_rate: float = bounded(0.0, ge=0.0, le=0.5)
+    """Share of each round's queries that are gold: clips whose true returns are far apart, so
+    the oracle knows the answer (``learner/gold.py``). They are shown like any other; each
+    teacher's answers to them are scored and, unless gold_trains, not trained on. 0: none."""
+    gold_trains: bool = False
+    """Train on the answers to gold queries as well (by default they only measure the teacher)."""
+    gold_gate_after: int = bounded(0, ge=0, le=100_000)
+    """Gold answers after which each teacher of a service run is checked (0: no gate): one whose
+    gold accuracy is below gold_gate_accuracy has their further labels held back from the
+    learner, until the admin releases or drops them on the Teachers card."""
+    gold_gate_accuracy: float = bounded(0.7, ge=0.0, le=1.0)
+    """The gold accuracy a teacher must keep once checked (share of clip pairs ordered right)."""
+    show_prediction: bool = False
+    """Show teachers, under each clip, the learner's reward per frame, its predicted answer and
+    why it asked (admins always see it). Off by default: the learner's guess can bias a teacher."""
 
 
 @dataclass(frozen=True)

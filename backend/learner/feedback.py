@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 from backend.learner.config import FeedbackKind
+from backend.learner.explanation import QueryExplanation
 from backend.learner.trajectory import Trajectory
 
 RATING_SCALE: tuple[str, ...] = ("fails", "poor", "partly there", "nearly", "succeeds")
@@ -147,6 +148,10 @@ class Query:
     """The clips, in the order they are shown (k >= 2)."""
     kind: FeedbackKind = FeedbackKind.PREFERENCE
     """What the teacher is asked to answer."""
+    gold: bool = False
+    """A gold query (``gold.py``): its answer measures the teacher; never shown as such."""
+    explanation: QueryExplanation | None = None
+    """Why the learner asked it (``explanation.py``), made when it was asked."""
 
 
 @dataclass(frozen=True)
@@ -156,6 +161,9 @@ class Answer:
     trajectories: tuple[Trajectory, ...] | None = field(default=None)
     """The query's trajectories, when it was asked by a learner state that was since lost (a
     worker killed after asking, resumed from an older checkpoint): the learner adopts them."""
+    gold: bool = False
+    """The answer is to a gold query (known to the learner that asked it; this flag tells a
+    learner that adopts it)."""
 
 
 @runtime_checkable

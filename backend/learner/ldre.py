@@ -112,6 +112,13 @@ class LDRE:
         r = self.mean_returns(obs, actions, segments, lengths, actor if self.cfg.use_log_pi else None)
         return r.cpu().numpy().astype(np.float64)
 
+    @torch.no_grad()
+    def step_rewards(self, ids: Sequence[int], store: TrajectoryStore) -> list[np.ndarray]:
+        """-phi(s, a) at every step of each stored trajectory (what the policy is rewarded with)."""
+        obs, actions, _, lengths = store.gather(list(ids))
+        r = (-self.phi(obs, actions)).cpu().numpy().astype(np.float64)
+        return np.split(r, np.cumsum(lengths.cpu().numpy().astype(int))[:-1])
+
     def state_dict(self) -> dict[str, Any]:
         return {"net": self.net.state_dict(), "opt": self.opt.state_dict(), "updates": self.updates}
 

@@ -21,6 +21,7 @@ from backend.service.routers import (
     metrics,
     queries,
     runs,
+    teachers,
     teleop,
     tokens,
 )
@@ -78,7 +79,7 @@ def create_app(
         factory, settings.teleop_idle_seconds, settings.teleop_token_seconds,
         lambda token_hash: app.state.caller_cache.evict(token_hash=token_hash),
     )  # fmt: skip
-    for r in (health, me, runs, exports, datasets, queries, clips, demonstrations, metrics, tokens, teleop):
+    for r in (health, me, runs, teachers, exports, datasets, queries, clips, demonstrations, metrics, tokens, teleop):
         app.include_router(r.router, prefix=API_PREFIX)
     install_method_errors(app)
     if (settings.frontend_dir / "index.html").is_file():

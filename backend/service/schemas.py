@@ -13,7 +13,7 @@ from backend.learner.algorithms import ALGORITHMS
 from backend.learner.config import COMMON_FIELDS, FeedbackKind, Method, QuerySelection, RunConfig, pydantic_bounds
 from backend.learner.config_schema import ConfigField, config_json_schema, leaf_fields
 from backend.learner.feedback import RATING_SCALE, Choice
-from backend.service.teacher_fits import TeacherFitOut
+from backend.service.teacher_fits import GoldOut, TeacherFitOut
 from backend.teaching_data.upload import DATASET_ID_PATTERN
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
@@ -299,6 +299,24 @@ class ClipOut(BaseModel):
     """Only for oracle tokens."""
 
 
+class ExplanationOut(BaseModel):
+    """Why the learner asked this query, as it stood when it asked (stored with the query)."""
+
+    rewards: list[list[float]]
+    """Per clip, in order: the learner's reward at each step (AILP, AIRL: -phi(s, a); the
+    PEBBLE family: the ensemble's mean), thinned evenly to at most 500 points."""
+    spread: list[list[float]] | None
+    """Per clip: the ensemble members' standard deviation at each step; null for one model."""
+    p_first: float | None
+    """A pair: the learner's predicted probability that the first (left) clip is better."""
+    order: list[int]
+    """Clip positions from the learner's predicted best to worst."""
+    selection: str
+    """The rule that chose it: entropy, disagreement or uniform."""
+    score: float | None
+    """Its value under that rule (entropy in nats, or the std of P, over its pairs)."""
+
+
 class QueryOut(BaseModel):
     id: int
     run_id: int
@@ -311,6 +329,10 @@ class QueryOut(BaseModel):
     rating_scale: list[str]
     """The names of the rating scores, worst (1) first."""
     lease_expires_at: datetime | None
+    explanation: ExplanationOut | None = None
+    """Why the learner asked it: for admins always, for teachers only where the run sets
+    ``feedback.show_prediction`` (seeing the learner's guess can bias a teacher); null before
+    the learner made one (queries of older runs)."""
 
 
 class QueryRewards(BaseModel):
@@ -532,6 +554,12 @@ class TokenOut(BaseModel):
     its user's role."""
 
 
+class HoldActionOut(BaseModel):
+    user_id: int
+    labels: int
+    """Labels released to the learner, or dropped."""
+
+
 class InvitedOut(BaseModel):
     user_id: int
     name: str
@@ -550,3 +578,12 @@ class InvitedOut(BaseModel):
     fit: TeacherFitOut | None = None
     """Their answered pairs against the true returns: agreement with the oracle and B-Pref's
     teacher model fitted (beta, epsilon, position bias); null before any answered pair."""
+    gold: GoldOut | None = None
+    """Their score on the run's gold queries; null before any gold answer."""
+    held_at: datetime | None = None
+    """When the gold gate held their labels back from the learner; null: not held."""
+    hold_released_at: datetime | None = None
+    """When the admin released the hold (their labels go to the learner again)."""
+    held_labels: int = 0
+    """Their labels waiting on the admin: release sends them to the learner, drop keeps them
+    out of it for good."""

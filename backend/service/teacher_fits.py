@@ -1,5 +1,6 @@
 """Each teacher's answers measured against the true returns, as the Teachers card shows them:
-the fitted noise model (``backend/teachers/noise_fit.py``) in the API's shape.
+the fitted noise model (``backend/teachers/noise_fit.py``) and the score on gold queries
+(``backend/learner/gold.py``) in the API's shape.
 
 Infinite ends become null, since JSON has no infinity: a beta of null is a teacher who never went
 against the return by more than the fit can tell from "always".
@@ -13,8 +14,9 @@ from pydantic import BaseModel
 from sqlalchemy.orm import Session
 
 from backend.learner.feedback import CantTell, PreferenceResponse, ResponseError, response_from_json
-from backend.teachers.noise_fit import Estimate, Judged, MarginBand, TeacherFit, fit_teacher
-from storage.feedback import judged_pairs
+from backend.learner.gold import gold_score
+from backend.teachers.noise_fit import Estimate, Judged, MarginBand, TeacherFit, fit_teacher, wilson
+from storage.teachers import gold_answers, judged_pairs
 
 
 class EstimateOut(BaseModel):
@@ -93,6 +95,40 @@ def _band_out(b: MarginBand) -> MarginBandOut:
         equal=estimate_out(b.equal),
         cant_tell=estimate_out(b.cant_tell),
     )
+
+
+class GoldOut(BaseModel):
+    """A teacher's answers to the run's gold queries (clips whose better one the true return
+    tells with a clear margin), scored as the share of clip pairs ordered right."""
+
+    answered: int
+    """Gold answers scored (can't tell is not scored)."""
+    cant_tell: int
+    accuracy: EstimateOut | None
+    """Mean score with its Wilson interval (over answers, each counted as its score); null
+    before any scored answer."""
+
+
+def teacher_gold(session: Session, run_id: int) -> dict[int, GoldOut]:
+    """Per teacher (user id) who answered a gold query of the run: their score."""
+    out = {}
+    for user_id, answers in gold_answers(session, run_id).items():
+        scores, cant = [], 0
+        for returns, value in answers:
+            try:
+                score = gold_score(response_from_json(value), returns)
+            except ResponseError:
+                continue
+            if score is None:
+                cant += 1
+            else:
+                scores.append(score)
+        accuracy = None
+        if scores:
+            e = wilson(round(sum(scores)), len(scores))
+            accuracy = EstimateOut(value=sum(scores) / len(scores), low=e.low, high=e.high)
+        out[user_id] = GoldOut(answered=len(scores), cant_tell=cant, accuracy=accuracy)
+    return out
 
 
 def teacher_fits(session: Session, run_id: int) -> dict[int, TeacherFitOut]:

@@ -86,7 +86,8 @@ episodes, every step of them, and the teachers' answers to its queries.
   "choice": "first"}}`, `{{"kind": "ranking", "order": [[2], [0, 1]]}}` best tier first,
   `{{"kind": "rating", "scores": [5, 1]}}` on a 1-5 scale, or `{{"kind": "cant_tell"}}`),
   `response_time_ms`, `used` (the learner took it), `oracle_response` (what a noiseless teacher
-  reading the true return would have answered).
+  reading the true return would have answered), `gold` (a gold query: it measured the teacher,
+  and `ailp train --init-from` does not train on it).
 
 ```python
 from datasets import load_dataset

@@ -84,8 +84,11 @@ QUERY_SCHEMA = pa.schema(
         ("response_time_ms", pa.int64()),
         ("used", pa.bool_()),
         ("oracle_response", pa.string()),
+        ("gold", pa.bool_()),
     ]
 )
+OPTIONAL_COLUMNS = {"queries": {"gold": False}}
+"""Columns later versions added, and the value they read as in an export made before them."""
 
 
 def steps_schema(obs_dim: int, act_dim: int) -> pa.Schema:
@@ -176,6 +179,7 @@ def _query_row(q: AnsweredQuery) -> dict[str, Any]:
         "response_time_ms": q.response_time_ms,
         "used": q.used,
         "oracle_response": None if q.oracle is None else json.dumps(response_to_json(q.oracle)),
+        "gold": q.gold,
     }
 
 
@@ -247,6 +251,9 @@ def _read_table(folder: Path, table: str, schema: pa.Schema) -> pa.Table:
         got = pq.read_table(path)
     except (pa.ArrowException, OSError) as exc:
         raise DatasetError(f"{table}: not a readable parquet file ({exc})") from None
+    for name, default in OPTIONAL_COLUMNS.get(table, {}).items():
+        if name not in got.schema.names:
+            got = got.append_column(schema.field(name), pa.array([default] * got.num_rows, schema.field(name).type))
     for fld in schema:
         if fld.name not in got.schema.names:
             raise DatasetError(f"{table}.{fld.name}: missing")
@@ -394,6 +401,7 @@ class HfData:
                     response_time_ms=r["response_time_ms"],
                     used=bool(r["used"]),
                     oracle=oracle,
+                    gold=bool(r["gold"]),
                 )
             )
         return out

@@ -17,7 +17,7 @@ def check_task(data_task: str, obs_dim: int, act_dim: int, task: str, task_obs: 
 
 
 def imported_feedback(data: TeachingData, task: str, obs_dim: int, act_dim: int) -> ImportedFeedback:
-    """Its demonstrations, and its answered queries with the episodes they judge."""
+    """Its demonstrations, and its answered queries (gold ones aside) with the episodes they judge."""
     info = data.info
     check_task(info.task, info.obs_dim, info.act_dim, task, obs_dim, act_dim)
     episodes = {e.info.index: e for e in data.episodes()}
@@ -25,6 +25,8 @@ def imported_feedback(data: TeachingData, task: str, obs_dim: int, act_dim: int)
     judged: dict[int, int] = {}
     answers = []
     for q in data.queries():
+        if q.gold:  # it measured a teacher: not something to train on (feedback.gold_trains)
+            continue
         for i in q.episodes:
             if i not in episodes:
                 raise DatasetError(f"queries.episode_indices: query {q.query_id} names episode {i}, which is missing")

@@ -90,6 +90,9 @@ class AnsweredQuery:
     """Whether the learner took the response (an undone one is not exported at all)."""
     oracle: Response | None = None
     """What the oracle (the true return, noiselessly) would have answered."""
+    gold: bool = False
+    """A gold query (``learner/gold.py``): it measured the teacher, and a run that starts from
+    this dataset does not train on it."""
 
 
 @dataclass(frozen=True)

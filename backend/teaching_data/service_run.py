@@ -60,7 +60,7 @@ class ServiceRunData:
         self._answers = [
             (query.id, query.kind, query.round, query.created_at, label.user_id, dict(label.response),
              label.time_taken_ms, label.used_gen is not None, label.created_at,
-             tuple(index_of[item.trajectory_id] for item in query.items))
+             tuple(index_of[item.trajectory_id] for item in query.items), query.gold)
             for label, query in rows.answers
         ]  # fmt: skip
         self._pseudonym = pseudonym
@@ -84,7 +84,7 @@ class ServiceRunData:
     def queries(self) -> list[AnsweredQuery]:
         judge = OracleJudge()
         out = []
-        for qid, asked, rnd, created, user_id, value, took_ms, used, answered, ids in self._answers:
+        for qid, asked, rnd, created, user_id, value, took_ms, used, answered, ids, gold in self._answers:
             response = response_from_json(value)
             kind = kind_of(response, asked)
             returns = [self._rows[i][0].true_return for i in ids]
@@ -92,7 +92,7 @@ class ServiceRunData:
                 AnsweredQuery(
                     query_id=qid, run=self.run, episodes=ids, kind=kind, response=response,
                     teacher=self._pseudonym(user_id), round=rnd, created_at=created, answered_at=answered,
-                    response_time_ms=took_ms, used=used, oracle=judge(kind, returns),
+                    response_time_ms=took_ms, used=used, oracle=judge(kind, returns), gold=gold,
                 )
             )  # fmt: skip
         return out

@@ -19,7 +19,9 @@ from sqlalchemy import ColumnElement, delete, exists, select, true, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.learner.demo_buffer import DemoBuffer
+from backend.learner.explanation import explanation_to_json
 from backend.learner.feedback import Answer, Query, response_from_json
+from backend.learner.gold import fails_gate, gold_score
 from backend.learner.trajectory import Trajectory, load_trajectories, save_trajectories
 from backend.learner.trajectory_check import TaskShape, check_file, shape_of_task
 from storage.artifacts import ArtifactStore
@@ -41,6 +43,7 @@ from storage.models import (
 from storage.readiness import query_clip_ids, settle_queries
 from storage.run_states import ACTIVE_STATUSES
 from storage.runs import LostClaim
+from storage.teachers import gold_answers, hold_teachers
 
 ROUND_PRIORITY = 10_000
 """Priority = round * ROUND_PRIORITY - rank: later rounds first, the selector's order within."""
@@ -56,8 +59,12 @@ class DatabaseFeedback:
         undo_window: float = 0.0,
         max_array_bytes: int = 64 * 1024 * 1024,
         epoch: int | None = None,
+        gate: tuple[int, float] = (0, 0.0),
     ) -> None:
         self.factory = factory
+        self.gate = gate
+        """The gold gate: (gold answers after which a teacher is checked, the accuracy they must
+        keep); (0, _) is none."""
         self.epoch = epoch
         """The claim this learner holds the run by: labels and demonstrations are taken only
         while the run is still held at it (a worker thawed after a takeover takes nothing)."""
@@ -99,6 +106,8 @@ class DatabaseFeedback:
                         gen=self.gen,
                         round=self.round,
                         priority=self.round * ROUND_PRIORITY - rank,
+                        gold=q.gold,
+                        explanation=None if q.explanation is None else explanation_to_json(q.explanation),
                     )
                 )
             s.flush()
@@ -146,8 +155,24 @@ class DatabaseFeedback:
             rec.array_path = self.artifacts.trajectory_key(self.run_id, rec.id)
             save_trajectories(self.artifacts.path(rec.array_path), [traj], {"task": traj.task})
 
+    def _apply_gate(self, s: Session) -> None:
+        """Hold back the teachers whose gold accuracy fails the gate, before their labels are
+        taken: the hold is a row, so ``untaken`` (and a run's completion) respect it at once."""
+        after, accuracy = self.gate
+        failing = []
+        for user_id, answers in gold_answers(s, self.run_id).items():
+            scores = [
+                g for returns, value in answers if (g := gold_score(response_from_json(value), returns)) is not None
+            ]
+            if fails_gate(scores, after, accuracy):
+                failing.append(user_id)
+        for user_id in hold_teachers(s, self.run_id, failing):
+            add_event(s, self.run_id, "teacher_held", {"user_id": user_id})
+
     def collect_answers(self) -> list[Answer]:
         with transaction(self.factory) as s:
+            if self.gate[0] > 0:
+                self._apply_gate(s)
             rows = s.execute(
                 update(LabelRecord)
                 .where(
@@ -167,10 +192,10 @@ class DatabaseFeedback:
                 # The API checked the response against its query before storing it.
                 value = response_from_json(response)
                 if q.learner_qid is not None:
-                    answers.append(Answer(q.learner_qid, value))
+                    answers.append(Answer(q.learner_qid, value, gold=q.gold))
                 else:
                     trajs = tuple(self._load_trajectory(s, tid) for tid in query_clip_ids(q))
-                    answers.append(Answer(-1, value, trajs))
+                    answers.append(Answer(-1, value, trajs, gold=q.gold))
         return answers
 
     def _load_trajectory(self, s: Session, row_id: int) -> Trajectory:

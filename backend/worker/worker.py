@@ -174,7 +174,8 @@ class Worker:
         run_dir = self.artifacts.run_dir(claim.run_id)
         st = self.settings
         feedback = DatabaseFeedback(self.factory, self.artifacts, claim.run_id, cfg.task, st.undo_window_seconds,
-                                    st.max_upload_array_bytes, epoch=claim.epoch)  # fmt: skip
+                                    st.max_upload_array_bytes, epoch=claim.epoch,
+                                    gate=(cfg.feedback.gold_gate_after, cfg.feedback.gold_gate_accuracy))  # fmt: skip
         sink = DatabaseMetrics(self.factory, claim.run_id)
         hook = self._checkpoint_hook(claim, feedback, beats)
         if (run_dir / CHECKPOINT_NAME).is_file():

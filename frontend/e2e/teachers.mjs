@@ -24,7 +24,8 @@ try {
     const rows = await page.evaluate(() => [...document.querySelectorAll("#teachers tbody tr")].map((tr) => {
       const cell = (col) => tr.querySelector(`td[data-col="${col}"]`);
       return { name: tr.querySelector("td").textContent, agreement: cell("Agrees with oracle").textContent,
-        model: cell("Noise (B-Pref fit)").textContent, detail: cell("Noise (B-Pref fit)").title };
+        model: cell("Noise (B-Pref fit)").textContent, detail: cell("Noise (B-Pref fit)").title,
+        gold: cell("Gold").textContent, gate: cell("Gold gate").textContent };
     }));
     const fits = await page.evaluate(() => {
       const t = document.querySelector("#teachers");

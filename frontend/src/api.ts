@@ -19,6 +19,9 @@ export type Setting = components["schemas"]["SettingOut"];
 export type Demonstration = components["schemas"]["DemonstrationOut"];
 export type TeacherFit = components["schemas"]["TeacherFitOut"];
 export type Estimate = components["schemas"]["EstimateOut"];
+export type Gold = components["schemas"]["GoldOut"];
+export type Invited = components["schemas"]["InvitedOut"];
+export type Explanation = components["schemas"]["ExplanationOut"];
 
 const TOKEN_KEY = "ailp.token";
 

@@ -6,7 +6,8 @@ import { RankingDraft, RatingDraft } from "../src/logic/drafts";
 import { LabelRate, rateText, roundText, waitingMessage } from "../src/logic/stats";
 import { duration, phaseFraction, phaseText, pretrainingWait } from "../src/logic/progress";
 import { applies, buildBody, ownSections, parseValue } from "../src/logic/settings";
-import { estimateText, fitText } from "../src/logic/teachers";
+import { estimateText, fitText, goldText, holdText } from "../src/logic/teachers";
+import { sharedScale, stepAt, stripCaption } from "../src/logic/why";
 import type { Method, Setting } from "../src/api";
 
 class FakeMedia implements Media {
@@ -327,5 +328,39 @@ describe("teachers", () => {
     expect(fitText(null).model).toBe("no answered pair yet");
     expect(fitText({ ...fit, beta: null, epsilon: null, position_bias: null, strict: 4 }).model).toBe("too few answers to fit (4 of 10)");
     expect(fitText({ ...fit, position_bias: est(-0.8, -1.7, -0.5) }).model).toContain("(favours right)");
+  });
+});
+
+describe("gold", () => {
+  it("writes a teacher's gold score and the gate's hold", () => {
+    expect(goldText(null)).toBe("–");
+    expect(goldText({ answered: 10, cant_tell: 1, accuracy: { value: 0.9, low: 0.6, high: 0.98 } })).toBe("90% [60–98%] of 10");
+    expect(goldText({ answered: 0, cant_tell: 2, accuracy: null })).toBe("2 can't tell");
+    expect(holdText({ held_at: null })).toBeNull();
+    expect(holdText({ held_at: "2026-12-17T07:00:00Z", hold_released_at: null, held_labels: 1 }))
+      .toBe("held back by the gold gate: 1 label waiting");
+    expect(holdText({ held_at: "2026-12-17T07:00:00Z", hold_released_at: "2026-12-17T08:00:00Z" })).toContain("released");
+  });
+});
+
+describe("why", () => {
+  const e = { rewards: [[0, 1, 2], [-1, 0, 3]], spread: [[0.5, 0.5, 0.5], [0, 0, 0]], p_first: 0.62, order: [0, 1],
+    selection: "entropy", score: 0.664 };
+  it("puts every clip of a query on one scale, spread included", () => {
+    expect(sharedScale(e)).toEqual({ lo: -1, hi: 3 });
+    expect(sharedScale({ ...e, rewards: [[2, 2]], spread: null })).toEqual({ lo: 1.5, hi: 2.5 });
+  });
+  it("captions each clip with the learner's guess, the first with why it asked", () => {
+    expect(stripCaption(e, 0)).toBe("P(better) 0.62 · entropy 0.66");
+    expect(stripCaption(e, 1)).toBe("P(better) 0.38");
+    const ranking = { ...e, rewards: [[0], [1], [2]], p_first: null, order: [2, 0, 1], selection: "uniform", score: null };
+    expect(stripCaption(ranking, 0)).toBe("predicted #2 · uniform");
+    expect(stripCaption(ranking, 2)).toBe("predicted #1");
+  });
+  it("follows the clock to a step", () => {
+    expect(stepAt(0, 250)).toBe(0);
+    expect(stepAt(0.5, 250)).toBe(125);
+    expect(stepAt(1, 250)).toBe(249);
+    expect(stepAt(2, 250)).toBe(249);
   });
 });

@@ -43,10 +43,16 @@ def test_same_seed_same_run_different_seed_different_run(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize(
-    ("kind", "clips"), [(FeedbackKind.PREFERENCE, 2), (FeedbackKind.RANKING, 3), (FeedbackKind.RATING, 3)]
+    ("kind", "clips", "gold"),
+    [
+        (FeedbackKind.PREFERENCE, 2, 0.0),
+        (FeedbackKind.RANKING, 3, 0.0),
+        (FeedbackKind.RATING, 3, 0.0),
+        (FeedbackKind.PREFERENCE, 2, 0.25),
+    ],
 )
-def test_resumed_run_continues_exactly(tmp_path: Path, kind: FeedbackKind, clips: int) -> None:
-    feedback = replace(tiny_config(tmp_path).feedback, kind=kind, clips_per_query=clips)
+def test_resumed_run_continues_exactly(tmp_path: Path, kind: FeedbackKind, clips: int, gold: float) -> None:
+    feedback = replace(tiny_config(tmp_path).feedback, kind=kind, clips_per_query=clips, gold_rate=gold)
     straight = build_trainer(tiny_config(tmp_path / "s", feedback=feedback), tmp_path / "straight")
     straight.train()
     assert (
@@ -64,6 +70,8 @@ def test_resumed_run_continues_exactly(tmp_path: Path, kind: FeedbackKind, clips
     assert second.env_steps == first.env_steps, "resume starts at the checkpoint, not from zero"
     second.train()
     _assert_same(straight, second)
+    assert straight.algo.rounds.gold == second.algo.rounds.gold  # type: ignore[attr-defined]
+    assert (straight.algo.rounds.gold["asked"] > 0) == (gold > 0)  # type: ignore[attr-defined]
     steps = [r["env_steps"] for r in read_metrics(tmp_path / "resumed" / "metrics.jsonl")]
     assert max(steps) < 10**9 and steps == sorted(steps)
     evals = [r for r in read_metrics(tmp_path / "resumed" / "metrics.jsonl") if "eval/success" in r]

@@ -47,7 +47,8 @@ def _pairs(factory: Any, artifacts: ArtifactStore, run_id: int, clip: Path, n: i
             t.true_return = float(rng.uniform(0.0, 200.0))
         for k in range(n):
             a, b = rng.choice(len(trajs), size=2, replace=False)
-            s.add(QueryRecord(run_id=run_id, learner_qid=k, ready=True,
+            gold = abs(trajs[a].true_return - trajs[b].true_return) >= 100  # as a learner picks them
+            s.add(QueryRecord(run_id=run_id, learner_qid=k, ready=True, gold=gold,
                               items=[QueryItem(position=0, trajectory_id=trajs[a].id),
                                      QueryItem(position=1, trajectory_id=trajs[b].id)]))  # fmt: skip
 
@@ -114,6 +115,11 @@ def test_the_teachers_card_fits_each_simulated_teacher_taught_over_http(tmp_path
             assert low <= truth[key] <= high, (name, key, e)  # type: ignore[operator]
         assert fit["epsilon"]["high"] < 0.4, (name, fit["epsilon"])  # bounded, not the whole range
     assert cards["left-leaning"]["fit"]["position_bias"]["low"] > 0  # its bias is seen, not only allowed
+    # The gold queries among them are scored: the careless oracle errs on a fifth whatever the margin.
+    gold = {name: cards[name]["gold"] for name, _, _ in TEACHERS}
+    assert all(g["answered"] > 10 for g in gold.values()), gold
+    assert gold["careless oracle"]["accuracy"]["value"] < gold["stochastic"]["accuracy"]["value"]
+    assert gold["careless oracle"]["accuracy"]["low"] <= 0.8 <= gold["careless oracle"]["accuracy"]["high"]
 
     # The card in the browser shows the same fits, on a desktop and on a phone.
     for size, layout in shown["layouts"].items():
@@ -125,6 +131,7 @@ def test_the_teachers_card_fits_each_simulated_teacher_taught_over_http(tmp_path
             assert rows[name]["agreement"].startswith(f"{round(fit['agreement']['value'] * 100)}% [")
             assert rows[name]["model"].startswith("β ") and " · ε " in rows[name]["model"], rows[name]
             assert f"over {ANSWERS} answered pairs" in rows[name]["detail"]
+            assert rows[name]["gold"].endswith(f" of {cards[name]['gold']['answered']}"), rows[name]
         assert rows["careless oracle"]["model"].split(" · ")[0].endswith(", ∞]")  # beta without an upper end
         assert rows["left-leaning"]["model"].endswith("(favours left)")
     bad = [v for found in shown["axe"].values() for v in found if v["impact"] in ("critical", "serious")]

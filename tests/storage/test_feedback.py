@@ -6,9 +6,10 @@ from sqlalchemy import func, select, update
 
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
-from storage.feedback import feedback_tally, standing, teacher_stats, untaken, unused_feedback
+from storage.feedback import feedback_tally, standing, untaken, unused_feedback
 from storage.models import LabelRecord, QueryStatus, Role
 from storage.queue import answer, lease_next, undo_last
+from storage.teachers import teacher_stats
 from tests import factories as f
 
 

@@ -200,3 +200,24 @@ def test_the_lerobot_export_renders_a_frame_per_step_when_asked(taught: Path, tm
     for ep in eps:  # each episode's frames follow the last one's, one per step
         assert ep[f"{key}/from_timestamp"] * info["fps"] == pytest.approx(ep["dataset_from_index"])
         assert ep[f"{key}/to_timestamp"] * info["fps"] == pytest.approx(ep["dataset_to_index"])
+
+
+def test_gold_answers_are_marked_and_a_new_run_does_not_train_on_them(hf_export: Path, tmp_path: Path) -> None:
+    """The queries table says which answers were to gold queries; importing skips those, and an
+    export written before the column existed reads as having none."""
+    from backend.teaching_data.importing import imported_feedback
+
+    marked = _copy(hf_export, tmp_path / "gold")
+    table = pq.read_table(marked / "queries" / "queries.parquet")
+    gold = [i % 2 == 0 for i in range(table.num_rows)]
+    table = table.set_column(table.schema.get_field_index("gold"), "gold", pa.array(gold))
+    pq.write_table(table, marked / "queries" / "queries.parquet")
+    back = read_hf(marked)
+    assert [q.gold for q in back.queries()] == gold
+    imported = imported_feedback(back, "point-reach", back.info.obs_dim, back.info.act_dim)
+    assert len(imported.answers) == table.num_rows - sum(gold)
+
+    old = _copy(hf_export, tmp_path / "before-gold")
+    table = pq.read_table(old / "queries" / "queries.parquet")
+    pq.write_table(table.drop_columns(["gold"]), old / "queries" / "queries.parquet")
+    assert not any(q.gold for q in read_hf(old).queries()) and len(read_hf(old).queries()) == table.num_rows

@@ -63,10 +63,14 @@ class AILP(AsksPreferences):
 
     def on_boundary(self) -> None:
         if self.info.uses_preferences and self.rounds.due():
-            self.rounds.ask(self.scores)
+            self.rounds.ask(self.scores, self.step_rewards)
 
     def scores(self, ids: Any) -> np.ndarray:
         return self.ldre.trajectory_scores(list(ids), self.t.store, self.t.sac.actor)
+
+    def step_rewards(self, ids: Any) -> list[tuple[np.ndarray, np.ndarray | None]]:
+        """-phi(s, a) at each step of each trajectory: the reward SAC trains on."""
+        return [(r, None) for r in self.ldre.step_rewards(list(ids), self.t.store)]
 
     def state_dict(self) -> dict[str, Any]:
         return {"ldre": self.ldre.state_dict(), **super().state_dict()}

@@ -65,10 +65,14 @@ class PEBBLE(AsksPreferences):
 
     def on_boundary(self) -> None:
         if self.rounds.due():
-            self.rounds.ask(self.scores, uniform=self.ensemble.updates == 0)
+            self.rounds.ask(self.scores, self.step_rewards, uniform=self.ensemble.updates == 0)
 
     def scores(self, ids: Any) -> np.ndarray:
         return self.ensemble.returns(list(ids), self.t.store)
+
+    def step_rewards(self, ids: Any) -> list[tuple[np.ndarray, np.ndarray | None]]:
+        """The ensemble's mean reward at each step of each trajectory, and the members' spread."""
+        return self.ensemble.step_rewards(list(ids), self.t.store)
 
     def on_finish(self) -> None:
         """Take what has arrived; new labels train the reward (the only time it is trained)."""

@@ -60,6 +60,14 @@ class RewardEnsemble:
         """(E, n) each member's summed return of the stored trajectories."""
         return self._returns(ids, store).cpu().numpy().astype(np.float64)
 
+    @torch.no_grad()
+    def step_rewards(self, ids: Sequence[int], store: TrajectoryStore) -> list[tuple[np.ndarray, np.ndarray | None]]:
+        """Per trajectory: the members' mean reward at each step, and their standard deviation."""
+        obs, actions, _, lengths = store.gather(list(ids))
+        per_step = self.member_rewards(obs, actions).cpu().numpy().astype(np.float64)  # (E, steps)
+        cuts = np.cumsum(lengths.cpu().numpy().astype(int))[:-1]
+        return list(zip(np.split(per_step.mean(0), cuts), np.split(per_step.std(0), cuts), strict=True))
+
     def loss(self, prefs: Sequence[Comparison], store: TrajectoryStore) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean cross-entropy over members and pairs, and each member's accuracy on strict labels."""
         r = self._returns([i for p in prefs for i in (p.first, p.second)], store)

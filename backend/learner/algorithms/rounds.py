@@ -11,7 +11,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from backend.learner.algorithms.base import Algorithm, DemoReading
-from backend.learner.feedback import Query
+from backend.learner.explanation import StepRewardFn, explain
+from backend.learner.feedback import Query, Response
+from backend.learner.gold import gold_score, pick_gold
 from backend.learner.imported import IMPORTED, ImportedFeedback
 from backend.learner.preferences import PreferenceBuffer, TakenAnswer
 from backend.learner.query import ScoreFn, UniformSelector
@@ -37,12 +39,19 @@ class PreferenceRounds:
         self.fresh = 0
         """Labels taken since the method last asked (``take_fresh``): a round's own pull may
         bring some, so the count, not a pull's return value, says whether any arrived."""
+        self.gold_pending: set[int] = set()
+        """Query ids of the pending gold queries."""
+        self.gold_credit = 0.0
+        """The gold queries owed so far (gold_rate x queries asked), less those asked."""
+        self.gold = {"asked": 0, "answered": 0, "score": 0.0}
+        """Gold queries asked, answered (can't tell excluded), and the sum of their scores."""
 
     def due(self) -> bool:
         return self.t.learning_steps >= self.next_query_at
 
-    def ask(self, scores: ScoreFn, uniform: bool = False) -> None:
-        """One query round; ``uniform`` overrides the selector (an untrained reward model)."""
+    def ask(self, scores: ScoreFn, step_rewards: StepRewardFn, uniform: bool = False) -> None:
+        """One query round; ``uniform`` overrides the selector (an untrained reward model).
+        ``step_rewards`` gives the per-step learned reward each query's explanation shows."""
         t = self.t
         self.next_query_at += t.cfg.feedback.query_interval
         fb = t.cfg.feedback
@@ -50,19 +59,51 @@ class PreferenceRounds:
         if fb.prefs_per_round == 0 or len(candidates) < fb.clips_per_query:
             return
         selector = UniformSelector() if uniform else t.selector
-        chosen = selector.select(candidates, fb.prefs_per_round, scores, t.rng, self.asked, fb.clips_per_query)
+        gold = self._gold_queries(candidates) if fb.gold_rate > 0 else []
+        taken = self.asked | {tuple(sorted(g)) for g in gold} if gold else self.asked
+        chosen = selector.select(candidates, fb.prefs_per_round - len(gold), scores, t.rng, taken, fb.clips_per_query)
+        asked = [(ids, False) for ids in chosen] + [(ids, True) for ids in gold]
+        if gold:  # gold queries take random places in the round, so the queue does not tell them apart
+            asked = [asked[i] for i in t.rng.permutation(len(asked))]
+        rule = "uniform" if isinstance(selector, UniformSelector) else fb.selection.value
+        value = getattr(selector, "value", None)
         queries = []
-        for ids in chosen:
+        for ids, is_gold in asked:
             qid = self.next_query_id
             self.next_query_id += 1
             self.pending[qid] = ids
             self.round_of[qid] = self.rounds_asked
             self.asked.add(tuple(sorted(ids)))
-            queries.append(Query(qid, tuple(t.store[i] for i in ids), fb.kind))
+            if is_gold:
+                self.gold_pending.add(qid)
+            why = explain(ids, scores, step_rewards, rule, value)
+            queries.append(Query(qid, tuple(t.store[i] for i in ids), fb.kind, gold=is_gold, explanation=why))
         self.rounds_asked += 1
         t.feedback.submit_queries(queries)
         self.pull()
         t.log.write({**t.base_record(), "feedback/queries_asked": float(len(queries)), **self.prefs.counts()})
+
+    def _gold_queries(self, candidates: list[int]) -> list[tuple[int, ...]]:
+        """This round's gold queries: the rate's share of the round, carried over in fractions."""
+        t, fb = self.t, self.t.cfg.feedback
+        self.gold_credit += fb.gold_rate * fb.prefs_per_round
+        returns = [t.store[i].true_return for i in candidates]
+        out: list[tuple[int, ...]] = []
+        while self.gold_credit >= 1.0 and len(out) < fb.prefs_per_round:
+            taken = self.asked | {tuple(sorted(g)) for g in out}
+            ids = pick_gold(candidates, returns, fb.clips_per_query, t.rng, taken)
+            if ids is None:  # the credit waits for a pool with a clear margin
+                break
+            out.append(ids)
+            self.gold_credit -= 1.0
+        self.gold["asked"] += len(out)
+        return out
+
+    def _score_gold(self, ids: tuple[int, ...], response: Response) -> None:
+        score = gold_score(response, [self.t.store[i].true_return for i in ids])
+        if score is not None:
+            self.gold["answered"] += 1
+            self.gold["score"] += score
 
     def pull(self) -> int:
         """Take the responses (and, for its method, the demonstrations) that arrived; returns the
@@ -78,6 +119,11 @@ class PreferenceRounds:
             if ids is None:
                 t.averager.add({"feedback/unknown_answers": 1.0})
                 continue
+            if ans.query_id in self.gold_pending or ans.gold:
+                self.gold_pending.discard(ans.query_id)
+                self._score_gold(ids, ans.response)
+                if not t.cfg.feedback.gold_trains:
+                    continue
             self.prefs.add(TakenAnswer(ans.query_id, ids, ans.response, rnd))
             new += 1
         # Demonstrations come with the labels only for a method that reads them at every update
@@ -120,7 +166,17 @@ class PreferenceRounds:
             **{k: float(v) for k, v in self.prefs.counts().items()},
             "feedback/pending": float(len(self.pending)),
             "feedback/imported_answers": float(self.imported),
+            **self.gold_metrics(),
         }
+
+    def gold_metrics(self) -> dict[str, float]:
+        if not self.t.cfg.feedback.gold_rate and not self.gold["asked"]:
+            return {}
+        answered = self.gold["answered"]
+        out = {"feedback/gold_asked": float(self.gold["asked"]), "feedback/gold_answered": float(answered)}
+        if answered:
+            out["feedback/gold_accuracy"] = self.gold["score"] / answered
+        return out
 
     def state_dict(self) -> dict[str, Any]:
         # The keys of checkpoints written before methods were plug-ins: they still resume.
@@ -134,6 +190,9 @@ class PreferenceRounds:
             "asked": sorted(self.asked),
             "fresh_labels": self.fresh,
             "imported_answers": self.imported,
+            "gold_pending": sorted(self.gold_pending),
+            "gold_credit": self.gold_credit,
+            "gold": dict(self.gold),
         }
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
@@ -146,6 +205,9 @@ class PreferenceRounds:
         self.asked = {tuple(int(i) for i in ids) for ids in s["asked"]}
         self.fresh = int(s.get("fresh_labels", 0))
         self.imported = int(s.get("imported_answers", 0))
+        self.gold_pending = {int(q) for q in s.get("gold_pending", [])}
+        self.gold_credit = float(s.get("gold_credit", 0.0))
+        self.gold = {"asked": 0, "answered": 0, "score": 0.0, **s.get("gold", {})}
 
 
 class AsksPreferences(Algorithm):

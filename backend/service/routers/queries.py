@@ -11,6 +11,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.learner.config import FeedbackKind
+from backend.learner.explanation import explanation_from_json
 from backend.learner.feedback import (
     RATING_SCALE,
     RESPONSE_VERSION,
@@ -35,10 +36,12 @@ from backend.service.deps import (
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
+from backend.service.run_progress import run_config_of
 from backend.service.schemas import (
     AnsweredNext,
     AnswerIn,
     ClipOut,
+    ExplanationOut,
     LabelOut,
     LabelProgress,
     NextQuery,
@@ -89,6 +92,20 @@ def _clip(request: Request, signer: ClipSigner, rec: TrajectoryRecord, caller: C
     )
 
 
+def _explanation(session: Session, q: QueryRecord, caller: Caller) -> ExplanationOut | None:
+    if q.explanation is None:
+        return None
+    if not caller.is_admin:
+        run = session.get(Run, q.run_id)
+        cfg = run_config_of(run) if run is not None else None
+        if cfg is None or not cfg.feedback.show_prediction:
+            return None
+    e = explanation_from_json(q.explanation)
+    return ExplanationOut(rewards=[list(r) for r in e.rewards], spread=None if e.spread is None else
+                          [list(x) for x in e.spread], p_first=e.p_first, order=list(e.order),
+                          selection=e.selection, score=e.score)  # fmt: skip
+
+
 def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRecord, caller: Caller) -> QueryOut:
     ids = query_clip_ids(q)
     trajs = {t.id: t for t in session.scalars(select(TrajectoryRecord).where(TrajectoryRecord.id.in_(ids)))}
@@ -101,6 +118,7 @@ def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRe
         clips=[_clip(request, signer, trajs[tid], caller) for tid in ids],
         rating_scale=list(RATING_SCALE),
         lease_expires_at=q.lease_expires_at if q.leased_to == caller.user.id else None,
+        explanation=_explanation(session, q, caller),
     )
 
 

@@ -7,8 +7,8 @@ import json
 from dataclasses import replace
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Request, status
-from sqlalchemy import func, select
+from fastapi import APIRouter, HTTPException, Query, status
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.compose import SERVICE_DATASET, SERVICE_UPLOAD, check_config
@@ -16,7 +16,6 @@ from backend.envs.goals import goal_of
 from backend.learner.algorithms import method_info
 from backend.learner.config import ConfigError, RunConfig, from_dict, to_dict
 from backend.learner.feedback import tally_key_of
-from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import (
     AdminDep,
     ArtifactsDep,
@@ -27,7 +26,6 @@ from backend.service.deps import (
     SessionDep,
     SettingsDep,
     get_run_for,
-    valid_id,
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, config_error, responses, unprocessable
@@ -38,29 +36,20 @@ from backend.service.schemas import (
     TOP_LEVEL_FIELDS,
     TOP_LEVEL_OF,
     FeedbackCounts,
-    InvitedOut,
-    InviteIn,
-    InviteOut,
     RunCreate,
     RunOut,
     RunPage,
 )
-from backend.service.teacher_fits import teacher_fits
 from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
 from storage.artifacts import ArtifactStore
 from storage.events import add_event
-from storage.feedback import FeedbackTally, TeacherStats, feedback_tallies, feedback_tally, teacher_stats
+from storage.feedback import FeedbackTally, feedback_tallies, feedback_tally
 from storage.models import (
     QueryStatus,
-    Role,
     Run,
-    RunAccess,
     RunStatus,
-    User,
-    utcnow,
 )
-from storage.queue import release_leases
 from storage.run_states import RunAction, TransitionRefused, allowed_actions, request
 from storage.runs import seeds_taken_for_new_run
 
@@ -291,52 +280,3 @@ def resume_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
              responses=_ACTION_RESPONSES)  # fmt: skip
 def stop_run(run_id: int, session: SessionDep, admin: AdminDep) -> RunOut:
     return _act(run_id, RunAction.STOP, session, admin)
-
-
-@router.post("/{run_id:int}/invites", status_code=status.HTTP_201_CREATED, summary="Invite a teacher to this run")
-def invite(run_id: int, body: InviteIn, session: SessionDep, admin: AdminDep) -> InviteOut:
-    run = get_run_for(session, admin, run_id)
-    user, token = create_user(session, body.name, Role(body.role))
-    session.add(RunAccess(user_id=user.id, run_id=run.id))
-    return InviteOut(user_id=user.id, name=user.name, role=user.role, run_id=run.id, token=token)
-
-
-@router.get("/{run_id:int}/invites", summary="Who is invited to teach this run")
-def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[InvitedOut]:
-    run = get_run_for(session, admin, run_id)
-    rows = session.execute(
-        select(User, RunAccess.created_at, RunAccess.revoked_at).join(RunAccess, RunAccess.user_id == User.id)
-        .where(RunAccess.run_id == run.id).order_by(User.id)
-    ).all()  # fmt: skip
-    stats, fits = teacher_stats(session, run.id), teacher_fits(session, run.id)
-    none = TeacherStats(labels=0, median_ms=None, skip_rate=None, equal_rate=None)
-    out = []
-    for u, at, revoked in rows:
-        st = stats.get(u.id, none)
-        median = None if st.median_ms is None else round(st.median_ms / 1000, 2)
-        out.append(InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=at, revoked_at=revoked,
-                              labels=st.labels, median_seconds=median, skip_rate=st.skip_rate,
-                              equal_rate=st.equal_rate, fit=fits.get(u.id)))  # fmt: skip
-    return out
-
-
-@router.delete(
-    "/{run_id:int}/invites/{user_id:int}",
-    status_code=status.HTTP_204_NO_CONTENT,
-    summary="Withdraw an invitation: the teacher no longer sees this run (their answers stay)",
-)
-def withdraw_invite(run_id: int, user_id: int, request: Request, session: SessionDep, admin: AdminDep) -> None:
-    run = get_run_for(session, admin, run_id)
-    access = session.get(RunAccess, (user_id, run.id)) if valid_id(user_id) else None
-    if access is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"user {user_id} is not invited to run {run.id}")
-    # Kept, marked revoked: the teacher's labels and statistics stay in the run's record.
-    access.revoked_at = access.revoked_at or utcnow()
-    release_leases(session, user_id, [run.id])
-    session.flush()
-    # An invitation is its own user: with no run left to teach, its token has no use, so it is
-    # revoked (refused from now on) rather than left working.
-    live = select(func.count()).where(RunAccess.user_id == user_id, RunAccess.revoked_at.is_(None))
-    if session.scalar(live) == 0:
-        revoke_user_tokens(session, user_id)
-    request.app.state.caller_cache.evict(user_id=user_id)

@@ -1,7 +1,7 @@
 /** A teacher's fitted noise model (GET /api/runs/{id}/invites, `fit`) in words for the
  * Teachers card. The server fits B-Pref's teacher model to the answers against the true returns:
  * P(left) = ε + (1 − 2ε) σ(β ΔR + bias). Infinite ends come as null. */
-import type { Estimate, TeacherFit } from "../api";
+import type { Estimate, Gold, TeacherFit } from "../api";
 
 function num(x: number | null, digits: number, end: "low" | "high" | "value"): string {
   if (x === null) return end === "low" ? "−∞" : "∞";
@@ -42,4 +42,19 @@ export function fitText(fit: TeacherFit | null | undefined): FitText {
     `|ΔR| ${num(b.margin_low, 2, "value")}–${num(b.margin_high, 2, "value")} (${b.answers}): equal ${rateText(b.equal)}, can't tell ${rateText(b.cant_tell)}`);
   const level = `${Math.round(fit.level * 100)}% intervals over ${fit.answers} answered pairs (${fit.strict} left or right)`;
   return { agreement, model, detail: [level, ...bands].join("\n") };
+}
+
+/** "9 of 10 right · 90% [60–98%]", the teacher's score on gold queries. */
+export function goldText(gold: Gold | null | undefined): string {
+  if (!gold || (!gold.answered && !gold.cant_tell)) return "–";
+  if (!gold.accuracy) return `${gold.cant_tell} can't tell`;
+  return `${rateText(gold.accuracy)} of ${gold.answered}`;
+}
+
+/** What the gold gate did to this teacher's labels, for the card; null when it did nothing. */
+export function holdText(t: { held_at?: string | null; hold_released_at?: string | null; held_labels?: number }): string | null {
+  if (!t.held_at) return null;
+  if (t.hold_released_at) return "released: their labels go to the learner";
+  const n = t.held_labels ?? 0;
+  return `held back by the gold gate: ${n} label${n === 1 ? "" : "s"} waiting`;
 }

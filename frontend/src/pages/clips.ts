@@ -52,6 +52,10 @@ export class ClipStage {
     return this.views.map((v) => v.video);
   }
 
+  get boxes(): HTMLElement[] {
+    return this.views.map((v) => v.box);
+  }
+
   /** Lays the stage out for a mode; the clips' elements are kept while the shape stays the same
    * (no flicker between queries). Returns whether they were made anew. */
   layout(mode: Mode, clips: number, scale: readonly string[]): boolean {

@@ -1,8 +1,8 @@
-import { api, errorText, getToken, streamEvents, type Demonstration, type Run, type TeacherFit } from "../api";
+import { api, errorText, getToken, streamEvents, type Demonstration, type Gold, type Invited, type Run, type TeacherFit } from "../api";
 import { bestText, CHARTS, type Points } from "../logic/chart";
 import { LiveChart } from "./charts";
 import { phaseText } from "../logic/progress";
-import { fitText } from "../logic/teachers";
+import { fitText, goldText, holdText } from "../logic/teachers";
 import { h, mount } from "../dom";
 
 /** The learner's count (what its feedback/demonstrations metric says): those it started with
@@ -92,10 +92,32 @@ function rejectedDemos(demos: Demonstration[]): HTMLElement | null {
 
 /** Each teacher's answers against the true returns: agreement with the oracle, and B-Pref's
  * teacher model fitted to them (the rates by margin in the tooltip). */
-function fitCells(fit: TeacherFit | null | undefined): HTMLElement[] {
+function fitCells(fit: TeacherFit | null | undefined, gold: Gold | null | undefined): HTMLElement[] {
   const t = fitText(fit);
   return [h("td", { class: "num", "data-col": "Agrees with oracle" }, t.agreement),
+    h("td", { class: "num", "data-col": "Gold" }, goldText(gold)),
     h("td", { class: "wide fit", "data-col": "Noise (B-Pref fit)", title: t.detail }, t.model)];
+}
+
+/** The gold gate's hold on a teacher, with the admin's two answers: release their held labels
+ * to the learner, or drop them (kept in the record, never trained on). */
+function holdCell(runId: number, t: Invited, shown: HTMLElement, refresh: () => Promise<void>): HTMLElement {
+  const text = holdText(t);
+  const cell = h("td", { class: "wide", "data-col": "Gold gate" }, text ?? "–");
+  if (!t.held_at || t.hold_released_at) return cell;
+  const act = (action: "release" | "drop-held", label: string, done: (n: number) => string) =>
+    h("button", { class: "small", "data-action": action, onclick: async (e: Event) => {
+      (e.currentTarget as HTMLButtonElement).disabled = true;
+      const path = { run_id: runId, user_id: t.user_id };
+      const { data, error } = action === "release"
+        ? await api.POST("/api/runs/{run_id}/invites/{user_id}/release", { params: { path } })
+        : await api.POST("/api/runs/{run_id}/invites/{user_id}/drop-held", { params: { path } });
+      shown.textContent = data ? done(data.labels) : errorText(error);
+      await refresh();
+    } }, label);
+  cell.append(" ", act("release", "Release", (n) => `${t.name}'s ${n} held labels go to the learner.`), " ",
+    act("drop-held", "Drop held", (n) => `${t.name}'s ${n} held labels are dropped: never trained on.`));
+  return cell;
 }
 
 /** The run's teachers, for its admin: invite one (the token shown once, with a copy button),
@@ -116,14 +138,15 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
     }
     // A withdrawn invitation stays listed, as revoked, with the labels and figures it left.
     list.replaceChildren(h("div", { class: "table-wrap" }, h("table", { class: "runs stack", id: "teachers" },
-      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", "Agrees with oracle", "Noise (B-Pref fit)", ""].map((c) => h("th", {}, c)))),
+      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", "Agrees with oracle", "Gold", "Noise (B-Pref fit)", "Gold gate", ""].map((c) => h("th", {}, c)))),
       h("tbody", {}, ...data.map((t) => h("tr", { "data-user": t.user_id, class: t.revoked_at ? "revoked" : undefined },
         h("td", { class: "wide" }, t.name), h("td", { "data-col": "Role" }, t.role),
         h("td", { class: "num", "data-col": "Labels" }, String(t.labels)),
         h("td", { class: "num", "data-col": "Median time" }, t.median_seconds == null ? "–" : `${t.median_seconds.toFixed(1)} s`),
         h("td", { class: "num", "data-col": "Can't tell" }, pct(t.skip_rate)),
         h("td", { class: "num", "data-col": "Equal" }, pct(t.equal_rate)),
-        ...fitCells(t.fit),
+        ...fitCells(t.fit, t.gold),
+        holdCell(runId, t, shown, refresh),
         h("td", { class: "wide" }, t.revoked_at ? h("span", { class: "status revoked", title: `since ${new Date(t.revoked_at).toLocaleString()}` }, "revoked")
           : h("button", { class: "small", "data-action": "revoke", onclick: async (e: Event) => {
             const b = e.currentTarget as HTMLButtonElement;

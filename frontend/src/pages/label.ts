@@ -4,6 +4,7 @@ import { RankingDraft, RatingDraft } from "../logic/drafts";
 import { ANSWER_LABEL, focusOf, isAnswer, isDigit, keyDecision, PAIR, shortcutsFor, type Action, type Answer,
   type Digit, type Mode } from "../logic/keys";
 import { ClipStage } from "./clips";
+import { ExplanationStrips } from "./strips";
 import { LabelRate, rateText, roundText, waitingMessage } from "../logic/stats";
 import { phaseText, pretrainingWait } from "../logic/progress";
 import { h, mount } from "../dom";
@@ -129,6 +130,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
   const scale = () => current?.rating_scale ?? [];
   stage.layout(PAIR, 2, []);
   const clock = new SyncClock(stage.videos);
+  const strips = new ExplanationStrips();
   // The answers under the clips, and the shortcut list, for the kind of query on screen.
   const draftText = h("p", { class: "draft", id: "draft-text", "aria-live": "polite" });
   const answers = h("div", { class: "answers", id: "answers" });
@@ -281,6 +283,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     draft = m.kind === "ranking" ? new RankingDraft(m.clips) : m.kind === "rating" ? new RatingDraft(m.clips, m.scale) : null;
     showDraft();
     stage.videos.forEach((v, i) => (v.src = q.clips[i].url));
+    strips.show(stage.boxes, q.explanation);
     status.textContent = `${m.kind === "preference" ? "Pair" : `Query of ${q.clips.length} clips`} ${q.id} (round ${q.round})`;
     await Promise.all(stage.videos.map(whenPlayable));
     if (current !== q || !onScreen()) return;
@@ -463,6 +466,7 @@ export function labelPage(root: HTMLElement, runId: number | null): () => void {
     if (d > 0) {
       scrub.max = String(d);
       scrub.value = String(clock.time());
+      strips.draw(clock.time() / d);
     }
     playBtn.textContent = clock.playing ? "Pause" : "Play";
     raf = requestAnimationFrame(frame);

@@ -1,0 +1,61 @@
+"""The Teachers card's API: each teacher's gold score, and the admin's answers to the gold gate
+(release, drop) with their refusals."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+
+from storage.db import transaction
+from storage.models import QueryRecord, TrajectoryRecord, User
+from storage.teachers import hold_teachers
+from tests import factories as f
+
+
+def _uid(api: Any, name: str) -> int:
+    with api.factory() as s:
+        return int(s.scalars(select(User.id).where(User.name == name)).one())
+
+
+def test_gold_scores_holds_release_and_drop(api: Any) -> None:
+    rid = api.ids["run"]
+    with transaction(api.factory) as s:  # the fixture's three pairs are gold; their returns known
+        for q in s.scalars(select(QueryRecord).where(QueryRecord.run_id == rid)):
+            q.gold = True
+    right = {}
+    for _ in range(3):
+        q = api.get(f"/api/queries/next?run_id={rid}", "teacher").json()["query"]
+        assert "gold" not in q  # a teacher cannot tell a gold query apart
+        with api.factory() as s:
+            rec = s.get(QueryRecord, q["id"])
+            r = [s.get(TrajectoryRecord, i.trajectory_id).true_return for i in rec.items]  # type: ignore[union-attr]
+        wrong = q["id"] == min(right, default=q["id"])  # the first answer is wrong, the others right
+        first = (r[0] > r[1]) != wrong
+        right[q["id"]] = not wrong
+        body = {"response": f.FIRST if first else f.SECOND, "time_taken_ms": 900}
+        assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json=body).status_code == 200
+    card = {t["name"]: t for t in api.get(f"/api/runs/{rid}/invites").json()}["teacher"]
+    assert card["gold"]["answered"] == 3 and card["gold"]["accuracy"]["value"] == 2 / 3
+    assert card["gold"]["accuracy"]["low"] < 2 / 3 < card["gold"]["accuracy"]["high"]
+    assert card["held_at"] is None and card["held_labels"] == 0
+
+    uid = _uid(api, "teacher")
+    release = f"/api/runs/{rid}/invites/{uid}/release"
+    drop = f"/api/runs/{rid}/invites/{uid}/drop-held"
+    assert api.post(release).status_code == 409  # not held
+    with transaction(api.factory) as s:
+        assert hold_teachers(s, rid, [uid]) == [uid]
+    card = {t["name"]: t for t in api.get(f"/api/runs/{rid}/invites").json()}["teacher"]
+    assert card["held_at"] is not None and card["held_labels"] == 3
+    assert api.post(release, "teacher").status_code == 403 and api.post(drop, "oracle").status_code == 403
+    assert api.post(f"/api/runs/{rid}/invites/{_uid(api, 'outsider')}/release").status_code == 404
+    assert api.post(f"/api/runs/{rid}/invites/999999/drop-held").status_code == 404
+    r = api.post(drop)
+    assert r.status_code == 200 and r.json() == {"user_id": uid, "labels": 3}
+    assert api.post(drop).json()["labels"] == 0  # nothing left waiting; the hold stays
+    r = api.post(release)
+    assert r.status_code == 200 and r.json()["labels"] == 0
+    card = {t["name"]: t for t in api.get(f"/api/runs/{rid}/invites").json()}["teacher"]
+    assert card["hold_released_at"] is not None and card["held_labels"] == 0
+    assert api.post(release).status_code == 409  # released once; the gate no longer applies
