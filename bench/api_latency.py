@@ -4,6 +4,11 @@ Starts a real ``ailp serve`` (no workers) on SQLite and on PostgreSQL, fills a r
 pairs, and times answer-then-next-query round trips from N concurrent teacher threads.
 
     .venv/bin/python bench/api_latency.py --teachers 20 --rounds 30
+    .venv/bin/python bench/api_latency.py --explanation off on --out bench/results/strip_cost.json
+
+``--explanation on`` stores with every pair the learner's explanation (the label page's strip:
+2 clips x 250 steps of reward, the prediction and the selection score) and lets teachers see it
+(``feedback.show_prediction``), so the cost of serving the strip is the difference.
 """
 
 from __future__ import annotations
@@ -36,7 +41,14 @@ from tests.processes import free_port, wait_healthy  # noqa: E402
 ADMIN = "ailp_bench-admin"
 
 
-def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int) -> list[str]:
+def _explanation(rng: np.random.Generator) -> dict[str, Any]:
+    from backend.learner.explanation import QueryExplanation, explanation_to_json
+
+    rewards = tuple(tuple(float(f"{v:.4g}") for v in rng.normal(size=250)) for _ in range(2))
+    return explanation_to_json(QueryExplanation(rewards, None, 0.62, (0, 1), "entropy", 0.66))
+
+
+def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int, explain: bool = False) -> list[str]:
     engine = make_engine(url)
     migrate(engine)
     factory = make_sessionmaker(engine)
@@ -44,13 +56,18 @@ def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int) -> 
     with transaction(factory) as s:
         admin, _ = f.user(s, Role.ADMIN, "admin")
         run = f.run(s, admin)
+        if explain:
+            run.config = {**run.config, "feedback": {"show_prediction": True}}
+        rng = np.random.default_rng(0)
         base = f.query(s, artifacts, run, 0)
+        base.explanation = _explanation(rng) if explain else None
         s.add_all(
             QueryRecord(
                 run_id=run.id,
                 items=[QueryItem(position=k, trajectory_id=it.trajectory_id) for k, it in enumerate(base.items)],
                 ready=True,
                 priority=-i,
+                explanation=_explanation(rng) if explain else None,
             )
             for i in range(1, n_queries)
         )
@@ -92,10 +109,10 @@ def _teacher(
 
 
 def measure(
-    kind: str, url: str, teachers: int, rounds: int, think_ms: float, combined: bool, tmp: Path
+    kind: str, url: str, teachers: int, rounds: int, think_ms: float, combined: bool, tmp: Path, explain: bool = False
 ) -> dict[str, Any]:
     artifacts = ArtifactStore(tmp / "art")
-    tokens = _fill(url, artifacts, teachers * (rounds + 2), teachers)
+    tokens = _fill(url, artifacts, teachers * (rounds + 2), teachers, explain)
     port = free_port()
     env = {**os.environ, "DATABASE_URL": url, "ARTIFACT_DIR": str(tmp / "art"), "DATA_DIR": str(tmp / "data"),
            "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKERS": "0"}  # fmt: skip
@@ -126,6 +143,7 @@ def measure(
         "teachers": teachers,
         "think_ms": think_ms,
         "calls": "answer-and-next" if combined else "answer, next",
+        "explanation": explain,
         "round_trips": len(lat),
         "errors": len(errors),
         "p50_ms": round(float(np.percentile(ms, 50)), 1),
@@ -148,13 +166,22 @@ def main() -> None:
         help="mean time a teacher takes per pair (0: answer as fast as possible)",
     )
     p.add_argument("--databases", nargs="+", default=["sqlite", "postgresql"], choices=["sqlite", "postgresql"])
+    p.add_argument(
+        "--explanation",
+        nargs="+",
+        default=["off"],
+        choices=["off", "on"],
+        help="serve each pair without, or with, the learner's explanation (the strip)",
+    )
     p.add_argument("--out", default=str(ROOT / "bench" / "results" / "api_latency.json"))
     args = p.parse_args()
     results = []
-    grid = [(k, t, c) for k in args.databases for t in args.think_ms for c in (False, True)]
-    for kind, think, combined in grid:
+    grid = [
+        (k, t, c, e) for k in args.databases for t in args.think_ms for c in (False, True) for e in args.explanation
+    ]
+    for kind, think, combined, explain in grid:
         with tempfile.TemporaryDirectory() as d, scratch_database(kind, Path(d)) as url:
-            results.append(measure(kind, url, args.teachers, args.rounds, think, combined, Path(d)))
+            results.append(measure(kind, url, args.teachers, args.rounds, think, combined, Path(d), explain == "on"))
         print(json.dumps(results[-1]))
     Path(args.out).write_text(json.dumps({"machine": machine_info(), "results": results}, indent=2) + "\n")
 

@@ -250,6 +250,9 @@ class FeedbackConfig:
     show_prediction: bool = False
     """Show teachers, under each clip, the learner's reward per frame, its predicted answer and
     why it asked (admins always see it). Off by default: the learner's guess can bias a teacher."""
+    study_mode: bool = False
+    """A study of people teaching: its teachers see no true return, reward or success (not in
+    metrics, events, the run's settings or evaluation clips); admins see everything."""
 
 
 @dataclass(frozen=True)

@@ -442,7 +442,8 @@ class EvaluationClip(BaseModel):
     trajectory_id: int
     url: str
     env_steps: int
-    success: bool
+    success: bool | None
+    """Whether the rollout succeeded; null for a teacher of a run in study mode."""
 
 
 class MetricsOut(BaseModel):

@@ -59,6 +59,9 @@ class TeacherFitOut(BaseModel):
     cant_tell_rate: EstimateOut
     by_margin: list[MarginBandOut]
     """Equal and can't-tell rates by tercile of |true return difference|."""
+    closest_preset: str | None = None
+    """The simulated teacher (``ailp oracle --teacher``) these answers are most likely under:
+    oracle, stochastic, mistake, skip or equal (myopic needs per-step rewards, so is left out)."""
 
 
 def _finite(x: float) -> float | None:
@@ -84,6 +87,7 @@ def fit_out(fit: TeacherFit) -> TeacherFitOut:
         equal_rate=estimate_out(fit.equal_rate),
         cant_tell_rate=estimate_out(fit.cant_tell_rate),
         by_margin=[_band_out(b) for b in fit.by_margin],
+        closest_preset=fit.closest,
     )
 
 

@@ -34,6 +34,7 @@ import numpy as np
 from scipy import optimize, stats
 
 from backend.learner.feedback import Choice
+from backend.teachers.simulated import TEACHER_PRESETS, TeacherParams
 
 MIN_STRICT = 10
 """Strict answers (first or second) below which no model is fitted; rates are still given."""
@@ -89,6 +90,9 @@ class TeacherFit:
     cant_tell_rate: Estimate
     by_margin: tuple[MarginBand, ...]
     level: float
+    closest: str | None = None
+    """The simulated teacher preset under which these answers are most likely (B-Pref's
+    profiles; the myopic one is left out, as it needs each clip's per-step rewards)."""
 
 
 def wilson(k: int, n: int, level: float = 0.95) -> Estimate:
@@ -224,6 +228,32 @@ _CACHE_SIZE = 64
 _CACHE_LOCK = Lock()
 
 
+def preset_log_likelihood(judged: Sequence[Judged], p: TeacherParams) -> float:
+    """Log-likelihood of the answers under a preset: its choice model for left or right, and its
+    nominal equal and can't-tell rates (for independent clips: 2e - e^2 and q^2)."""
+    margins = np.array([j.margin for j in judged], dtype=np.float64)
+    choices = [j.choice for j in judged]
+    skip = p.skip_quantile**2
+    equal = (1 - skip) * (2 * p.equal_quantile - p.equal_quantile**2)
+    strict = 1.0 - skip - equal
+    if math.isinf(p.beta):
+        s = np.where(margins > 0, 1.0, np.where(margins < 0, 0.0, 0.5))
+    else:
+        s = 0.5 * (1.0 + np.tanh(0.5 * np.clip(p.beta * margins + p.position_bias, -500, 500)))
+    p_left = p.epsilon + (1 - 2 * p.epsilon) * s
+    prob = np.array([
+        skip if c is None else equal if c is Choice.EQUAL else strict * (pl if c is Choice.FIRST else 1 - pl)
+        for c, pl in zip(choices, p_left, strict=True)
+    ])  # fmt: skip
+    return float(np.log(np.clip(prob, 1e-6, 1.0)).sum())
+
+
+def closest_preset(judged: Sequence[Judged], presets: dict[str, TeacherParams]) -> str | None:
+    """The preset under which the answers are most likely (ties: the first listed)."""
+    scored = {name: preset_log_likelihood(judged, p) for name, p in presets.items() if p.gamma == 1.0}
+    return max(scored, key=lambda n: scored[n]) if scored and judged else None
+
+
 def fit_teacher(judged: Sequence[Judged], level: float = 0.95) -> TeacherFit | None:
     """The fit of one teacher's answered pairs; None if there is none. A fit of the same answers
     is remembered, so a page that polls its Teachers card costs one fit per new answer."""
@@ -267,4 +297,5 @@ def _fit(judged: Sequence[Judged], level: float) -> TeacherFit:
         cant_tell_rate=wilson(sum(c is None for c in choices), n, level),
         by_margin=_bands(margins, choices, level),
         level=level,
+        closest=closest_preset(judged, TEACHER_PRESETS),
     )

@@ -65,6 +65,11 @@ try {
   await page.goto(`${BASE}/#/label/${result.run_id}`);
   await page.waitForFunction(() => window.__ailp && window.__ailp.shown !== null, null, { timeout: 240_000 });
   result.first_pair_seconds = (Date.now() - createdAt) / 1000;
+  // Why the learner asked this pair: a strip over each clip (the admin always sees it).
+  await page.waitForTimeout(300);
+  result.strips = await page.$$eval(".clip-box .strip", (els) => els.map((el) => ({
+    caption: el.querySelector(".strip-text").textContent,
+    drawn: (() => { const c = el.querySelector("canvas"); return c.width > 1 && c.height > 1; })() })));
   result.seed = (await (await fetch(`${BASE}/api/runs/${result.run_id}`,
     { headers: { Authorization: `Bearer ${TOKEN}` } })).json()).config.seed;
   step("first pair playable");

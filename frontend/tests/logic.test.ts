@@ -315,6 +315,7 @@ describe("teachers", () => {
     beta: est(0.0512, 0.0296, 0.102), epsilon: est(0.0858, 0.0319, 0.152), position_bias: est(1.05, 0.351, 2.6),
     equal_rate: est(0.05, 0.02, 0.1), cant_tell_rate: est(0.01, 0, 0.04),
     by_margin: [{ margin_low: 0.4, margin_high: 31, answers: 53, equal: est(0.1, 0.04, 0.2), cant_tell: est(0, 0, 0.07) }],
+    closest_preset: null as string | null,
   };
   it("writes a fit as values with their intervals, infinite ends as ∞", () => {
     const t = fitText(fit);
@@ -328,6 +329,7 @@ describe("teachers", () => {
     expect(fitText(null).model).toBe("no answered pair yet");
     expect(fitText({ ...fit, beta: null, epsilon: null, position_bias: null, strict: 4 }).model).toBe("too few answers to fit (4 of 10)");
     expect(fitText({ ...fit, position_bias: est(-0.8, -1.7, -0.5) }).model).toContain("(favours right)");
+    expect(fitText({ ...fit, closest_preset: "mistake" }).model).toMatch(/\(favours left\) · closest preset: mistake$/);
   });
 });
 

@@ -61,6 +61,11 @@ def test_teach_a_run_in_the_browser(tmp_path: Path) -> None:
         result = run_script(service, "teach.mjs", OUT, CONFIG)
         offered = {m: sorted(keys) for m, keys in result["form"].items()}
         assert offered == expected_form(), "the create form offers the registry's methods and settings"
+        # Why this pair: the learner's reward per frame under each clip, its guess, its reason.
+        strips = result["strips"]
+        assert len(strips) == 2 and all(s["drawn"] for s in strips), strips
+        assert re.fullmatch(r"P\(better\) [01]\.\d\d · (entropy [\d.]+|uniform)", strips[0]["caption"]), strips
+        assert re.fullmatch(r"P\(better\) [01]\.\d\d", strips[1]["caption"]), strips
         assert result["page_total"] == "4" and result["dashboard_labels"] == "4"
         # The charts (uPlot): two axes, and the value under the cursor in the legend.
         assert result["chart_axes"] == 2 and re.fullmatch(r"[\d.]+", result["hover_value"]), result["hover_value"]

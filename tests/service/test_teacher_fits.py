@@ -115,6 +115,7 @@ def test_the_teachers_card_fits_each_simulated_teacher_taught_over_http(tmp_path
             assert low <= truth[key] <= high, (name, key, e)  # type: ignore[operator]
         assert fit["epsilon"]["high"] < 0.4, (name, fit["epsilon"])  # bounded, not the whole range
     assert cards["left-leaning"]["fit"]["position_bias"]["low"] > 0  # its bias is seen, not only allowed
+    assert cards["careless oracle"]["fit"]["closest_preset"] == "mistake"  # B-Pref's teacher that errs
     # The gold queries among them are scored: the careless oracle errs on a fifth whatever the margin.
     gold = {name: cards[name]["gold"] for name, _, _ in TEACHERS}
     assert all(g["answered"] > 10 for g in gold.values()), gold
@@ -133,7 +134,7 @@ def test_the_teachers_card_fits_each_simulated_teacher_taught_over_http(tmp_path
             assert f"over {ANSWERS} answered pairs" in rows[name]["detail"]
             assert rows[name]["gold"].endswith(f" of {cards[name]['gold']['answered']}"), rows[name]
         assert rows["careless oracle"]["model"].split(" · ")[0].endswith(", ∞]")  # beta without an upper end
-        assert rows["left-leaning"]["model"].endswith("(favours left)")
+        assert "(favours left)" in rows["left-leaning"]["model"]
     bad = [v for found in shown["axe"].values() for v in found if v["impact"] in ("critical", "serious")]
     assert set(shown["axe"]) == {"teachers-1280", "teachers-390"} and not bad, bad
     assert cards["stochastic"]["fit"]["agreement"]["value"] > cards["careless oracle"]["fit"]["agreement"]["value"]

@@ -59,3 +59,26 @@ def test_gold_scores_holds_release_and_drop(api: Any) -> None:
     card = {t["name"]: t for t in api.get(f"/api/runs/{rid}/invites").json()}["teacher"]
     assert card["hold_released_at"] is not None and card["held_labels"] == 0
     assert api.post(release).status_code == 409  # released once; the gate no longer applies
+
+
+def test_why_a_query_was_asked_is_for_admins_and_for_teachers_only_where_the_run_shows_it(api: Any) -> None:
+    from backend.learner.explanation import QueryExplanation, explanation_to_json
+    from storage.models import Run
+
+    rid = api.ids["run"]
+    why = QueryExplanation(rewards=((0.1, 0.2), (0.3, -0.1)), spread=None, p_first=0.62, order=(0, 1),
+                           selection="entropy", score=0.66)  # fmt: skip
+    with transaction(api.factory) as s:
+        for q in s.scalars(select(QueryRecord).where(QueryRecord.run_id == rid)):
+            q.explanation = explanation_to_json(why)
+    seen = api.get(f"/api/queries/next?run_id={rid}", "teacher").json()["query"]
+    assert seen["explanation"] is None  # the learner's guess can bias a teacher: off by default
+    admin = api.get(f"/api/queries/next?run_id={rid}").json()["query"]
+    assert admin["explanation"] == {"rewards": [[0.1, 0.2], [0.3, -0.1]], "spread": None, "p_first": 0.62,
+                                    "order": [0, 1], "selection": "entropy", "score": 0.66}  # fmt: skip
+    with transaction(api.factory) as s:
+        run = s.get(Run, rid)
+        assert run is not None
+        run.config = {**run.config, "feedback": {"show_prediction": True}}
+    shown = api.get(f"/api/queries/next?run_id={rid}", "teacher2").json()["query"]
+    assert shown["explanation"]["p_first"] == 0.62

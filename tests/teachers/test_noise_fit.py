@@ -129,3 +129,11 @@ def test_a_position_bias_moves_equal_returns_to_the_left() -> None:
     picks = [teacher.respond(FeedbackKind.PREFERENCE, [50.0, 50.0 + 1e-9]) for _ in range(2000)]
     left = sum(isinstance(p, PreferenceResponse) and p.choice is Choice.FIRST for p in picks) / 2000
     assert left == pytest.approx(1 / (1 + math.exp(-1.0)), abs=0.03)
+
+
+@pytest.mark.parametrize("preset", ["oracle", "stochastic", "mistake", "skip", "equal"])
+def test_each_preset_is_the_closest_preset_to_its_own_answers(preset: str) -> None:
+    from backend.teachers import TEACHER_PRESETS
+
+    fit = fit_teacher(answers(TEACHER_PRESETS[preset], 300, seed=11, spread=200.0))
+    assert fit is not None and fit.closest == preset

@@ -18,6 +18,7 @@ from backend.learner.snapshots import PolicyChoice
 from backend.service.deps import BoundedId, CallerDep, EnvStepsParam, SessionDep, SignerDep, get_run_for
 from backend.service.errors import ERROR_RESPONSES
 from backend.service.schemas import EvaluationClip, MetricPoint, MetricsOut
+from backend.service.study import event_shown, hides_truth, series_shown
 from storage.feedback import labels_given_over, metric_rows, series_wanted
 from storage.models import ClipStatus, EventRecord, MetricRecord, Run, TrajectoryKind, TrajectoryRecord, utcnow
 
@@ -43,10 +44,12 @@ def get_metrics(
     ] = None,
     since_env_steps: Annotated[EnvStepsParam, Query()] = -1,
 ) -> MetricsOut:
-    get_run_for(session, caller, run_id)
+    blind = hides_truth(get_run_for(session, caller, run_id), caller)
     rows = metric_rows(session, run_id, name, since_env_steps)
     series: dict[str, list[MetricPoint]] = {}
     for r in rows:
+        if blind and not series_shown(r.name):
+            continue
         series.setdefault(r.name, []).append(MetricPoint(step=r.step, env_steps=r.env_steps, value=r.value))
     given = LABELS_GIVEN
     if not name or series_wanted(given, name):
@@ -76,7 +79,7 @@ def evaluation_clip(
         PolicyChoice.LATEST
     ),
 ) -> EvaluationClip | None:
-    get_run_for(session, caller, run_id)
+    blind = hides_truth(get_run_for(session, caller, run_id), caller)
     q = select(TrajectoryRecord).where(
         TrajectoryRecord.run_id == run_id,
         TrajectoryRecord.kind == TrajectoryKind.EVALUATION,
@@ -101,7 +104,7 @@ def evaluation_clip(
         trajectory_id=rec.id,
         url=signer.url(request, rec.id, caller.token_id),
         env_steps=rec.env_steps,
-        success=rec.success,
+        success=None if blind else rec.success,
     )
 
 
@@ -125,7 +128,7 @@ def stream_events(
     ] = None,
     timeout: Annotated[float, Query(ge=0, le=86_400, description="End the stream after this long (0: never)")] = 0,
 ) -> StreamingResponse:
-    get_run_for(session, caller, run_id)
+    blind = hides_truth(get_run_for(session, caller, run_id), caller)
     factory = request.app.state.sessionmaker
     resumed = int(last_event_id) if last_event_id and last_event_id.isdigit() and len(last_event_id) < 10 else None
     start = after if after is not None else resumed
@@ -152,8 +155,11 @@ def stream_events(
                 return
             for eid, kind, payload in await run_in_threadpool(fetch, cursor):
                 cursor = eid
+                shown = event_shown(kind, payload) if blind else payload
+                if shown is None:
+                    continue
                 last_send = time.monotonic()
-                yield f"id: {eid}\nevent: {kind}\ndata: {json.dumps(payload)}\n\n"
+                yield f"id: {eid}\nevent: {kind}\ndata: {json.dumps(shown)}\n\n"
             if time.monotonic() - last_send > 15:
                 last_send = time.monotonic()
                 yield ": keep-alive\n\n"  # proxies close idle connections

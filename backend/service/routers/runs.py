@@ -40,6 +40,7 @@ from backend.service.schemas import (
     RunOut,
     RunPage,
 )
+from backend.service.study import hides_truth
 from backend.settings import run_config_for_worker
 from backend.warm_start import choose_seed
 from storage.artifacts import ArtifactStore
@@ -135,6 +136,7 @@ def run_out(
     steps = int(run.config.get("steps", 1))
     cfg = run_config_of(run)
     where = phase_progress(run, cfg)
+    blind = hides_truth(run, caller)
     return RunOut(
         id=run.id,
         name=run.name,
@@ -153,14 +155,14 @@ def run_out(
         steps=steps,
         progress=min(1.0, run.learning_steps / steps) if run.status is not RunStatus.COMPLETED else 1.0,
         steps_per_second=run.steps_per_second,
-        last_success=run.last_success,
+        last_success=None if blind else run.last_success,
         error=run.error if caller.is_admin else public_error(run.error),
         created_at=run.created_at,
         updated_at=run.updated_at,
         heartbeat_at=run.heartbeat_at,
         demonstrations_refused=demonstrations_refused(run),
         feedback=feedback_counts(tally or feedback_tally(session, run.id), demos_at_start(cfg)),
-        config=run.config if detail else None,
+        config=run.config if detail and not blind else None,
     )
 
 

@@ -37,6 +37,7 @@ export function fitText(fit: TeacherFit | null | undefined): FitText {
     const bias = fit.position_bias;
     const side = bias.low !== null && bias.low > 0 ? " (favours left)" : bias.high !== null && bias.high < 0 ? " (favours right)" : "";
     model = `β ${estimateText(fit.beta)} · ε ${estimateText(fit.epsilon)} · left bias ${estimateText(bias)}${side}`;
+    if (fit.closest_preset) model += ` · closest preset: ${fit.closest_preset}`;
   }
   const bands = fit.by_margin.map((b) =>
     `|ΔR| ${num(b.margin_low, 2, "value")}–${num(b.margin_high, 2, "value")} (${b.answers}): equal ${rateText(b.equal)}, can't tell ${rateText(b.cant_tell)}`);

@@ -291,14 +291,16 @@ export async function dashboardPage(root: HTMLElement, runId: number, isAdmin = 
     if (clip.data && clip.data.trajectory_id !== clipId) {
       clipId = clip.data.trajectory_id;
       video.src = clip.data.url;
-      clipNote.textContent = `After ${clip.data.env_steps} environment steps: ${clip.data.success ? "success" : "not yet successful"}.`;
+      const outcome = clip.data.success == null ? "" : `: ${clip.data.success ? "success" : "not yet successful"}`;
+      clipNote.textContent = `After ${clip.data.env_steps} environment steps${outcome}.`;
     }
     const bestClip = best.data ?? null;
     bestBox.hidden = bestClip === null || bestClip.trajectory_id === clip.data?.trajectory_id;
     if (bestClip && bestClip.trajectory_id !== bestId) {
       bestId = bestClip.trajectory_id;
       bestVideo.src = bestClip.url;
-      bestNote.textContent = `The policy kept as the best, after ${bestClip.env_steps} environment steps: ${bestClip.success ? "success" : "not successful"} in this rollout.`;
+      const outcome = bestClip.success == null ? "" : `: ${bestClip.success ? "success" : "not successful"} in this rollout`;
+      bestNote.textContent = `The policy kept as the best, after ${bestClip.env_steps} environment steps${outcome}.`;
     }
   };
   await refresh();
