@@ -27,10 +27,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from backend.learner.config import FeedbackKind  # noqa: E402
-from backend.learner.feedback import CantTell, PreferenceResponse  # noqa: E402
-from backend.teachers import SimulatedTeacher, TeacherParams  # noqa: E402
-from backend.teachers.noise_fit import Estimate, Judged, _fit  # noqa: E402
+from backend.teachers import TeacherParams  # noqa: E402
+from backend.teachers.noise_fit import Estimate, _fit, simulated_pairs  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 
 SETTINGS = {
@@ -41,19 +39,6 @@ SETTINGS = {
 }
 SIZES = (50, 100, 200)
 PARAMS = ("beta", "epsilon", "position_bias")
-
-
-def answers(params: TeacherParams, n: int, seed: int, spread: float) -> list[Judged]:
-    returns_seed, teacher_seed = np.random.SeedSequence(seed).spawn(2)
-    rng = np.random.default_rng(returns_seed)
-    teacher = SimulatedTeacher(params, seed=int(teacher_seed.generate_state(1)[0]))
-    out = []
-    for _ in range(n):
-        r = rng.uniform(0.0, spread, size=2)
-        response = teacher.respond(FeedbackKind.PREFERENCE, [float(r[0]), float(r[1])])
-        assert isinstance(response, PreferenceResponse | CantTell)
-        out.append(Judged(float(r[0] - r[1]), None if isinstance(response, CantTell) else response.choice))
-    return out
 
 
 def _num(x: float) -> float | None:
@@ -84,7 +69,7 @@ def main() -> None:
     print(f"{'setting':26} {'n':>4}  {'beta':34} {'epsilon':30} {'position bias':30}")
     for name, p in SETTINGS.items():
         for n in SIZES:
-            fit = _fit(answers(p, n, seed=n, spread=args.spread), 0.95)
+            fit = _fit(simulated_pairs(p, n, seed=n, spread=args.spread), 0.95)
             row: dict[str, Any] = {"setting": name, "answers": n}
             cells = []
             for k in PARAMS:
@@ -102,7 +87,7 @@ def main() -> None:
             hits, widths, seconds = np.zeros(3), [[], [], []], []  # type: ignore[var-annotated]
             for rep in range(args.reps):
                 t0 = time.perf_counter()
-                fit = _fit(answers(p, n, seed=10_000 + 1_000 * n + rep, spread=args.spread), 0.95)
+                fit = _fit(simulated_pairs(p, n, seed=10_000 + 1_000 * n + rep, spread=args.spread), 0.95)
                 seconds.append(time.perf_counter() - t0)
                 for i, k in enumerate(PARAMS):
                     e, truth = getattr(fit, k), getattr(p, k)

@@ -95,6 +95,26 @@ class TeacherFit:
     profiles; the myopic one is left out, as it needs each clip's per-step rewards)."""
 
 
+def simulated_pairs(params: TeacherParams, n: int, seed: int, spread: float = 200.0) -> list[Judged]:
+    """n pairs of true returns drawn uniformly from [0, spread], answered by a simulated teacher
+    with these parameters: answers whose truth is known, for checking the fit
+    (``bench/teacher_fit.py``, the tests). Returns and the teacher draw from separate streams."""
+    from backend.learner.config import FeedbackKind
+    from backend.learner.feedback import CantTell, PreferenceResponse
+    from backend.teachers.simulated import SimulatedTeacher
+
+    returns_seed, teacher_seed = np.random.SeedSequence(seed).spawn(2)
+    rng = np.random.default_rng(returns_seed)
+    teacher = SimulatedTeacher(params, seed=int(teacher_seed.generate_state(1)[0]))
+    out = []
+    for _ in range(n):
+        r = rng.uniform(0.0, spread, size=2)
+        response = teacher.respond(FeedbackKind.PREFERENCE, [float(r[0]), float(r[1])])
+        assert isinstance(response, PreferenceResponse | CantTell)
+        out.append(Judged(float(r[0] - r[1]), None if isinstance(response, CantTell) else response.choice))
+    return out
+
+
 def wilson(k: int, n: int, level: float = 0.95) -> Estimate:
     """The Wilson score interval of a rate k / n (n > 0)."""
     z = float(stats.norm.ppf(0.5 + level / 2))

@@ -9,24 +9,13 @@ import numpy as np
 import pytest
 
 from backend.learner.config import FeedbackKind
-from backend.learner.feedback import CantTell, Choice, PreferenceResponse
+from backend.learner.feedback import Choice, PreferenceResponse
 from backend.teachers import SimulatedTeacher, TeacherParams
-from backend.teachers.noise_fit import MIN_STRICT, Estimate, Judged, fit_teacher, wilson
+from backend.teachers.noise_fit import MIN_STRICT, Estimate, Judged, fit_teacher, simulated_pairs, wilson
 
 
 def answers(params: TeacherParams, n: int, seed: int, spread: float = 200.0) -> list[Judged]:
-    """n pairs of returns uniform in [0, spread], answered by the simulated teacher."""
-    returns_seed, teacher_seed = np.random.SeedSequence(seed).spawn(2)  # independent streams
-    rng = np.random.default_rng(returns_seed)
-    teacher = SimulatedTeacher(params, seed=int(teacher_seed.generate_state(1)[0]))
-    out = []
-    for _ in range(n):
-        r = rng.uniform(0.0, spread, size=2)
-        response = teacher.respond(FeedbackKind.PREFERENCE, [float(r[0]), float(r[1])])
-        choice = None if isinstance(response, CantTell) else response.choice
-        assert isinstance(response, CantTell | PreferenceResponse)
-        out.append(Judged(float(r[0] - r[1]), choice))
-    return out
+    return simulated_pairs(params, n, seed, spread)
 
 
 def covers(e: Estimate | None, truth: float) -> bool:

@@ -37,17 +37,22 @@ def _taken(src: DatabaseFeedback) -> list[int]:
     return sorted(a.query_id for a in src.collect_answers())
 
 
-def test_a_teacher_below_the_gate_is_held_until_released_or_dropped(db: Any, tmp_path: Any) -> None:
-    _, factory = db
+def _run_with_teachers(factory: Any, names: str) -> tuple[int, dict[str, int]]:
+    """A run and an invited oracle teacher per letter of ``names``."""
     with transaction(factory) as s:
         admin, _ = f.user(s, Role.ADMIN)
         run = f.run(s, admin)
-        run_id = run.id
         users = {}
-        for name in "abc":
+        for name in names:
             u, _ = f.user(s, Role.ORACLE, name)
             f.invite(s, u, run)
             users[name] = u.id
+        return run.id, users
+
+
+def test_a_teacher_below_the_gate_is_held_until_released_or_dropped(db: Any, tmp_path: Any) -> None:
+    _, factory = db
+    run_id, users = _run_with_teachers(factory, "abc")
     a, b, c = users["a"], users["b"], users["c"]
     src = DatabaseFeedback(factory, ArtifactStore(tmp_path / "art"), run_id, "point-reach", gate=(4, 0.7))
     src.recover()
@@ -99,13 +104,8 @@ def test_a_teacher_below_the_gate_is_held_until_released_or_dropped(db: Any, tmp
 
 def test_without_a_gate_nobody_is_held(db: Any, tmp_path: Any) -> None:
     _, factory = db
-    with transaction(factory) as s:
-        admin, _ = f.user(s, Role.ADMIN)
-        run = f.run(s, admin)
-        run_id = run.id
-        u, _ = f.user(s, Role.ORACLE, "a")
-        f.invite(s, u, run)
-        uid = u.id
+    run_id, users = _run_with_teachers(factory, "a")
+    uid = users["a"]
     src = DatabaseFeedback(factory, ArtifactStore(tmp_path / "art"), run_id, "point-reach")
     src.recover()
     src.submit_queries([replace(q, gold=True) for q in _queries(0, 5)])
