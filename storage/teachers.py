@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import and_, func, select, update
+from sqlalchemy import and_, func, select, true, update
 from sqlalchemy.orm import Session, aliased
 
 from storage.feedback import held_back, standing
@@ -84,9 +84,11 @@ def judged_pairs(session: Session, run_id: int) -> dict[int, list[tuple[float, d
     return out
 
 
-def gold_answers(session: Session, run_id: int) -> dict[int, list[tuple[list[float], dict[str, Any]]]]:
-    """Per teacher (user id), their standing answers to the run's gold queries, as (the clips'
-    true returns in the order shown, the response's JSON), in the order given."""
+def gold_answers(
+    session: Session, run_id: int, user_ids: Sequence[int] | None = None
+) -> dict[int, list[tuple[list[float], dict[str, Any]]]]:
+    """Per teacher (user id; only these if given), their standing answers to the run's gold
+    queries, as (the clips' true returns in the order shown, the response's JSON), in order."""
     rows = session.execute(
         select(
             LabelRecord.user_id, LabelRecord.id, LabelRecord.response, QueryItem.position, TrajectoryRecord.true_return
@@ -95,6 +97,7 @@ def gold_answers(session: Session, run_id: int) -> dict[int, list[tuple[list[flo
         .join(QueryItem, QueryItem.query_id == QueryRecord.id)
         .join(TrajectoryRecord, TrajectoryRecord.id == QueryItem.trajectory_id)
         .where(standing(run_id), QueryRecord.gold.is_(True))
+        .where(LabelRecord.user_id.in_(user_ids) if user_ids is not None else true())
         .order_by(LabelRecord.id, QueryItem.position)
     ).all()
     by_label: dict[int, tuple[int, dict[str, Any], list[float]]] = {}

@@ -35,6 +35,14 @@ def run_config_of(run: Run) -> RunConfig | None:
         return None
 
 
+def feedback_flag(run: Run, name: str) -> bool:
+    """A boolean ``feedback.*`` setting of the run (``show_prediction``, ``study_mode``; both
+    default to false), read from its stored settings without parsing them all: request handlers
+    ask it per query."""
+    feedback = run.config.get("feedback") if isinstance(run.config, dict) else None
+    return bool(isinstance(feedback, dict) and feedback.get(name))
+
+
 def phase_progress(run: Run, cfg: RunConfig | None, now: datetime | None = None) -> PhaseProgress:
     if cfg is None:
         return PhaseProgress(run.phase, run.learning_steps, int(run.config.get("steps", 1)), None)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from backend.service.deps import Caller
+from backend.service.run_progress import feedback_flag
 from storage.models import Run
 
 HIDDEN_PREFIXES = ("eval/",)
@@ -22,14 +23,9 @@ HIDDEN_KEYS = frozenset({"last_success"})
 """Keys dropped from any other event's payload (progress reports the last evaluation's success)."""
 
 
-def study_mode(run: Run) -> bool:
-    feedback = run.config.get("feedback") if isinstance(run.config, dict) else None
-    return bool(isinstance(feedback, dict) and feedback.get("study_mode"))
-
-
 def hides_truth(run: Run, caller: Caller) -> bool:
     """Whether this caller may not see the run's true figures."""
-    return not caller.is_admin and not caller.is_oracle and study_mode(run)
+    return not caller.is_admin and not caller.is_oracle and feedback_flag(run, "study_mode")
 
 
 def series_shown(name: str) -> bool:

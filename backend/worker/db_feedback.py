@@ -15,7 +15,7 @@ from datetime import timedelta
 from typing import Any
 
 import torch
-from sqlalchemy import ColumnElement, delete, exists, select, true, update
+from sqlalchemy import ColumnElement, and_, delete, exists, select, true, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.learner.demo_buffer import DemoBuffer
@@ -155,12 +155,17 @@ class DatabaseFeedback:
             rec.array_path = self.artifacts.trajectory_key(self.run_id, rec.id)
             save_trajectories(self.artifacts.path(rec.array_path), [traj], {"task": traj.task})
 
-    def _apply_gate(self, s: Session) -> None:
+    def _apply_gate(self, s: Session, ready: ColumnElement[bool]) -> None:
         """Hold back the teachers whose gold accuracy fails the gate, before their labels are
-        taken: the hold is a row, so ``untaken`` (and a run's completion) respect it at once."""
+        taken: the hold is a row, so ``untaken`` (and a run's completion) respect it at once.
+        Only the teachers with labels ready to take are checked, so a learner's frequent look
+        for labels (every LDRE update) reads nothing more while none arrive."""
+        waiting = list(s.scalars(select(LabelRecord.user_id).where(ready).distinct()))
+        if not waiting:
+            return
         after, accuracy = self.gate
         failing = []
-        for user_id, answers in gold_answers(s, self.run_id).items():
+        for user_id, answers in gold_answers(s, self.run_id, waiting).items():
             scores = [
                 g for returns, value in answers if (g := gold_score(response_from_json(value), returns)) is not None
             ]
@@ -171,15 +176,16 @@ class DatabaseFeedback:
 
     def collect_answers(self) -> list[Answer]:
         with transaction(self.factory) as s:
+            ready = and_(
+                untaken(self.run_id),
+                LabelRecord.created_at <= utcnow() - timedelta(seconds=self.undo_window),
+                self._still_held(),
+            )
             if self.gate[0] > 0:
-                self._apply_gate(s)
+                self._apply_gate(s, ready)
             rows = s.execute(
                 update(LabelRecord)
-                .where(
-                    untaken(self.run_id),
-                    LabelRecord.created_at <= utcnow() - timedelta(seconds=self.undo_window),
-                    self._still_held(),
-                )
+                .where(ready)
                 .values(used_gen=self.gen)
                 .returning(LabelRecord.id, LabelRecord.query_id, LabelRecord.response)
             ).all()

@@ -36,7 +36,7 @@ from backend.service.deps import (
     visible_run_ids,
 )
 from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
-from backend.service.run_progress import run_config_of
+from backend.service.run_progress import feedback_flag
 from backend.service.schemas import (
     AnsweredNext,
     AnswerIn,
@@ -97,8 +97,7 @@ def _explanation(session: Session, q: QueryRecord, caller: Caller) -> Explanatio
         return None
     if not caller.is_admin:
         run = session.get(Run, q.run_id)
-        cfg = run_config_of(run) if run is not None else None
-        if cfg is None or not cfg.feedback.show_prediction:
+        if run is None or not feedback_flag(run, "show_prediction"):
             return None
     e = explanation_from_json(q.explanation)
     return ExplanationOut(rewards=[list(r) for r in e.rewards], spread=None if e.spread is None else
