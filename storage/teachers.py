@@ -10,12 +10,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import and_, func, select, true, update
-from sqlalchemy.orm import Session, aliased
+from sqlalchemy import func, select, true, update
+from sqlalchemy.orm import Session
 
 from storage.feedback import held_back, standing
 from storage.models import (
-    PREFERENCE_KIND,
     LabelRecord,
     QueryItem,
     QueryRecord,
@@ -35,19 +34,34 @@ class TeacherStats:
     """Median time from a pair shown to its answer."""
     skip_rate: float | None
     equal_rate: float | None
+    used: int = 0
+    """Of the live labels, those the learner trains on: taken into its preference buffer, less
+    can't tell (never a comparison) and gold answers (scored only, unless the run's
+    ``feedback.gold_trains``)."""
+    dropped: int = 0
+    """Held back by the gold gate and dropped by the admin: never trained on."""
 
 
-def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
+def teacher_stats(session: Session, run_id: int, gold_trains: bool = False) -> dict[int, TeacherStats]:
     """Per teacher (user id) of the run, over their live labels."""
     rows = session.execute(
-        select(LabelRecord.user_id, LabelRecord.response, LabelRecord.time_taken_ms).where(standing(run_id))
+        select(
+            LabelRecord.user_id,
+            LabelRecord.response,
+            LabelRecord.time_taken_ms,
+            LabelRecord.used_gen.is_not(None),
+            LabelRecord.dropped_at.is_not(None),
+            QueryRecord.gold,
+        )
+        .join(QueryRecord, QueryRecord.id == LabelRecord.query_id)
+        .where(standing(run_id))
     ).all()
-    by_user: dict[int, list[tuple[dict[str, Any], int | None]]] = {}
-    for user_id, response, ms in rows:
-        by_user.setdefault(int(user_id), []).append((response, ms))
+    by_user: dict[int, list[tuple[dict[str, Any], int | None, bool, bool, bool]]] = {}
+    for user_id, response, ms, taken, dropped, gold in rows:
+        by_user.setdefault(int(user_id), []).append((response, ms, bool(taken), bool(dropped), bool(gold)))
     out = {}
     for user_id, labels in by_user.items():
-        times = sorted(ms for _, ms in labels if ms is not None)
+        times = sorted(ms for _, ms, *_ in labels if ms is not None)
         n = len(labels)
         median = None
         if times:
@@ -56,56 +70,60 @@ def teacher_stats(session: Session, run_id: int) -> dict[int, TeacherStats]:
         out[user_id] = TeacherStats(
             labels=n,
             median_ms=median,
-            skip_rate=sum(r.get("kind") == "cant_tell" for r, _ in labels) / n,
-            equal_rate=sum(r.get("choice") == "equal" for r, _ in labels) / n,
+            skip_rate=sum(r.get("kind") == "cant_tell" for r, *_ in labels) / n,
+            equal_rate=sum(r.get("choice") == "equal" for r, *_ in labels) / n,
+            used=sum(
+                taken and r.get("kind") != "cant_tell" and (gold_trains or not gold) for r, _, taken, _, gold in labels
+            ),
+            dropped=sum(dropped for *_, dropped, _ in labels),
         )
     return out
 
 
-def judged_pairs(session: Session, run_id: int) -> dict[int, list[tuple[float, dict[str, Any]]]]:
-    """Per teacher (user id), their standing answers to the run's pairs, as (true return of the
-    first clip minus the second's, the response's JSON) in the order given: what a fit of the
-    teacher's noise reads. Only the two-clip preference queries; one statement."""
-    first, second = aliased(QueryItem), aliased(QueryItem)
-    r1, r2 = aliased(TrajectoryRecord), aliased(TrajectoryRecord)
-    rows = session.execute(
-        select(LabelRecord.user_id, r1.true_return - r2.true_return, LabelRecord.response)
-        .join(QueryRecord, QueryRecord.id == LabelRecord.query_id)
-        .join(first, and_(first.query_id == QueryRecord.id, first.position == 0))
-        .join(second, and_(second.query_id == QueryRecord.id, second.position == 1))
-        .join(r1, r1.id == first.trajectory_id)
-        .join(r2, r2.id == second.trajectory_id)
-        .where(standing(run_id), QueryRecord.kind == PREFERENCE_KIND)
-        .order_by(LabelRecord.id)
-    ).all()
-    out: dict[int, list[tuple[float, dict[str, Any]]]] = {}
-    for user_id, margin, response in rows:
-        out.setdefault(int(user_id), []).append((float(margin), response))
-    return out
+@dataclass(frozen=True)
+class AnsweredQuery:
+    """One standing answer to a query, with the true return of each clip shown."""
+
+    kind: str
+    """The query's feedback kind (``preference``, ``ranking``, ``rating``)."""
+    gold: bool
+    """A gold query (scored, not trained on unless the run says so)."""
+    returns: list[float]
+    """True return of each clip, in the order shown."""
+    response: dict[str, Any]
+    """The response's JSON."""
 
 
-def gold_answers(
-    session: Session, run_id: int, user_ids: Sequence[int] | None = None
-) -> dict[int, list[tuple[list[float], dict[str, Any]]]]:
-    """Per teacher (user id; only these if given), their standing answers to the run's gold
-    queries, as (the clips' true returns in the order shown, the response's JSON), in order."""
+def answered_queries(
+    session: Session, run_id: int, *, gold: bool | None = None, user_ids: Sequence[int] | None = None
+) -> dict[int, list[AnsweredQuery]]:
+    """Per teacher (user id; only these if given), their standing answers to the run's queries
+    (gold ones only, or none of them, if ``gold`` says so), in the order given: what the fit of a
+    teacher's noise and the gold score read. One statement."""
     rows = session.execute(
         select(
-            LabelRecord.user_id, LabelRecord.id, LabelRecord.response, QueryItem.position, TrajectoryRecord.true_return
+            LabelRecord.user_id,
+            LabelRecord.id,
+            LabelRecord.response,
+            QueryRecord.kind,
+            QueryRecord.gold,
+            TrajectoryRecord.true_return,
         )
         .join(QueryRecord, QueryRecord.id == LabelRecord.query_id)
         .join(QueryItem, QueryItem.query_id == QueryRecord.id)
         .join(TrajectoryRecord, TrajectoryRecord.id == QueryItem.trajectory_id)
-        .where(standing(run_id), QueryRecord.gold.is_(True))
+        .where(standing(run_id))
+        .where(QueryRecord.gold.is_(gold) if gold is not None else true())
         .where(LabelRecord.user_id.in_(user_ids) if user_ids is not None else true())
         .order_by(LabelRecord.id, QueryItem.position)
     ).all()
-    by_label: dict[int, tuple[int, dict[str, Any], list[float]]] = {}
-    for user_id, label_id, response, _, ret in rows:
-        by_label.setdefault(label_id, (int(user_id), response, []))[2].append(float(ret))
-    out: dict[int, list[tuple[list[float], dict[str, Any]]]] = {}
-    for user_id, response, returns in by_label.values():
-        out.setdefault(user_id, []).append((returns, response))
+    by_label: dict[int, tuple[int, AnsweredQuery]] = {}
+    for user_id, label_id, response, kind, is_gold, ret in rows:
+        answer = AnsweredQuery(kind, bool(is_gold), [], response)
+        by_label.setdefault(label_id, (int(user_id), answer))[1].returns.append(float(ret))
+    out: dict[int, list[AnsweredQuery]] = {}
+    for user_id, answer in by_label.values():
+        out.setdefault(user_id, []).append(answer)
     return out
 
 

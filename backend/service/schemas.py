@@ -13,7 +13,6 @@ from backend.learner.algorithms import ALGORITHMS
 from backend.learner.config import COMMON_FIELDS, FeedbackKind, Method, QuerySelection, RunConfig, pydantic_bounds
 from backend.learner.config_schema import ConfigField, config_json_schema, leaf_fields
 from backend.learner.feedback import RATING_SCALE, Choice
-from backend.service.teacher_fits import GoldOut, TeacherFitOut
 from backend.teaching_data.upload import DATASET_ID_PATTERN
 from storage.models import QueryStatus, Role, RunStatus
 from storage.run_states import RunAction
@@ -553,38 +552,3 @@ class TokenOut(BaseModel):
     acts_as: Role
     """The rights the token carries: a session token acts as a teacher of its run, whatever
     its user's role."""
-
-
-class HoldActionOut(BaseModel):
-    user_id: int
-    labels: int
-    """Labels released to the learner, or dropped."""
-
-
-class InvitedOut(BaseModel):
-    user_id: int
-    name: str
-    role: Role
-    invited_at: datetime
-    revoked_at: datetime | None
-    """When the invitation was withdrawn (they no longer see the run); null while it stands."""
-    labels: int
-    """Their labels on this run, less those undone."""
-    median_seconds: float | None
-    """Median time from a pair shown to their answer; null before any timed answer."""
-    skip_rate: float | None
-    """Share of their labels that are "can't tell"; null before any label."""
-    equal_rate: float | None
-    """Share of their labels that are "equal"."""
-    fit: TeacherFitOut | None = None
-    """Their answered pairs against the true returns: agreement with the oracle and B-Pref's
-    teacher model fitted (beta, epsilon, position bias); null before any answered pair."""
-    gold: GoldOut | None = None
-    """Their score on the run's gold queries; null before any gold answer."""
-    held_at: datetime | None = None
-    """When the gold gate held their labels back from the learner; null: not held."""
-    hold_released_at: datetime | None = None
-    """When the admin released the hold (their labels go to the learner again)."""
-    held_labels: int = 0
-    """Their labels waiting on the admin: release sends them to the learner, drop keeps them
-    out of it for good."""

@@ -19,16 +19,17 @@ close pair) spans the whole range.
 
 Equal and can't-tell are not part of the choice model; their rates are given overall and per
 band of |margin| (terciles), since a person says "equal" mostly when the clips are close.
-Preferences only: rankings and ratings are not fitted yet.
+Rankings are fitted with the same three parameters in ``ranking_fit.py``; ratings are not.
 """
 
 from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 from threading import Lock
+from typing import ClassVar, Literal
 
 import numpy as np
 from scipy import optimize, stats
@@ -93,6 +94,8 @@ class TeacherFit:
     closest: str | None = None
     """The simulated teacher preset under which these answers are most likely (B-Pref's
     profiles; the myopic one is left out, as it needs each clip's per-step rewards)."""
+    kind: Literal["preference", "ranking"] = "preference"
+    """Pairs (this module) or rankings (``ranking_fit.py``)."""
 
 
 def simulated_pairs(params: TeacherParams, n: int, seed: int, spread: float = 200.0) -> list[Judged]:
@@ -124,29 +127,22 @@ def wilson(k: int, n: int, level: float = 0.95) -> Estimate:
     return Estimate(p, max(0.0, centre - half), min(1.0, centre + half))
 
 
-class _Likelihood:
-    """Negative log-likelihood of the strict answers, in theta = (log beta~, eps, bias), where
-    beta~ = beta * scale is beta in units of the median |margin|."""
+class ChoiceModel:
+    """A negative log-likelihood in theta = (log beta~, eps, bias), where beta~ = beta * scale is
+    beta in units of the median |margin|; ``__call__`` gives it with its gradient. Pairs and
+    rankings (``ranking_fit.py``) are two of them, minimised and profiled alike."""
 
-    def __init__(self, margins: np.ndarray, first: np.ndarray) -> None:
-        nonzero = np.abs(margins[margins != 0])
-        self.scale = float(np.median(nonzero)) if len(nonzero) else 1.0
-        self.d = margins / self.scale
-        self.y = first.astype(np.float64)
-        self.bounds = [(math.log(BETA_RANGE[0]), math.log(BETA_RANGE[1])), (0.0, 0.5), (-BIAS_LIMIT, BIAS_LIMIT)]
+    scale: float
+    grid: ClassVar[int] = _GRID
+    """Points per parameter on which the profile is first evaluated."""
+    bounds: ClassVar[list[tuple[float, float]]] = [
+        (math.log(BETA_RANGE[0]), math.log(BETA_RANGE[1])),
+        (0.0, 0.5),
+        (-BIAS_LIMIT, BIAS_LIMIT),
+    ]
 
     def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
-        u, eps, bias = theta
-        beta = math.exp(u)
-        z = beta * self.d + bias
-        s = 0.5 * (1.0 + np.tanh(0.5 * z))  # sigmoid without overflow
-        p = np.clip(eps + (1.0 - 2.0 * eps) * s, 1e-12, 1.0 - 1e-12)
-        y = self.y
-        nll = -float(np.sum(y * np.log(p) + (1.0 - y) * np.log1p(-p)))
-        dp = -(y / p - (1.0 - y) / (1.0 - p))  # dNLL/dp
-        ds = dp * (1.0 - 2.0 * eps) * s * (1.0 - s)  # dNLL/dz
-        grad = np.array([float(np.sum(ds * beta * self.d)), float(np.sum(dp * (1.0 - 2.0 * s))), float(np.sum(ds))])
-        return nll, grad
+        raise NotImplementedError
 
     def minimise(
         self, starts: Sequence[Sequence[float]], fixed: int | None = None, value: float = 0.0
@@ -175,10 +171,39 @@ class _Likelihood:
         return best
 
 
-def _profile_interval(lik: _Likelihood, i: int, theta: np.ndarray, nll: float, level: float) -> tuple[float, float]:
-    """The ends of {x : 2 (profile NLL(x) - NLL(theta)) <= chi2_1(level)} for coordinate i."""
+def median_margin(margins: np.ndarray) -> float:
+    """The median |margin| of the nonzero ones (1 if none): the unit beta is searched in."""
+    nonzero = np.abs(margins[margins != 0])
+    return float(np.median(nonzero)) if len(nonzero) else 1.0
+
+
+class _Likelihood(ChoiceModel):
+    """The strict answers to pairs: B-Pref's teacher with a mistake rate and a position bias."""
+
+    def __init__(self, margins: np.ndarray, first: np.ndarray) -> None:
+        self.scale = median_margin(margins)
+        self.d = margins / self.scale
+        self.y = first.astype(np.float64)
+
+    def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        u, eps, bias = theta
+        beta = math.exp(u)
+        z = beta * self.d + bias
+        s = 0.5 * (1.0 + np.tanh(0.5 * z))  # sigmoid without overflow
+        p = np.clip(eps + (1.0 - 2.0 * eps) * s, 1e-12, 1.0 - 1e-12)
+        y = self.y
+        nll = -float(np.sum(y * np.log(p) + (1.0 - y) * np.log1p(-p)))
+        dp = -(y / p - (1.0 - y) / (1.0 - p))  # dNLL/dp
+        ds = dp * (1.0 - 2.0 * eps) * s * (1.0 - s)  # dNLL/dz
+        grad = np.array([float(np.sum(ds * beta * self.d)), float(np.sum(dp * (1.0 - 2.0 * s))), float(np.sum(ds))])
+        return nll, grad
+
+
+def _profile_interval(lik: ChoiceModel, i: int, theta: np.ndarray, nll: float, level: float) -> tuple[float, float]:
+    """The ends of {x : 2 (profile NLL(x) - NLL(theta)) <= chi2_1(level)} for coordinate i: the
+    grid brackets each end, and brentq finds it."""
     lo, hi = lik.bounds[i]
-    grid = np.union1d(np.linspace(lo, hi, _GRID), [theta[i]])
+    grid = np.union1d(np.linspace(lo, hi, lik.grid), [theta[i]])
     cut = float(stats.chi2.ppf(level, 1)) / 2.0
     prof = np.empty(len(grid))
     for j, x in enumerate(grid):
@@ -207,8 +232,8 @@ def _profile_interval(lik: _Likelihood, i: int, theta: np.ndarray, nll: float, l
     return low, high
 
 
-def _choice_model(margins: np.ndarray, first: np.ndarray, level: float) -> tuple[Estimate, Estimate, Estimate]:
-    lik = _Likelihood(margins, first)
+def choice_estimates(lik: ChoiceModel, level: float) -> tuple[Estimate, Estimate, Estimate]:
+    """beta, eps and the bias at the likelihood's maximum, each with its profile interval."""
     starts = [(u, eps, 0.0) for u in (-2.0, 0.0, 2.0, 5.0) for eps in (0.02, 0.2)]
     nll, theta = lik.minimise(starts)
     (u_lo, u_hi), (e_lo, e_hi), (b_lo, b_hi) = (_profile_interval(lik, i, theta, nll, level) for i in range(3))
@@ -226,7 +251,7 @@ def _choice_model(margins: np.ndarray, first: np.ndarray, level: float) -> tuple
     return beta, eps, bias
 
 
-def _bands(margins: np.ndarray, choices: Sequence[Choice | None], level: float) -> tuple[MarginBand, ...]:
+def margin_bands(margins: np.ndarray, choices: Sequence[Choice | None], level: float) -> tuple[MarginBand, ...]:
     size = np.abs(margins)
     edges = np.quantile(size, [0.0, 1 / 3, 2 / 3, 1.0]) if len(size) >= 9 else np.array([size.min(), size.max()])
     out = []
@@ -243,7 +268,7 @@ def _bands(margins: np.ndarray, choices: Sequence[Choice | None], level: float) 
     return tuple(out)
 
 
-_CACHE: OrderedDict[tuple[tuple[float, str | None], ...], TeacherFit] = OrderedDict()
+_CACHE: OrderedDict[Hashable, TeacherFit] = OrderedDict()
 _CACHE_SIZE = 64
 _CACHE_LOCK = Lock()
 
@@ -279,17 +304,22 @@ def fit_teacher(judged: Sequence[Judged], level: float = 0.95) -> TeacherFit | N
     is remembered, so a page that polls its Teachers card costs one fit per new answer."""
     if not judged:
         return None
-    key = (*((j.margin, None if j.choice is None else j.choice.value) for j in judged), (level, "level"))
+    key = (*((j.margin, None if j.choice is None else j.choice.value) for j in judged), level)
+    return cached(key, lambda: _fit(judged, level))
+
+
+def cached(key: Hashable, fit: Callable[[], TeacherFit]) -> TeacherFit:
+    """The fit remembered under ``key`` (the answers and the level), else ``fit()`` remembered."""
     with _CACHE_LOCK:
         if key in _CACHE:
             _CACHE.move_to_end(key)
             return _CACHE[key]
-    fit = _fit(judged, level)
+    out = fit()
     with _CACHE_LOCK:
-        _CACHE[key] = fit
+        _CACHE[key] = out
         while len(_CACHE) > _CACHE_SIZE:
             _CACHE.popitem(last=False)
-    return fit
+    return out
 
 
 def _fit(judged: Sequence[Judged], level: float) -> TeacherFit:
@@ -305,7 +335,7 @@ def _fit(judged: Sequence[Judged], level: float) -> TeacherFit:
         agreement = wilson(right, int(decided.sum()), level)
     beta = eps = bias = None
     if n_strict >= MIN_STRICT:
-        beta, eps, bias = _choice_model(margins[strict], first[strict], level)
+        beta, eps, bias = choice_estimates(_Likelihood(margins[strict], first[strict]), level)
     return TeacherFit(
         answers=n,
         strict=n_strict,
@@ -315,7 +345,7 @@ def _fit(judged: Sequence[Judged], level: float) -> TeacherFit:
         position_bias=bias,
         equal_rate=wilson(sum(c is Choice.EQUAL for c in choices), n, level),
         cant_tell_rate=wilson(sum(c is None for c in choices), n, level),
-        by_margin=_bands(margins, choices, level),
+        by_margin=margin_bands(margins, choices, level),
         level=level,
         closest=closest_preset(judged, TEACHER_PRESETS),
     )

@@ -67,7 +67,8 @@ class TeacherParams:
     equal_quantile: float = 0.0
     """Two returns are equal when their ranks among the returns seen differ by less than this."""
     position_bias: float = 0.0
-    """Log-odds added in favour of the first (left) clip of a preference; needs a finite beta."""
+    """Log-odds added in favour of the first (left) clip of a preference, and to the first
+    clip's utility in a ranking; needs a finite beta."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -167,7 +168,10 @@ class SimulatedTeacher:
         return PreferenceResponse(Choice.FIRST if first_better else Choice.SECOND)
 
     def _rank_clips(self, returns: Sequence[float]) -> RankingResponse:
-        order = [int(i) for i in np.argsort(-self._perturbed(returns), kind="stable")]
+        utility = self._perturbed(returns)
+        if self.params.position_bias:  # Plackett-Luce utility beta R + bias for the first clip
+            utility[0] += self.params.position_bias / self.params.beta
+        order = [int(i) for i in np.argsort(-utility, kind="stable")]
         tiers: list[list[int]] = []
         for pos in order:
             if tiers and self._equal(returns[tiers[-1][-1]], returns[pos]):

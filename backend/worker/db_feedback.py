@@ -43,7 +43,7 @@ from storage.models import (
 from storage.readiness import query_clip_ids, settle_queries
 from storage.run_states import ACTIVE_STATUSES
 from storage.runs import LostClaim
-from storage.teachers import gold_answers, hold_teachers
+from storage.teachers import answered_queries, hold_teachers
 
 ROUND_PRIORITY = 10_000
 """Priority = round * ROUND_PRIORITY - rank: later rounds first, the selector's order within."""
@@ -165,10 +165,8 @@ class DatabaseFeedback:
             return
         after, accuracy = self.gate
         failing = []
-        for user_id, answers in gold_answers(s, self.run_id, waiting).items():
-            scores = [
-                g for returns, value in answers if (g := gold_score(response_from_json(value), returns)) is not None
-            ]
+        for user_id, answers in answered_queries(s, self.run_id, gold=True, user_ids=waiting).items():
+            scores = [g for a in answers if (g := gold_score(response_from_json(a.response), a.returns)) is not None]
             if fails_gate(scores, after, accuracy):
                 failing.append(user_id)
         for user_id in hold_teachers(s, self.run_id, failing):

@@ -1,8 +1,8 @@
 // The Teachers card in a real Chromium: the admin opens a run that simulated teachers taught and
 // reads each teacher's agreement with the oracle and fitted noise model, at a desktop width and
-// on a phone. RUN_ID names the run; what the card showed goes to OUT_DIR/result.json and is
+// on a phone, then downloads the teachers' report. RUN_ID names the run; what the card showed goes to OUT_DIR/result.json and is
 // checked against the API by tests/service/test_teacher_fits.py.
-import { writeFileSync } from "node:fs";
+import { readFileSync, writeFileSync } from "node:fs";
 import { join } from "node:path";
 import { BASE, OUT, TOKEN, launch, recorder } from "./harness.mjs";
 
@@ -25,7 +25,7 @@ try {
       const cell = (col) => tr.querySelector(`td[data-col="${col}"]`);
       return { name: tr.querySelector("td").textContent, agreement: cell("Agrees with oracle").textContent,
         model: cell("Noise (B-Pref fit)").textContent, detail: cell("Noise (B-Pref fit)").title,
-        gold: cell("Gold").textContent, gate: cell("Gold gate").textContent };
+        gold: cell("Gold").textContent, gate: cell("Gold gate").textContent, used: cell("Used").textContent };
     }));
     const fits = await page.evaluate(() => {
       const t = document.querySelector("#teachers");
@@ -37,6 +37,10 @@ try {
     await axe(page, `teachers-${w}`);
     step(`teachers card at ${w} px`);
   }
+  // The report, as the admin downloads it from the card.
+  const [download] = await Promise.all([page.waitForEvent("download"), page.click("#teachers-report")]);
+  result.report = { name: download.suggestedFilename(), body: JSON.parse(readFileSync(await download.path(), "utf8")) };
+  step("report downloaded");
 } finally {
   writeFileSync(join(OUT, "result.json"), JSON.stringify(result, null, 1));
   await browser.close();

@@ -310,7 +310,7 @@ describe("a run's wait", () => {
 describe("teachers", () => {
   const est = (value: number | null, low: number | null, high: number | null) => ({ value, low, high });
   const fit = {
-    answers: 160, strict: 150, level: 0.95,
+    kind: "preference" as "preference" | "ranking", answers: 160, strict: 150, level: 0.95,
     agreement: est(0.92, 0.87, 0.95),
     beta: est(0.0512, 0.0296, 0.102), epsilon: est(0.0858, 0.0319, 0.152), position_bias: est(1.05, 0.351, 2.6),
     equal_rate: est(0.05, 0.02, 0.1), cant_tell_rate: est(0.01, 0, 0.04),
@@ -326,10 +326,16 @@ describe("teachers", () => {
     expect(estimateText(est(-6, null, 0.5))).toBe("−6 [−∞, 0.5]");
   });
   it("says when there is nothing to fit yet", () => {
-    expect(fitText(null).model).toBe("no answered pair yet");
+    expect(fitText(null).model).toBe("no answered pair or ranking yet");
     expect(fitText({ ...fit, beta: null, epsilon: null, position_bias: null, strict: 4 }).model).toBe("too few answers to fit (4 of 10)");
     expect(fitText({ ...fit, position_bias: est(-0.8, -1.7, -0.5) }).model).toContain("(favours right)");
     expect(fitText({ ...fit, closest_preset: "mistake" }).model).toMatch(/\(favours left\) · closest preset: mistake$/);
+  });
+  it("reads a ranking's bias as the first clip's, and its rates as over clip pairs", () => {
+    const t = fitText({ ...fit, kind: "ranking" });
+    expect(t.model).toContain("first-clip bias 1.1 [0.35, 2.6] (favours the first clip)");
+    expect(t.detail).toContain("160 answered rankings (150 of two or more tiers); rates over their clip pairs");
+    expect(fitText({ ...fit, kind: "ranking", position_bias: est(-0.8, -1.7, -0.5) }).model).toContain("(favours the others)");
   });
 });
 

@@ -94,6 +94,7 @@ def test_the_teachers_card_fits_each_simulated_teacher_taught_over_http(tmp_path
             assert len(s.scalars(select(QueryRecord.id).where(QueryRecord.status == "answered")).all()) == 480
         engine.dispose()
         cards = {i["name"]: i for i in admin.get(f"/api/runs/{run_id}/invites").json()}
+        report = admin.get(f"/api/runs/{run_id}/teachers/report").json()
         shown = _teachers_card(base, token, run_id)
         teacher = httpx.get(f"{base}/api/runs/{run_id}/invites", headers={"Authorization": "Bearer nope"})
         assert teacher.status_code == 401
@@ -133,8 +134,15 @@ def test_the_teachers_card_fits_each_simulated_teacher_taught_over_http(tmp_path
             assert rows[name]["model"].startswith("β ") and " · ε " in rows[name]["model"], rows[name]
             assert f"over {ANSWERS} answered pairs" in rows[name]["detail"]
             assert rows[name]["gold"].endswith(f" of {cards[name]['gold']['answered']}"), rows[name]
+            assert rows[name]["used"] == str(cards[name]["labels_used"])
         assert rows["careless oracle"]["model"].split(" · ")[0].endswith(", ∞]")  # beta without an upper end
         assert "(favours left)" in rows["left-leaning"]["model"]
+    # The report is the card's rows with the run around them, the same file the browser saves.
+    assert report["teachers"] == list(cards.values()) and report["feedback_kind"] == "preference"
+    assert shown["report"]["name"] == f"run-{run_id}-teachers.json"
+    assert {k: v for k, v in shown["report"]["body"].items() if k != "generated_at"} == {
+        k: v for k, v in report.items() if k != "generated_at"
+    }
     bad = [v for found in shown["axe"].values() for v in found if v["impact"] in ("critical", "serious")]
     assert set(shown["axe"]) == {"teachers-1280", "teachers-390"} and not bad, bad
     assert cards["stochastic"]["fit"]["agreement"]["value"] > cards["careless oracle"]["fit"]["agreement"]["value"]

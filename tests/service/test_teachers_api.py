@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from sqlalchemy import select
 
 from storage.db import transaction
@@ -82,3 +83,80 @@ def test_why_a_query_was_asked_is_for_admins_and_for_teachers_only_where_the_run
         run.config = {**run.config, "feedback": {"show_prediction": True}}
     shown = api.get(f"/api/queries/next?run_id={rid}", "teacher2").json()["query"]
     assert shown["explanation"]["p_first"] == 0.62
+
+
+def test_the_teachers_report_counts_the_labels_the_learner_trains_on(api: Any) -> None:
+    from storage.models import LabelRecord, Run
+
+    rid = api.ids["run"]
+    with transaction(api.factory) as s:
+        first = s.scalars(select(QueryRecord).where(QueryRecord.run_id == rid).order_by(QueryRecord.id)).first()
+        assert first is not None
+        first.gold = True
+    answers = iter([f.FIRST, f.CANT_TELL, f.SECOND])
+    for _ in range(3):
+        q = api.get(f"/api/queries/next?run_id={rid}", "teacher").json()["query"]
+        body = {"response": next(answers), "time_taken_ms": 1500}
+        assert api.post(f"/api/queries/{q['id']}/answer", "teacher", json=body).status_code == 200
+
+    def row(name: str = "teacher") -> dict[str, Any]:
+        r = api.get(f"/api/runs/{rid}/teachers/report")
+        assert r.status_code == 200
+        report = r.json()
+        assert report["run_id"] == rid and report["feedback_kind"] == "preference" and report["study_mode"] is False
+        assert [t["name"] for t in report["teachers"]] == ["teacher", "teacher2", "oracle"]
+        # The card and the report are one set of rows.
+        assert {t["name"]: t for t in api.get(f"/api/runs/{rid}/invites").json()}[name]["labels_used"] == next(
+            t for t in report["teachers"] if t["name"] == name
+        )["labels_used"]
+        return dict(next(t for t in report["teachers"] if t["name"] == name))
+
+    t = row()
+    assert t["labels"] == 3 and t["labels_used"] == 0 and t["median_seconds"] == 1.5  # nothing taken yet
+    with transaction(api.factory) as s:  # the learner takes all three
+        for label in s.scalars(select(LabelRecord).where(LabelRecord.run_id == rid)):
+            label.used_gen = 1
+    # Of the three taken: one is can't tell (never a comparison), one answers a gold query (scored only).
+    assert row()["labels_used"] == 1
+    with transaction(api.factory) as s:
+        run = s.get(Run, rid)
+        assert run is not None
+        run.config = {**run.config, "feedback": {**run.config.get("feedback", {}), "gold_trains": True}}
+    assert row()["labels_used"] == 2 and row()["gold"]["answered"] == 1
+    assert row("teacher2")["labels"] == 0 and row("teacher2")["fit"] is None
+    assert api.get(f"/api/runs/{rid}/teachers/report", "teacher").status_code == 403
+    assert api.get("/api/runs/999999/teachers/report").status_code == 404
+
+
+def test_a_ranking_teachers_noise_is_fitted_from_their_rankings(api: Any) -> None:
+    """Rankings of 4 clips by a simulated teacher with known beta and position bias, stored as the
+    API stores them: the report's fit is of rankings, and its intervals hold the truth."""
+    from backend.learner.config import FeedbackKind
+    from backend.learner.feedback import RESPONSE_VERSION, response_to_json
+    from backend.teachers import SimulatedTeacher, TeacherParams
+    from storage.models import LabelRecord, Run
+
+    rid, uid = api.ids["run"], _uid(api, "teacher")
+    teacher = SimulatedTeacher(TeacherParams(beta=0.05, position_bias=1.0), seed=5)
+    rng = np.random.default_rng(4)
+    with transaction(api.factory) as s:
+        run = s.get(Run, rid)
+        assert run is not None
+        run.config = {**run.config, "feedback": {"kind": "ranking", "clips_per_query": 4}}
+        for i in range(60):
+            q = f.query(s, api.artifacts, run, 100 + i, clips=4, kind="ranking")
+            returns = []
+            for item in q.items:
+                traj = s.get(TrajectoryRecord, item.trajectory_id)
+                assert traj is not None
+                traj.true_return = float(rng.uniform(0, 200))
+                returns.append(traj.true_return)
+            response = response_to_json(teacher.respond(FeedbackKind.RANKING, returns))
+            s.add(LabelRecord(query_id=q.id, run_id=rid, user_id=uid, response=response,
+                              response_version=RESPONSE_VERSION))  # fmt: skip
+    report = api.get(f"/api/runs/{rid}/teachers/report").json()
+    assert report["feedback_kind"] == "ranking" and report["clips_per_query"] == 4
+    fit = next(t for t in report["teachers"] if t["name"] == "teacher")["fit"]
+    assert fit["kind"] == "ranking" and fit["answers"] == 60
+    assert fit["beta"]["low"] <= 0.05 <= fit["beta"]["high"] and fit["beta"]["high"] < 0.2
+    assert fit["position_bias"]["low"] <= 1.0 <= fit["position_bias"]["high"] and fit["position_bias"]["low"] > 0

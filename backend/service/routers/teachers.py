@@ -1,5 +1,6 @@
-"""A run's teachers: invitations (made, listed with each teacher's record, withdrawn), and the
-admin's answer to the gold gate (release a held teacher's labels to the learner, or drop them)."""
+"""A run's teachers: invitations (made, listed with each teacher's record, withdrawn), the report
+on them, and the admin's answer to the gold gate (release a held teacher's labels to the
+learner, or drop them)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,11 @@ from sqlalchemy.orm import Session
 from backend.service.auth import create_user, revoke_user_tokens
 from backend.service.deps import AdminDep, SessionDep, get_run_for, valid_id
 from backend.service.errors import ERROR_RESPONSES, responses
-from backend.service.schemas import HoldActionOut, InvitedOut, InviteIn, InviteOut
-from backend.service.teacher_fits import teacher_fits, teacher_gold
-from storage.models import Role, Run, RunAccess, User, utcnow
+from backend.service.schemas import InviteIn, InviteOut
+from backend.service.teacher_report import HoldActionOut, InvitedOut, TeacherReportOut, invited_rows, teacher_report
+from storage.models import Role, Run, RunAccess, utcnow
 from storage.queue import release_leases
-from storage.teachers import TeacherStats, drop_held, held_counts, release_hold, teacher_stats
+from storage.teachers import drop_held, release_hold
 
 router = APIRouter(prefix="/runs", tags=["teachers"], responses=ERROR_RESPONSES)
 
@@ -27,26 +28,18 @@ def invite(run_id: int, body: InviteIn, session: SessionDep, admin: AdminDep) ->
     return InviteOut(user_id=user.id, name=user.name, role=user.role, run_id=run.id, token=token)
 
 
-@router.get("/{run_id:int}/invites", summary="Who is invited to teach this run")
+@router.get("/{run_id:int}/invites", summary="Who is invited to teach this run, each with their record on it")
 def list_invites(run_id: int, session: SessionDep, admin: AdminDep) -> list[InvitedOut]:
-    run = get_run_for(session, admin, run_id)
-    rows = session.execute(
-        select(User, RunAccess).join(RunAccess, RunAccess.user_id == User.id)
-        .where(RunAccess.run_id == run.id).order_by(User.id)
-    ).all()  # fmt: skip
-    stats, fits, gold = teacher_stats(session, run.id), teacher_fits(session, run.id), teacher_gold(session, run.id)
-    held = held_counts(session, run.id)
-    none = TeacherStats(labels=0, median_ms=None, skip_rate=None, equal_rate=None)
-    out = []
-    for u, access in rows:
-        st = stats.get(u.id, none)
-        median = None if st.median_ms is None else round(st.median_ms / 1000, 2)
-        out.append(InvitedOut(user_id=u.id, name=u.name, role=u.role, invited_at=access.created_at,
-                              revoked_at=access.revoked_at, labels=st.labels, median_seconds=median,
-                              skip_rate=st.skip_rate, equal_rate=st.equal_rate, fit=fits.get(u.id),
-                              gold=gold.get(u.id), held_at=access.held_at,
-                              hold_released_at=access.hold_released_at, held_labels=held.get(u.id, 0)))  # fmt: skip
-    return out
+    return invited_rows(session, get_run_for(session, admin, run_id))
+
+
+@router.get(
+    "/{run_id:int}/teachers/report",
+    summary="The run's teachers measured against its true reward: agreement with the oracle, the fitted noise "
+    "model, the closest simulated teacher, time per answer, labels used",
+)
+def report(run_id: int, session: SessionDep, admin: AdminDep) -> TeacherReportOut:
+    return teacher_report(session, get_run_for(session, admin, run_id))
 
 
 @router.delete(

@@ -1,6 +1,8 @@
 /** A teacher's fitted noise model (GET /api/runs/{id}/invites, `fit`) in words for the
  * Teachers card. The server fits B-Pref's teacher model to the answers against the true returns:
- * P(left) = ε + (1 − 2ε) σ(β ΔR + bias). Infinite ends come as null. */
+ * P(left) = ε + (1 − 2ε) σ(β ΔR + bias) for pairs; for rankings, Plackett–Luce on βR with the
+ * bias on the first clip shown and adjacent tiers swapped with probability ε. Infinite ends come
+ * as null. */
 import type { Estimate, Gold, TeacherFit } from "../api";
 
 function num(x: number | null, digits: number, end: "low" | "high" | "value"): string {
@@ -28,20 +30,24 @@ export interface FitText {
 }
 
 export function fitText(fit: TeacherFit | null | undefined): FitText {
-  if (!fit) return { agreement: "–", model: "no answered pair yet", detail: "" };
+  if (!fit) return { agreement: "–", model: "no answered pair or ranking yet", detail: "" };
+  const ranked = fit.kind === "ranking";
   const agreement = fit.agreement ? rateText(fit.agreement) : "–";
   let model: string;
   if (!fit.beta || !fit.epsilon || !fit.position_bias) {
     model = `too few answers to fit (${fit.strict} of 10)`;
   } else {
     const bias = fit.position_bias;
-    const side = bias.low !== null && bias.low > 0 ? " (favours left)" : bias.high !== null && bias.high < 0 ? " (favours right)" : "";
-    model = `β ${estimateText(fit.beta)} · ε ${estimateText(fit.epsilon)} · left bias ${estimateText(bias)}${side}`;
+    const [first, other] = ranked ? ["the first clip", "the others"] : ["left", "right"];
+    const side = bias.low !== null && bias.low > 0 ? ` (favours ${first})` : bias.high !== null && bias.high < 0 ? ` (favours ${other})` : "";
+    model = `β ${estimateText(fit.beta)} · ε ${estimateText(fit.epsilon)} · ${ranked ? "first-clip" : "left"} bias ${estimateText(bias)}${side}`;
     if (fit.closest_preset) model += ` · closest preset: ${fit.closest_preset}`;
   }
   const bands = fit.by_margin.map((b) =>
     `|ΔR| ${num(b.margin_low, 2, "value")}–${num(b.margin_high, 2, "value")} (${b.answers}): equal ${rateText(b.equal)}, can't tell ${rateText(b.cant_tell)}`);
-  const level = `${Math.round(fit.level * 100)}% intervals over ${fit.answers} answered pairs (${fit.strict} left or right)`;
+  const level = ranked
+    ? `${Math.round(fit.level * 100)}% intervals over ${fit.answers} answered rankings (${fit.strict} of two or more tiers); rates over their clip pairs`
+    : `${Math.round(fit.level * 100)}% intervals over ${fit.answers} answered pairs (${fit.strict} left or right)`;
   return { agreement, model, detail: [level, ...bands].join("\n") };
 }
 

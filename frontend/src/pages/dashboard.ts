@@ -138,10 +138,11 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
     }
     // A withdrawn invitation stays listed, as revoked, with the labels and figures it left.
     list.replaceChildren(h("div", { class: "table-wrap" }, h("table", { class: "runs stack", id: "teachers" },
-      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Median time", "Can't tell", "Equal", "Agrees with oracle", "Gold", "Noise (B-Pref fit)", "Gold gate", ""].map((c) => h("th", {}, c)))),
+      h("thead", {}, h("tr", {}, ...["Name", "Role", "Labels", "Used", "Median time", "Can't tell", "Equal", "Agrees with oracle", "Gold", "Noise (B-Pref fit)", "Gold gate", ""].map((c) => h("th", {}, c)))),
       h("tbody", {}, ...data.map((t) => h("tr", { "data-user": t.user_id, class: t.revoked_at ? "revoked" : undefined },
         h("td", { class: "wide" }, t.name), h("td", { "data-col": "Role" }, t.role),
         h("td", { class: "num", "data-col": "Labels" }, String(t.labels)),
+        h("td", { class: "num", "data-col": "Used", title: "labels the learner trains on: taken, less can't tell and gold answers" }, String(t.labels_used ?? 0)),
         h("td", { class: "num", "data-col": "Median time" }, t.median_seconds == null ? "–" : `${t.median_seconds.toFixed(1)} s`),
         h("td", { class: "num", "data-col": "Can't tell" }, pct(t.skip_rate)),
         h("td", { class: "num", "data-col": "Equal" }, pct(t.equal_rate)),
@@ -175,10 +176,22 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
     name.value = "";
     await refresh();
   };
+  // The same rows with the run's settings around them, as a file to keep beside the run's data.
+  const report = h("button", { type: "button", class: "small", id: "teachers-report", onclick: async () => {
+    const { data, error } = await api.GET("/api/runs/{run_id}/teachers/report", { params: { path: { run_id: runId } } });
+    if (!data) {
+      shown.replaceChildren(h("span", { class: "error" }, errorText(error)));
+      return;
+    }
+    const url = URL.createObjectURL(new Blob([JSON.stringify(data, null, 1)], { type: "application/json" }));
+    const a = h("a", { href: url, download: `run-${runId}-teachers.json` });
+    a.click();
+    setTimeout(() => URL.revokeObjectURL(url), 1000);
+  } }, "Download report (JSON)");
   const box = h("section", { class: "card", id: "teachers-card" }, h("h2", {}, "Teachers"),
     h("form", { class: "invite", onsubmit: (e: Event) => void invite(e) },
       h("label", { class: "field" }, h("span", {}, "Name"), name), h("label", { class: "field" }, h("span", {}, "Role"), role),
-      h("button", { type: "submit", id: "invite" }, "Invite")),
+      h("button", { type: "submit", id: "invite" }, "Invite"), report),
     shown, list);
   return { box, refresh };
 }
