@@ -79,8 +79,27 @@ def _fill(url: str, artifacts: ArtifactStore, n_queries: int, teachers: int, exp
     return tokens
 
 
+def _server_ms(*responses: httpx.Response) -> float:
+    """The app's own time for these responses (their ``Server-Timing: app;dur=``), in ms."""
+    total = 0.0
+    for r in responses:
+        for part in r.headers.get("server-timing", "").split(","):
+            name, _, dur = part.strip().partition(";dur=")
+            if name == "app" and dur:
+                total += float(dur)
+    return total
+
+
 def _teacher(
-    api: str, token: str, rounds: int, out: list[float], errors: list[str], think_ms: float, seed: int, combined: bool
+    api: str,
+    token: str,
+    rounds: int,
+    out: list[float],
+    errors: list[str],
+    think_ms: float,
+    seed: int,
+    combined: bool,
+    server: list[float],
 ) -> None:
     rng = np.random.default_rng(seed)
     with httpx.Client(base_url=api, headers={"Authorization": f"Bearer {token}"}, timeout=30) as c:
@@ -96,6 +115,7 @@ def _teacher(
             if combined:
                 r = c.post(f"/api/queries/{q['id']}/answer-and-next", json=body)
                 out.append(time.perf_counter() - t0)
+                server.append(_server_ms(r))
                 if r.status_code != 200:
                     errors.append(str(r.status_code))
                 q = r.json()["next"]["query"]
@@ -103,6 +123,7 @@ def _teacher(
             r = c.post(f"/api/queries/{q['id']}/answer", json=body)
             nxt = c.get("/api/queries/next")
             out.append(time.perf_counter() - t0)
+            server.append(_server_ms(r, nxt))
             if r.status_code != 200 or nxt.status_code != 200:
                 errors.append(f"{r.status_code} {nxt.status_code}")
             q = nxt.json()["query"]
@@ -123,8 +144,9 @@ def measure(
         wait_healthy(api)
         lat: list[float] = []
         errors: list[str] = []
+        server: list[float] = []
         threads = [
-            threading.Thread(target=_teacher, args=(api, t, rounds, lat, errors, think_ms, i, combined))
+            threading.Thread(target=_teacher, args=(api, t, rounds, lat, errors, think_ms, i, combined, server))
             for i, t in enumerate(tokens)
         ]
         t0 = time.perf_counter()
@@ -150,6 +172,10 @@ def measure(
         "p90_ms": round(float(np.percentile(ms, 90)), 1),
         "p99_ms": round(float(np.percentile(ms, 99)), 1),
         "max_ms": round(float(ms.max()), 1),
+        # The app's own share of a round trip (Server-Timing), the rest being the network, the
+        # server's HTTP layer and the clients, which share this machine's cores.
+        "server_p50_ms": round(float(np.percentile(server, 50)), 1),
+        "server_p99_ms": round(float(np.percentile(server, 99)), 1),
         "answers_per_second": round(len(lat) / wall, 1),
     }
 

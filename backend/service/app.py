@@ -26,7 +26,7 @@ from backend.service.routers import (
     tokens,
 )
 from backend.service.teleop import TeleopSessions
-from backend.service.web import SecurityHeaders, install_docs, install_method_errors, install_ui
+from backend.service.web import SecurityHeaders, ServerTiming, install_docs, install_method_errors, install_ui
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
@@ -65,6 +65,7 @@ def create_app(
     )
     errors.install(app)
     app.add_middleware(SecurityHeaders)
+    app.add_middleware(ServerTiming)
     # Outermost: a request for a foreign Host is refused before anything else reads it.
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
     install_docs(app, settings.public_docs)

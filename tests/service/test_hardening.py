@@ -148,6 +148,8 @@ def test_security_headers_on_the_api_and_the_ui(api: Any) -> None:
         assert h["x-content-type-options"] == "nosniff" and h["referrer-policy"] == "no-referrer"
         assert "frame-ancestors 'none'" in h["content-security-policy"]
         assert "script-src 'self'" in h["content-security-policy"]
+        # The app's own time, for a latency measured outside to be split (bench/api_latency.py).
+        assert re.fullmatch(r"app;dur=\d+\.\d", h["server-timing"]), h["server-timing"]
 
 
 def _app(tmp_path: Path, database_url: str, **settings: Any) -> Any:

@@ -5,12 +5,16 @@ import { h } from "../dom";
 import type { Explanation } from "../api";
 import { sharedScale, stepAt, stripCaption, type Scale } from "../logic/why";
 
+/** The name of the user-timing measure of each redraw of the strips. */
+export const DRAW_MEASURE = "ailp:strip-draw";
+
 interface Strip { canvas: HTMLCanvasElement; rewards: number[]; spread: number[] | null }
 
 export class ExplanationStrips {
   private strips: Strip[] = [];
   private scale: Scale = { lo: 0, hi: 1 };
   private last = -1;
+  private measured = 0;
 
   /** Puts one strip on each clip box for this query's explanation (none when it has none). */
   show(boxes: HTMLElement[], e: Explanation | null | undefined): void {
@@ -33,7 +37,12 @@ export class ExplanationStrips {
     const key = Math.round(fraction * 1000);
     if (key === this.last || !this.strips.length) return;
     this.last = key;
+    const start = performance.now();
     for (const s of this.strips) this.drawOne(s, fraction);
+    // A user-timing entry per redraw (DevTools' timeline shows it; bench/strip_draw.py reads
+    // it), kept to the last thousand or so.
+    performance.measure(DRAW_MEASURE, { start });
+    if (++this.measured % 1000 === 0) performance.clearMeasures(DRAW_MEASURE);
   }
 
   private drawOne(s: Strip, fraction: number): void {
