@@ -24,13 +24,26 @@ PY="${PYTHON:-python3}"
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 VPY=.venv/bin/python
 # The CPU build of torch 2.13.0 lies on this machine's disk; a plain `torch` would fetch a multi-GB CUDA build.
-"$VPY" -c "import torch" 2>/dev/null || { "$VPY" -m pip install -q --disable-pip-version-check "torch==2.13.0" 2>&1 | grep -v "^WARNING: Location" || true; }
+# pip's own failure stops the set-up (its messages shown); only its location warnings are hidden.
+pip_install() {
+  local log
+  log=$(mktemp)
+  if ! "$VPY" -m pip install -q --disable-pip-version-check "$@" >"$log" 2>&1; then
+    cat "$log" >&2
+    rm -f "$log"
+    echo "setup: pip install $* failed" >&2
+    exit 1
+  fi
+  grep -v "^WARNING: Location" "$log" || true
+  rm -f "$log"
+}
+"$VPY" -c "import torch" 2>/dev/null || pip_install "torch==2.13.0"
 
 spec="."
 [ "$extra" = "dev" ] && spec=".[dev]"
 stamp=".venv/.installed-${extra:-runtime}"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
-  "$VPY" -m pip install -q --disable-pip-version-check -e "$spec" 2>&1 | grep -v "^WARNING: Location" || true
+  pip_install -e "$spec"
   "$VPY" -c "import backend, metaworld, torch" && touch "$stamp"
 fi
 [ -f "$stamp" ] || { echo "setup: installation failed" >&2; exit 1; }
