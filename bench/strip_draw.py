@@ -29,6 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from backend.learner.explanation import MAX_POINTS  # noqa: E402
 from bench.machine import machine_info  # noqa: E402
 from storage.artifacts import ArtifactStore  # noqa: E402
 from storage.db import make_engine, make_sessionmaker, migrate, transaction  # noqa: E402
@@ -53,6 +54,7 @@ def _clip(out: Path) -> int:
 
 
 def _fill(url: str, artifacts: ArtifactStore, clip: Path, steps: int) -> tuple[dict[str, int], str]:
+    # ``steps`` rewards per clip: the strip's cost is in its points, not in the video under it.
     """Two runs of one ready pair each, the first one's pair explaining itself; and the token of
     their admin (who sees every explanation)."""
     from backend.learner.explanation import QueryExplanation, explanation_to_json
@@ -93,17 +95,25 @@ def _summary(durations: list[float]) -> dict[str, float | int]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--play-ms", type=int, default=10_000, help="how long each page plays its pair")
+    p.add_argument(
+        "--points",
+        type=int,
+        default=MAX_POINTS,
+        help="rewards per clip in the strip (the learner keeps at most this many: a Meta-World episode)",
+    )
     p.add_argument("--out", type=Path, default=ROOT / "bench/results/strip_draw.json")
     args = p.parse_args()
     if args.play_ms < 1000:
         p.error("--play-ms must be at least 1000")
+    if not 1 <= args.points <= MAX_POINTS:
+        p.error(f"--points must be in [1, {MAX_POINTS}]")
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         url = f"sqlite:///{tmp / 'ailp.db'}"
         artifacts = ArtifactStore(tmp / "art")
         clip = tmp / "clip.mp4"
-        steps = _clip(clip)
-        runs, token = _fill(url, artifacts, clip, steps)
+        clip_steps = _clip(clip)
+        runs, token = _fill(url, artifacts, clip, args.points)
         port = free_port()
         env = {**os.environ, "DATABASE_URL": url, "ARTIFACT_DIR": str(tmp / "art"), "DATA_DIR": str(tmp / "data"),
                "ADMIN_TOKEN": ADMIN, "PORT": str(port), "WORKERS": "0"}  # fmt: skip
@@ -135,7 +145,8 @@ def main() -> None:
         print(
             f"{name:8} strips {page['strips']}  redraws {pages[name]['redraw']}  frames {pages[name]['frame_interval']}"
         )
-    result = {"machine": machine_info(), "steps_per_clip": steps, "play_ms": args.play_ms, "pages": pages,
+    result = {"machine": machine_info(), "points_per_strip": args.points, "clip_steps": clip_steps,
+              "play_ms": args.play_ms, "pages": pages,
               "command": " ".join(["bench/strip_draw.py", *sys.argv[1:]])}  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")

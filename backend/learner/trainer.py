@@ -480,6 +480,11 @@ class PretrainCache:
         if state is None:
             return False
         trainer.load_pretrain_state(state)
+        # When to checkpoint is the run's own setting, not the cache's: ``ailp pretrain`` writes
+        # caches at the default interval (10,000 env steps), and a run of 500 that took one kept
+        # no checkpoint, so no policy to download, until 10,000.
+        every = trainer.cfg.checkpoint_interval
+        trainer.next_checkpoint_at = (trainer.env_steps // every + 1) * every
         return True
 
     def save_from(self, trainer: Trainer) -> None:

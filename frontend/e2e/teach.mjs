@@ -248,9 +248,16 @@ try {
   // "Download policy": once the run has a checkpoint, the button saves the TorchScript file.
   const exportReady = async () => (await fetch(`${BASE}/api/runs/${result.run_id}/export?format=policy`,
     { headers: { Authorization: `Bearer ${TOKEN}` } })).status === 200;
-  for (let i = 0; i < 120 && !(await exportReady()); i++) await page.waitForTimeout(1000);
+  const waitFrom = Date.now();
+  let ready = false;
+  for (let i = 0; i < 120 && !(ready = await exportReady()); i++) await page.waitForTimeout(1000);
+  result.policy_wait = { seconds: (Date.now() - waitFrom) / 1000, ready };
+  console.log("policy export ready:", JSON.stringify(result.policy_wait));
   const [download] = await Promise.all([page.waitForEvent("download", { timeout: 60_000 }),
-    page.click("#policy-download")]);
+    page.click("#policy-download")]).catch(async (e) => {
+    console.log("no download; the note says:", await page.textContent("#policy-note"));
+    throw e;
+  });
   const saved = join(OUT, "policy.pt");
   await download.saveAs(saved);
   await page.waitForFunction(() => !document.querySelector("#policy-best").disabled, null, { timeout: 30_000 })

@@ -99,6 +99,20 @@ def test_pretraining_is_cached_and_reused(tmp_path: Path) -> None:
     _assert_same(a, nocache)
 
 
+def test_a_run_that_takes_a_cache_checkpoints_on_its_own_schedule(tmp_path: Path) -> None:
+    cfg = tiny_config(tmp_path)
+    build_trainer(replace(cfg, checkpoint_interval=10_000), None).pretrain()  # as `ailp pretrain` warms it
+    assert pretrain_cache_path(cfg).exists()
+    at: list[int] = []
+    run = build_trainer(replace(cfg, checkpoint_interval=100), tmp_path / "run",
+                        on_checkpoint=lambda t, _: at.append(t.env_steps))  # fmt: skip
+    run.train()
+    pre = run.pretrain_done_at
+    assert pre is not None and at[0] >= pre
+    # Every 100 env steps from the cache's end (at the next episode end), not at the cache's 10,000.
+    assert len(at) >= 3 and at[0] - pre <= 100 + 40 and at[-1] == run.env_steps, (pre, at)
+
+
 def test_phases_and_schedule(tmp_path: Path) -> None:
     cfg = tiny_config(tmp_path, pretrain=PretrainConfig(random_steps=80, entropy_steps=80, cache=False))
     tr = build_trainer(cfg, tmp_path / "run")
