@@ -26,7 +26,7 @@ from backend.service.routers import (
     tokens,
 )
 from backend.service.teleop import TeleopSessions
-from backend.service.web import SecurityHeaders, ServerTiming, install_docs, install_method_errors, install_ui
+from backend.service.web import ResponseHeaders, install_docs, install_method_errors, install_ui
 from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.db import make_engine, make_sessionmaker, migrate, transaction
@@ -64,8 +64,7 @@ def create_app(
         openapi_url=None,
     )
     errors.install(app)
-    app.add_middleware(SecurityHeaders)
-    app.add_middleware(ServerTiming)
+    app.add_middleware(ResponseHeaders)
     # Outermost: a request for a foreign Host is refused before anything else reads it.
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.allowed_hosts)
     install_docs(app, settings.public_docs)

@@ -43,35 +43,12 @@ SECURITY_HEADERS = {
 }
 
 
-class SecurityHeaders:
-    """Pure ASGI (no buffering), so that event streams and range requests pass through as is."""
-
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        csp = DOCS_CSP if scope["path"] in ("/docs", "/docs/") else CSP
-
-        async def with_headers(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                headers = list(message.get("headers", []))
-                present = {k.lower() for k, _ in headers}
-                for k, v in (*SECURITY_HEADERS.items(), ("content-security-policy", csp)):
-                    if k.encode() not in present:
-                        headers.append((k.encode(), v.encode()))
-                message["headers"] = headers
-            await send(message)
-
-        await self.app(scope, receive, with_headers)
-
-
-class ServerTiming:
-    """Each response says how long the app took to start it (``Server-Timing: app;dur=ms``,
-    which browsers' developer tools show): the handler and its commit, without the network or
-    the client, so a latency measured outside can be told from the server's share of it."""
+class ResponseHeaders:
+    """The headers every response gets: the security headers (a route's own win), and how long
+    the app took to start the response (``Server-Timing: app;dur=ms``, which browsers' developer
+    tools show: the handler and its commit, without the network or the client, so a latency
+    measured outside can be told from the server's share of it). Pure ASGI (no buffering), so
+    that event streams and range requests pass through as is."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -81,14 +58,21 @@ class ServerTiming:
             await self.app(scope, receive, send)
             return
         start = time.perf_counter()
+        csp = DOCS_CSP if scope["path"] in ("/docs", "/docs/") else CSP
 
-        async def timed(message: Message) -> None:
+        async def with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
+                headers = list(message.get("headers", []))
+                present = {k.lower() for k, _ in headers}
+                for k, v in (*SECURITY_HEADERS.items(), ("content-security-policy", csp)):
+                    if k.encode() not in present:
+                        headers.append((k.encode(), v.encode()))
                 ms = (time.perf_counter() - start) * 1000
-                message["headers"] = [*message.get("headers", []), (b"server-timing", f"app;dur={ms:.1f}".encode())]
+                headers.append((b"server-timing", f"app;dur={ms:.1f}".encode()))
+                message["headers"] = headers
             await send(message)
 
-        await self.app(scope, receive, timed)
+        await self.app(scope, receive, with_headers)
 
 
 DOCS_HTML = """<!doctype html>

@@ -181,13 +181,16 @@ def _strict(judged: Sequence[JudgedRanking]) -> list[JudgedRanking]:
     return [r for r in judged if r.order is not None and len(r.order) >= 2]
 
 
-def ranking_log_likelihood(judged: Sequence[JudgedRanking], p: TeacherParams) -> float:
+def ranking_log_likelihood(
+    judged: Sequence[JudgedRanking], p: TeacherParams, lik: RankingLikelihood | None = None
+) -> float:
     """Log-likelihood of the rankings under a preset: its choice model for the order, and its
-    nominal can't-tell rate (q^k: no clip above the quantile) and tie rate per adjacent pair."""
+    nominal can't-tell rate (q^k: no clip above the quantile) and tie rate per adjacent pair.
+    ``lik``: the choice model of their strict rankings, if already built."""
     strict = _strict(judged)
     ll = 0.0
     if strict:
-        lik = RankingLikelihood(strict)
+        lik = lik or RankingLikelihood(strict)
         beta = lik.bounds[0][1] if math.isinf(p.beta) else math.log(max(p.beta * lik.scale, 1e-300))
         ll -= lik(np.array([beta, p.epsilon, p.position_bias]))[0]
     tie = 2 * p.equal_quantile - p.equal_quantile**2
@@ -226,11 +229,12 @@ def _fit(judged: Sequence[JudgedRanking], level: float) -> TeacherFit:
         right = sum((c is Choice.FIRST) == (m > 0) for m, c in decided)
         agreement = wilson(right, len(decided), level)
     strict = _strict(judged)
+    lik = RankingLikelihood(strict) if strict else None  # one for the fit and every preset
     beta = eps = bias = None
-    if len(strict) >= MIN_STRICT:
-        beta, eps, bias = choice_estimates(RankingLikelihood(strict), level)
+    if lik is not None and len(strict) >= MIN_STRICT:
+        beta, eps, bias = choice_estimates(lik, level)
     answered = [c for c in choices if c is not None]
-    scored = {n: ranking_log_likelihood(judged, p) for n, p in TEACHER_PRESETS.items() if p.gamma == 1.0}
+    scored = {n: ranking_log_likelihood(judged, p, lik) for n, p in TEACHER_PRESETS.items() if p.gamma == 1.0}
     return TeacherFit(
         answers=len(judged),
         strict=len(strict),

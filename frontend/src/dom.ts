@@ -23,3 +23,14 @@ export function h<K extends keyof HTMLElementTagNameMap>(
 export function mount(root: HTMLElement, ...nodes: Node[]): void {
   root.replaceChildren(...nodes);
 }
+
+/** Saves a blob as a file named `name` through a transient download link (a fetched file, sent
+ * with the token that a plain link could not carry). */
+export function saveFile(blob: Blob, name: string): void {
+  const url = URL.createObjectURL(blob);
+  const a = h("a", { href: url, download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  window.setTimeout(() => URL.revokeObjectURL(url), 10_000);
+}

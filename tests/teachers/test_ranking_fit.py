@@ -12,7 +12,7 @@ from scipy import optimize
 from backend.learner.config import FeedbackKind
 from backend.learner.feedback import Choice, RankingResponse
 from backend.teachers import TEACHER_PRESETS, SimulatedTeacher, TeacherParams
-from backend.teachers.noise_fit import Estimate, fit_teacher, simulated_pairs
+from backend.teachers.noise_fit import fit_teacher, simulated_pairs
 from backend.teachers.ranking_fit import (
     JudgedRanking,
     RankingLikelihood,
@@ -20,18 +20,10 @@ from backend.teachers.ranking_fit import (
     pairwise,
     simulated_rankings,
 )
+from tests.teachers.test_noise_fit import SETTINGS as PAIR_SETTINGS
+from tests.teachers.test_noise_fit import covers
 
-
-def covers(e: Estimate | None, truth: float) -> bool:
-    assert e is not None
-    return e.low <= truth <= e.high
-
-
-SETTINGS = [
-    TeacherParams(beta=0.05),
-    TeacherParams(beta=0.05, epsilon=0.1, position_bias=1.0),
-    TeacherParams(epsilon=0.2),
-]
+SETTINGS = PAIR_SETTINGS[:3]  # stochastic, stochastic with mistakes and a left bias, an oracle that errs
 
 
 @pytest.mark.parametrize("params", SETTINGS, ids=lambda p: f"beta={p.beta},eps={p.epsilon},bias={p.position_bias}")

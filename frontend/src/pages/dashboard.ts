@@ -3,7 +3,7 @@ import { bestText, CHARTS, type Points } from "../logic/chart";
 import { LiveChart } from "./charts";
 import { phaseText } from "../logic/progress";
 import { fitText, goldText, holdText } from "../logic/teachers";
-import { h, mount } from "../dom";
+import { h, mount, saveFile } from "../dom";
 
 /** The learner's count (what its feedback/demonstrations metric says): those it started with
  * and the uploads it took; rejected uploads are named apart. */
@@ -183,10 +183,7 @@ function teachersBox(runId: number): { box: HTMLElement; refresh: () => Promise<
       shown.replaceChildren(h("span", { class: "error" }, errorText(error)));
       return;
     }
-    const url = URL.createObjectURL(new Blob([JSON.stringify(data, null, 1)], { type: "application/json" }));
-    const a = h("a", { href: url, download: `run-${runId}-teachers.json` });
-    a.click();
-    setTimeout(() => URL.revokeObjectURL(url), 1000);
+    saveFile(new Blob([JSON.stringify(data, null, 1)], { type: "application/json" }), `run-${runId}-teachers.json`);
   } }, "Download report (JSON)");
   const box = h("section", { class: "card", id: "teachers-card" }, h("h2", {}, "Teachers"),
     h("form", { class: "invite", onsubmit: (e: Event) => void invite(e) },
@@ -230,12 +227,7 @@ function policyDownload(runId: number): { box: HTMLElement; showBest(text: strin
         return;
       }
       const name = /filename="?([^";]+)"?/.exec(r.headers.get("content-disposition") ?? "")?.[1] ?? `run-${runId}-policy.pt`;
-      const url = URL.createObjectURL(await r.blob());
-      const a = h("a", { href: url, download: name });
-      document.body.append(a);
-      a.click();
-      a.remove();
-      window.setTimeout(() => URL.revokeObjectURL(url), 10_000);
+      saveFile(await r.blob(), name);
       note.textContent = format === "policy"
         ? `Saved ${name}: load it with torch.jit.load(path); policy(obs) gives the action.`
         : `Saved ${name}: unzip it; ${DATASET_TITLES[format as keyof typeof DATASET_TITLES]}.`;
