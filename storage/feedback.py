@@ -105,19 +105,21 @@ def teacher_progress(
     labels = select(func.count()).where(standing(user_id=user_id))
     if run_ids is not None:
         labels = labels.where(LabelRecord.run_id.in_(run_ids))
-    n_labels = int(session.scalar(labels) or 0)
     if run_id is None:
-        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
-    # The latest round and its counts in one statement (this runs on every /next).
+        return TeacherProgress(labels=int(session.scalar(labels) or 0), round=None, round_answered=0, round_size=0)
+    # The count, the latest round and its progress in one statement: this runs on every /next.
     latest = select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id).scalar_subquery()
-    rnd, size, done = session.execute(
-        select(latest, func.count(), func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1)))).where(
-            QueryRecord.run_id == run_id, QueryRecord.round == latest
-        )
+    n_labels, rnd, size, done = session.execute(
+        select(
+            labels.scalar_subquery(),
+            latest,
+            func.count(),
+            func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1))),
+        ).where(QueryRecord.run_id == run_id, QueryRecord.round == latest)
     ).one()
     if rnd is None:
-        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
-    return TeacherProgress(labels=n_labels, round=int(rnd), round_answered=int(done), round_size=int(size))
+        return TeacherProgress(labels=int(n_labels or 0), round=None, round_answered=0, round_size=0)
+    return TeacherProgress(labels=int(n_labels), round=int(rnd), round_answered=int(done), round_size=int(size))
 
 
 def clips_waiting(session: Session, run_id: int) -> int:

@@ -8,6 +8,7 @@ teachers do not queue behind one another.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
@@ -41,20 +42,23 @@ class RunEnded(QueueConflict):
     """Feedback for a run that has ended (HTTP 409)."""
 
 
-def lock_open_run(session: Session, run_id: int) -> Run:
-    """The run, locked until the transaction ends, for writing feedback to it.
+def lock_open_run(session: Session, run_id: int) -> RunStatus:
+    """Lock the run until the transaction ends, for writing feedback to it; returns its status.
 
     Feedback writes and a learner's completion serialise on this row lock, so a label or a
     demonstration either reaches the learner's final state or is refused (the run has ended):
     never accepted and then left unused. Raises :class:`RunEnded` for an ended run.
+
+    The lock is shared (PostgreSQL's ``FOR SHARE``): feedback writes need not wait for each
+    other, only a change of the run's row (a completion, a transition, a claim) waits for them
+    all, and they for it. An exclusive lock made the teachers of one run queue behind each
+    other's commits. SQLite serialises every write transaction (BEGIN IMMEDIATE) anyway. Only
+    the status is read, as this runs on every answer; the row cannot change while it is held.
     """
-    # populate_existing: the locked row's values, even for a run this session had loaded before.
-    run = session.scalars(
-        select(Run).where(Run.id == run_id).with_for_update().execution_options(populate_existing=True)
-    ).one()
-    if run.status in TERMINAL_STATUSES:
-        raise RunEnded(f"run {run_id} is {run.status.value}; it takes no more feedback")
-    return run
+    status = session.scalars(select(Run.status).where(Run.id == run_id).with_for_update(read=True)).one()
+    if status in TERMINAL_STATUSES:
+        raise RunEnded(f"run {run_id} is {status.value}; it takes no more feedback")
+    return status
 
 
 def _mirror(obj: QueryRecord, **values: Any) -> None:
@@ -81,21 +85,6 @@ def _leasing_runs(run_ids: Sequence[int] | None) -> ColumnElement[bool]:
     return and_(cond, Run.id.in_(run_ids)) if run_ids is not None else cond
 
 
-def _live_leases(session: Session, user_id: int, run_ids: Sequence[int], now: datetime) -> dict[int, int]:
-    """The teacher's unexpired leases per run: an expired lease is anybody's, so it never counts."""
-    rows = session.execute(
-        select(QueryRecord.run_id, func.count())
-        .where(
-            QueryRecord.leased_to == user_id,
-            QueryRecord.status == QueryStatus.LEASED,
-            QueryRecord.lease_expires_at >= now,
-            QueryRecord.run_id.in_(run_ids),
-        )
-        .group_by(QueryRecord.run_id)
-    ).all()
-    return {int(run_id): int(n) for run_id, n in rows}
-
-
 def lease_next(
     session: Session,
     user_id: int,
@@ -107,67 +96,66 @@ def lease_next(
     on the highest-priority ready pair. ``run_ids`` None means every run (admin).
 
     A teacher holds at most ``MAX_LEASES_PER_TEACHER`` unexpired leases per run, so what they
-    left behind on one run (a page closed without a goodbye) never keeps them from another."""
+    left behind on one run (a page closed without a goodbye) never keeps them from another.
+    This runs on every answer: two statements in the usual case (the teacher's leases; the pick
+    and its lease), each write a compare-and-set."""
     now = utcnow()
     expires = now + timedelta(seconds=lease_seconds)
-    runs = list(session.scalars(select(Run.id).where(_leasing_runs(run_ids))))
-    if not runs:
-        return None
-    held = session.scalars(
-        select(QueryRecord)
+    leasing = select(Run.id).where(_leasing_runs(run_ids)).scalar_subquery()
+    # One read gives both what the teacher holds and how many unexpired leases per run: an
+    # expired lease is anybody's, so it never counts towards the limit.
+    mine = session.execute(
+        select(QueryRecord.id, QueryRecord.run_id, QueryRecord.lease_expires_at >= now)
         .where(
             QueryRecord.leased_to == user_id,
             QueryRecord.status == QueryStatus.LEASED,
-            QueryRecord.run_id.in_(runs),
-            QueryRecord.id.not_in(list(exclude)),
+            QueryRecord.run_id.in_(leasing),
         )
         .order_by(QueryRecord.priority.desc(), QueryRecord.id)
     ).all()
-    for q in held:
+    skip = set(exclude)
+    for qid, _, _ in mine:
+        if qid in skip:
+            continue
         renewed = session.execute(
             update(QueryRecord)
-            .where(QueryRecord.id == q.id, QueryRecord.status == QueryStatus.LEASED, QueryRecord.leased_to == user_id)
+            .where(QueryRecord.id == qid, QueryRecord.status == QueryStatus.LEASED, QueryRecord.leased_to == user_id)
             .values(lease_expires_at=expires)
             .execution_options(synchronize_session=False)
         )
         if renewed.rowcount == 1:  # type: ignore[attr-defined]
-            _mirror(q, lease_expires_at=expires)
-            return q
-    live = _live_leases(session, user_id, runs, now)
-    runs = [r for r in runs if live.get(r, 0) < MAX_LEASES_PER_TEACHER]
-    if not runs:
-        return None
-    for _ in range(5):
-        candidate = session.scalars(
-            select(QueryRecord)
-            .where(
-                QueryRecord.run_id.in_(runs),
-                QueryRecord.ready.is_(True),
-                _available(now),
-                QueryRecord.id.not_in(list(exclude)),
-            )
-            .order_by(QueryRecord.priority.desc(), QueryRecord.id)
-            .limit(1)
-            .with_for_update(skip_locked=True)
-        ).first()
-        if candidate is None:
-            return None
-        taken = session.execute(
-            update(QueryRecord)
-            .where(QueryRecord.id == candidate.id, _available(now))
-            .values(
-                status=QueryStatus.LEASED,
-                leased_to=user_id,
-                lease_expires_at=expires,
-                shown_at=func.coalesce(QueryRecord.shown_at, now),
-            )
-            .execution_options(synchronize_session=False)
+            return session.get(QueryRecord, qid, populate_existing=True)
+    live = Counter(run_id for _, run_id, unexpired in mine if unexpired)
+    full = [run_id for run_id, n in live.items() if n >= MAX_LEASES_PER_TEACHER]
+    # The pick and the lease in one statement. PostgreSQL locks the picked row (SKIP LOCKED:
+    # concurrent teachers take the next one instead of waiting), so the lease cannot miss;
+    # SQLite runs one write transaction at a time.
+    pick = (
+        select(QueryRecord.id)
+        .where(
+            QueryRecord.run_id.in_(leasing),
+            QueryRecord.run_id.not_in(full),
+            QueryRecord.ready.is_(True),
+            _available(now),
+            QueryRecord.id.not_in(list(exclude)),
         )
-        if taken.rowcount == 1:  # type: ignore[attr-defined]
-            _mirror(candidate, status=QueryStatus.LEASED, leased_to=user_id, lease_expires_at=expires,
-                    shown_at=candidate.shown_at or now)  # fmt: skip
-            return candidate
-    return None
+        .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+        .limit(1)
+        .with_for_update(skip_locked=True)
+        .scalar_subquery()
+    )
+    return session.scalars(
+        update(QueryRecord)
+        .where(QueryRecord.id == pick, _available(now))
+        .values(
+            status=QueryStatus.LEASED,
+            leased_to=user_id,
+            lease_expires_at=expires,
+            shown_at=func.coalesce(QueryRecord.shown_at, now),
+        )
+        .returning(QueryRecord),
+        execution_options={"synchronize_session": False},
+    ).first()
 
 
 def release_leases(
@@ -208,14 +196,9 @@ def answer(
 ) -> AnswerResult:
     """Store a response (checked by the caller against the query) given by the query's holder."""
     lock_open_run(session, query.run_id)
-    existing = session.scalars(select(LabelRecord).where(LabelRecord.query_id == query.id, standing())).first()
-    if existing is not None:
-        if existing.user_id == user_id and existing.response == response:
-            return AnswerResult(existing, created=False)
-        if existing.user_id == user_id:
-            raise QueueConflict(f"query {query.id} is already answered differently; undo it first")
-        raise QueueConflict(f"query {query.id} was answered by another teacher")
     now = utcnow()
+    # The compare-and-set first: a query its holder still holds has no standing label (an undo
+    # leases it back), so the label lookup is needed only to explain a refusal.
     done = session.execute(
         update(QueryRecord)
         .where(QueryRecord.id == query.id, QueryRecord.status == QueryStatus.LEASED, QueryRecord.leased_to == user_id)
@@ -223,6 +206,13 @@ def answer(
         .execution_options(synchronize_session=False)
     )
     if done.rowcount != 1:  # type: ignore[attr-defined]
+        existing = session.scalars(select(LabelRecord).where(LabelRecord.query_id == query.id, standing())).first()
+        if existing is not None and existing.user_id == user_id and existing.response == response:
+            return AnswerResult(existing, created=False)
+        if existing is not None and existing.user_id == user_id:
+            raise QueueConflict(f"query {query.id} is already answered differently; undo it first")
+        if existing is not None:
+            raise QueueConflict(f"query {query.id} was answered by another teacher")
         raise QueueConflict(f"you do not hold query {query.id} (it is {query.status.value}); fetch the next query")
     rec = LabelRecord(
         query_id=query.id,

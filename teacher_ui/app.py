@@ -133,7 +133,7 @@ class TeleopApp:
             self._goal = scene.add_icosphere("/goal", radius=0.1, color=(40, 160, 60), opacity=0.4)
             self.gizmo = scene.add_transform_controls(
                 "/target", scale=0.3, disable_rotations=True, active_axes=(True, True, False),
-                position=(*self.session.target, 0.0),
+                position=(float(self.session.target[0]), float(self.session.target[1]), 0.0),
             )  # fmt: skip
             self.server.initial_camera.position = (0.0, -1.8, 2.2)
             self.server.initial_camera.look_at = (0.0, 0.0, 0.0)

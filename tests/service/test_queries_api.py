@@ -3,7 +3,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import event, select
 
 from storage.models import LabelRecord
 from tests.factories import EQUAL, FIRST, SECOND
@@ -218,3 +218,24 @@ def test_clip_urls_never_take_their_host_from_the_request(api: Any) -> None:
     for clip in q["clips"]:
         assert clip["url"].startswith("/api/clips/") and "evil" not in clip["url"]
         assert api.client.get(clip["url"]).status_code == 200
+
+
+def test_an_answer_and_the_next_pair_take_eleven_statements(api: Any) -> None:
+    """The request every teacher sends after every answer: each statement costs the app and a
+    round trip to the database, and 20 teachers' p99 is what they add up to
+    (bench/api_latency.py). It took 17 before the lease became one compare-and-set."""
+    engine = api.factory.kw["bind"]
+    q = api.get("/api/queries/next", "teacher").json()["query"]
+    statements: list[str] = []
+
+    def count(_conn: Any, _cursor: Any, statement: str, *_rest: Any) -> None:
+        statements.append(statement)
+
+    event.listen(engine, "before_cursor_execute", count)
+    try:
+        r = api.post(f"/api/queries/{q['id']}/answer-and-next", "teacher", json={"response": FIRST})
+    finally:
+        event.remove(engine, "before_cursor_execute", count)
+    assert r.status_code == 200 and r.json()["next"]["query"]["id"] != q["id"]
+    sql = [s for s in statements if not s.startswith("BEGIN")]
+    assert len(sql) <= 11, "\n".join(sql)

@@ -25,7 +25,7 @@ from backend.service.errors import ERROR_RESPONSES, responses, unprocessable
 from backend.service.run_progress import demonstrations_refused
 from backend.service.schemas import DemonstrationOut
 from storage.feedback import delete_untaken_demonstration
-from storage.models import DemonstrationRecord
+from storage.models import DemonstrationRecord, Run
 from storage.queue import RunEnded, lock_open_run
 
 router = APIRouter(tags=["demonstrations"], responses=ERROR_RESPONSES)
@@ -97,10 +97,12 @@ def upload(
         # It may have ended, or a worker may have started it, while the file was checked; the
         # row lock orders this write against the worker's claim (behaviour cloning reads
         # uploads only at its first step).
-        run = lock_open_run(session, run_id)
+        lock_open_run(session, run_id)
     except RunEnded as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
-    refused = demonstrations_refused(run)
+    locked = session.get(Run, run_id, populate_existing=True)  # as locked: nothing changes it now
+    assert locked is not None
+    refused = demonstrations_refused(locked)
     if refused:
         raise HTTPException(status.HTTP_409_CONFLICT, refused)
     out = []

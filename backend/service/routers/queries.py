@@ -8,7 +8,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Request, status
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, joinedload
 
 from backend.learner.config import FeedbackKind
 from backend.learner.explanation import explanation_from_json
@@ -187,7 +187,8 @@ def _next(
 
 
 def _query_for(session: Session, caller: Caller, query_id: int) -> QueryRecord:
-    q = session.get(QueryRecord, query_id) if valid_id(query_id) else None
+    # The query and its clips in one statement: this runs on every answer.
+    q = session.get(QueryRecord, query_id, options=[joinedload(QueryRecord.items)]) if valid_id(query_id) else None
     allowed = visible_run_ids(session, caller)
     if q is None or (allowed is not None and q.run_id not in allowed):
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"query {query_id} not found")
