@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # Installs everything AILP Teach needs into ./.venv. Idempotent: a second run only checks.
-#   scripts/setup.sh          runtime
-#   scripts/setup.sh dev      runtime + test/benchmark tools
+#   scripts/setup.sh          runtime (the teaching service)
+#   scripts/setup.sh grid     runtime + the reproduction grid (Ray, matplotlib)
+#   scripts/setup.sh dev      runtime + grid + test/benchmark tools
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extra="${1:-}"
+case "$extra" in
+  ""|grid|dev) ;;
+  *) echo "setup: unknown extra '$extra' (none, grid or dev)" >&2; exit 2 ;;
+esac
 
 # System libraries for MuJoCo off-screen rendering (EGL, falling back to OSMesa) and clip encoding;
 # Node.js builds the browser UI; the browser tests drive Debian's Chromium.
@@ -40,7 +45,7 @@ pip_install() {
 "$VPY" -c "import torch" 2>/dev/null || pip_install "torch==2.13.0"
 
 spec="."
-[ "$extra" = "dev" ] && spec=".[dev]"
+[ -n "$extra" ] && spec=".[$extra]"
 stamp=".venv/.installed-${extra:-runtime}"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   pip_install -e "$spec"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import signal
 import sys
@@ -43,7 +44,29 @@ def _dry_run(spec: Any, results: Path) -> int:
     return 0
 
 
+GRID_PACKAGES = ("ray", "matplotlib")
+"""What `ailp grid` needs beyond the teaching service: the ``grid`` extra of pyproject.toml."""
+
+
+def _importable(name: str) -> bool:
+    try:
+        importlib.import_module(name)  # needed next anyway: the report draws, the run starts Ray
+    except ImportError:
+        return False
+    return True
+
+
+def _check_grid_extra() -> None:
+    missing = [name for name in GRID_PACKAGES if not _importable(name)]
+    if missing:
+        raise ConfigError(
+            f"ailp grid: {' and '.join(missing)} not installed; the grid's packages are an extra: "
+            "scripts/setup.sh grid (or pip install -e '.[grid]')"
+        )
+
+
 def cmd_grid(args: argparse.Namespace) -> int:
+    _check_grid_extra()
     if args.grid_command == "report":
         from backend.grid.report import write_report
 

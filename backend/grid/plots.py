@@ -1,5 +1,6 @@
 """The report's figures (matplotlib, drawn off-screen): IQM curves with confidence bands in the
-style of paper Figures 2, 3 and 5, and per-task mean curves."""
+style of paper Figures 2, 3 and 5, per-task mean curves, performance profiles and the
+probability of improvement."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # no display; chosen before pyplot is imported
 import matplotlib.pyplot as plt
+import numpy as np
 from matplotlib.artist import Artist
 
 from backend.grid.results import METRIC_LABELS
@@ -22,6 +24,17 @@ class Curve:
     label: str
     x: Sequence[float]
     estimates: Sequence[Estimate]
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A performance profile: per threshold τ, the fraction of runs above it, with its band."""
+
+    label: str
+    taus: np.ndarray
+    fraction: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
 
 
 def _x_label(fraction: bool) -> str:
@@ -86,8 +99,34 @@ def per_task_figure(
     plt.close(fig)
 
 
-def improvement_figure(path: Path, reference: str, rows: dict[str, dict[str, Estimate]], metrics: list[str]) -> None:
-    """rliable's probability-of-improvement plot: P(reference > Y) with its 95 % CI per Y."""
+def profile_figure(path: Path, title: str, profiles: dict[str, list[Profile]], subtitle: str) -> None:
+    """rliable's performance profiles, one panel per metric: the fraction of runs whose area under
+    the curve exceeds τ, with its 95 % stratified-bootstrap band; a curve above another is better
+    at every threshold."""
+    metrics = [m for m in profiles if profiles[m]]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(6.2 * len(metrics), 4.6), squeeze=False)
+    for ax, m in zip(axes[0], metrics, strict=True):
+        for i, p in enumerate(profiles[m]):
+            ax.plot(p.taus, p.fraction, color=f"C{i}", label=p.label)
+            ax.fill_between(p.taus, p.low, p.high, color=f"C{i}", alpha=0.18)
+        ax.set_xlabel(f"τ: area under the curve, {METRIC_LABELS[m]}")
+        ax.set_ylabel("fraction of runs with a score > τ")
+        ax.set_ylim(-0.03, 1.03)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"Performance profile, {METRIC_LABELS[m]} (95 % CI)", fontsize=10)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False, fontsize=9)
+    fig.suptitle(f"{title}\n{subtitle}", fontsize=11)
+    fig.tight_layout(rect=(0, 0.1 if len(labels) <= 4 else 0.16, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def improvement_figure(
+    path: Path, reference: str, rows: dict[str, dict[str, Estimate]], metrics: list[str], score: str
+) -> None:
+    """rliable's probability-of-improvement plot: P(reference > Y) with its 95 % CI per Y, on
+    ``score`` (what each run's curve is reduced to)."""
     names = list(rows)
     fig, axes = plt.subplots(1, len(metrics), figsize=(5.6 * len(metrics), 0.6 * len(names) + 1.6), squeeze=False)
     for ax, m in zip(axes[0], metrics, strict=True):
@@ -101,7 +140,7 @@ def improvement_figure(path: Path, reference: str, rows: dict[str, dict[str, Est
         ax.set_xlim(-0.02, 1.02)
         ax.set_yticks(range(len(names)), names if m == metrics[0] else [""] * len(names))
         ax.invert_yaxis()
-        ax.set_xlabel(f"P({reference} > Y), final {METRIC_LABELS[m]}")
+        ax.set_xlabel(f"P({reference} > Y), {score}, {METRIC_LABELS[m]}")
         ax.grid(axis="x", alpha=0.3)
     fig.suptitle(f"Probability of improvement of {reference} (95 % CI; 0.5: no difference)", fontsize=11)
     fig.tight_layout()

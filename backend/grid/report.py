@@ -1,6 +1,8 @@
-"""``ailp grid report``: a grid's results as IQM curves (PNG), a markdown table of final IQM
-[95 % CI] per variant, the probability of improvement of the reference variant over every other,
-the SAC budget rule, the compute spent, and, plainly, the cells that are missing.
+"""``ailp grid report``: a grid's results as IQM curves and performance profiles (PNG), markdown
+tables of the IQM [95 % CI] of the area under each cell's curve (the headline) and of its final
+score per variant, the probability of improvement of the reference variant over every other on
+both, the time to a success threshold and the collapses after it, each task's start after
+pre-training, the SAC budget rule, the compute spent, and, plainly, the cells that are missing.
 
 The report folder also receives a copy of the grid record and of every cell's result and
 sittings files, in the results folder's own layout, so that ``ailp grid report`` can rebuild the
@@ -18,9 +20,18 @@ from typing import Any
 
 import numpy as np
 
+from backend.grid import stability
 from backend.grid.cell import RESULT_NAME, SITTINGS_NAME
-from backend.grid.plots import Curve, aggregate_figure, improvement_figure, per_task_figure
-from backend.grid.results import METRIC_LABELS, METRICS, GridData, load_grid_results
+from backend.grid.plots import Curve, Profile, aggregate_figure, improvement_figure, per_task_figure, profile_figure
+from backend.grid.results import (
+    METRIC_LABELS,
+    METRICS,
+    SUMMARY_LABELS,
+    CellState,
+    GridData,
+    Summary,
+    load_grid_results,
+)
 from backend.grid.runner import CELLS_DIR, GRID_NAME, SITTINGS_LOG
 from backend.grid.stats import Estimate, improvement_estimate, iqm_estimate
 from backend.learner.algorithms import method_info
@@ -118,10 +129,11 @@ def _compute_lines(data: GridData, results: Path) -> list[str]:
     return lines or ["- no finished cell yet"]
 
 
-def _table(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], dict[str, Any]]:
+def _table(data: GridData, draws: _Draws, reps: int, how: Summary) -> tuple[list[str], dict[str, Any]]:
+    what = SUMMARY_LABELS[how]
     lines = [
         "| variant | done cells | tasks | "
-        + " | ".join(f"final IQM {METRIC_LABELS[m]} [95 % CI]" for m in METRICS)
+        + " | ".join(f"IQM {what}, {METRIC_LABELS[m]} [95 % CI]" for m in METRICS)
         + " |",
         "|---|---|---|" + "---|" * len(METRICS),
     ]
@@ -132,9 +144,9 @@ def _table(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], dict[st
         cols: list[str] = []
         entry: dict[str, Any] = {"done": done, "cells": total}
         for m in METRICS:
-            scores = data.finals(v, m)
+            scores = data.summaries(v, m, how)
             if scores:
-                e = iqm_estimate(scores, draws("final", v, m), reps)
+                e = iqm_estimate(scores, draws(how.value, v, m), reps)
                 cols.append(str(e))
                 entry[m] = [e.value, e.low, e.high]
             else:
@@ -145,16 +157,13 @@ def _table(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], dict[st
     return lines, summary
 
 
-def _improvement(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], dict[str, Any]]:
+def _improvement(data: GridData, draws: _Draws, reps: int, how: Summary) -> tuple[list[str], dict[str, Any]]:
     ref = data.record.get("reference")
     if not ref:
         return ["No reference variant is named in the grid file (`report.reference`)."], {}
+    what = SUMMARY_LABELS[how]
     lines = [
-        f"P(X > Y): the probability that a run of **{variant_label(ref)}** (X) scores higher than a run of Y "
-        "on the same task, averaged over the tasks both have, with a 95 % stratified-bootstrap CI. "
-        "0.5 is a tie; a CI that includes 0.5 shows no clear difference.",
-        "",
-        "| Y | tasks | P(X > Y), final " + " | P(X > Y), final ".join(METRIC_LABELS[m] for m in METRICS) + " |",
+        "| Y | tasks | " + " | ".join(f"P(X > Y), {what}, {METRIC_LABELS[m]}" for m in METRICS) + " |",
         "|---|---|" + "---|" * len(METRICS),
     ]
     summary: dict[str, Any] = {}
@@ -168,13 +177,106 @@ def _improvement(data: GridData, draws: _Draws, reps: int) -> tuple[list[str], d
             if not tasks:
                 cols.append("–")
                 continue
-            x, y = data.finals(ref, m, tasks), data.finals(v, m, tasks)
-            e = improvement_estimate(x, y, draws("improvement", ref, v, m), reps)
+            x, y = data.summaries(ref, m, how, tasks), data.summaries(v, m, how, tasks)
+            # The final scores' draws keep the key they had before the area was added.
+            key = ("improvement", ref, v, m) if how is Summary.FINAL else ("improvement", how.value, ref, v, m)
+            e = improvement_estimate(x, y, draws(*key), reps)
             cols.append(str(e))
             entry[m] = [e.value, e.low, e.high]
         lines.append(f"| {variant_label(v)} | {len(shared)} | " + " | ".join(cols) + " |")
         summary[v] = entry
     return lines, summary
+
+
+def _reach_lines(data: GridData) -> tuple[list[str], dict[str, Any]]:
+    """Time to the threshold, and collapse after it, per variant and task, then per variant."""
+    th = f"{stability.THRESHOLD:g}"
+    lines = [
+        f"Learning steps to the first evaluation with success ≥ {th}, and to the first that stays ≥ {th} "
+        f"for the next {stability.STABLE_AFTER} evaluations too: the median over seeds, a cell that never did "
+        f"counting as later than any that did (so the median is *never* when most cells never did). "
+        f"Collapsed: reached ≥ {th} at some evaluation and ended the budget below {stability.COLLAPSED_BELOW:g}.",
+        "",
+        f"| variant | task | first ≥ {th}: median (never) | stably ≥ {th}: median (never) | collapsed |",
+        "|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {}
+    totals = []
+    for v in data.variants:
+        reached = fell = cells = 0
+        for t in data.tasks:
+            done = data.of(v, t)
+            if not done:
+                continue
+            first = stability.Reach([_steps(c, stability.first_reach(c.points("success"), c.last)) for c in done])
+            stable = stability.Reach(
+                [_steps(c, stability.first_reach(c.points("success"), c.last, stable=True)) for c in done]
+            )
+            down = sum(stability.collapsed(c.points("success"), c.last) for c in done)
+            up = len(done) - first.never
+            lines.append(f"| {variant_label(v)} | {t} | {first} | {stable} | {down} of {up} that reached it |")
+            summary.setdefault(v, {})[t] = {
+                "first": list(first.steps), "stable": list(stable.steps), "collapsed": down, "reached": up,
+            }  # fmt: skip
+            reached, fell, cells = reached + up, fell + down, cells + len(done)
+        if cells:
+            share = f"{fell / reached:.0%}" if reached else "–"
+            totals.append(f"| {variant_label(v)} | {cells} | {reached} | {fell} | {share} |")
+    lines += [
+        "",
+        "Collapse per variant, over its tasks:",
+        "",
+        f"| variant | done cells | reached ≥ {th} | then collapsed | share of those that reached |",
+        "|---|---|---|---|---|",
+        *totals,
+    ]
+    return lines, summary
+
+
+def _steps(cell: CellState, index: int | None) -> int | None:
+    return None if index is None else index * cell.eval_interval
+
+
+def _start_lines(data: GridData) -> tuple[list[str], dict[str, Any]]:
+    """Each task's success at learning step 0: the pre-trained policy, before any feedback."""
+    lines = [
+        "Success at learning step 0, after reward-free pre-training and before any reward learning, over every "
+        f"done cell of the task (SAC's included). A task whose cells succeed {stability.WEAK_START:g} of the time "
+        "or more on average there is **weak evidence**: a method can score on it by keeping what pre-training "
+        "gave, without learning from the teacher.",
+        "",
+        "| task | cells | mean success at step 0 | range | evidence |",
+        "|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {}
+    for t in data.tasks:
+        starts = [p for c in data.cells if c.task == t and c.done and (p := c.points("success").get(0)) is not None]
+        if not starts:
+            continue
+        mean = float(np.mean(starts))
+        weak = mean >= stability.WEAK_START
+        lines.append(
+            f"| {t} | {len(starts)} | {mean:.2f} | {min(starts):.1f}–{max(starts):.1f} | "
+            + ("**weak: the pre-trained policy already succeeds**" if weak else "learned")
+            + " |"
+        )
+        summary[t] = {"mean": mean, "min": min(starts), "max": max(starts), "weak": weak}
+    return lines, summary
+
+
+def _profiles(data: GridData, variants: list[str], draws: _Draws, reps: int) -> dict[str, list[Profile]]:
+    """Per metric, each variant's performance profile of the area under its cells' curves."""
+    out: dict[str, list[Profile]] = {}
+    for m in METRICS:
+        scores = {v: data.summaries(v, m, Summary.AREA) for v in variants}
+        top = max((float(np.max(np.concatenate(s))) for s in scores.values() if s), default=1.0)
+        taus = np.linspace(0.0, 1.0 if m == "success" else max(1.0, top * 1.05), 101)
+        out[m] = [
+            Profile(variant_label(v), taus, *stability.profile_band(s, taus, draws("profile", v, m), reps))
+            for v, s in scores.items()
+            if s
+        ]
+    return out
 
 
 def _curves(data: GridData, variants: list[str], draws: _Draws, reps: int) -> dict[str, list[Curve]]:
@@ -234,8 +336,9 @@ def _missing_lines(data: GridData) -> list[str]:
 
 
 def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> dict[str, Any]:
-    """Write ``report.md``, one PNG per figure of the grid file (or one of every variant) and
-    ``per_task.png`` into ``out``; returns the figures as a dict (also ``summary.json``)."""
+    """Write ``report.md``, one PNG of curves and one of performance profiles per figure of the
+    grid file (or of every variant), ``per_task.png`` and ``improvement.png`` into ``out``;
+    returns the tables as a dict (also ``summary.json``)."""
     data = load_grid_results(results)
     out.mkdir(parents=True, exist_ok=True)
     _copy_inputs(results, out)
@@ -252,21 +355,43 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
         if any(curves.values()):
             aggregate_figure(out / f"{fig['name']}.png", fig["title"], curves, fraction, subtitle)
             images.append((fig["title"], f"{fig['name']}.png"))
+        profiles = _profiles(data, variants, draws, reps)
+        if any(profiles.values()):
+            name = f"{fig['name']}_profile.png"
+            profile_figure(out / name, f"{fig['title']}: area under the curve", profiles, subtitle)
+            images.append((f"{fig['title']}: performance profiles of the area under the curve", name))
     panels = _per_task(data, draws, reps)
     metrics_drawn = [m for m in METRICS if any(k[0] == m for k in panels)]
     if panels:
         per_task_figure(out / "per_task.png", panels, data.tasks, metrics_drawn)
         images.append(("Per task", "per_task.png"))
 
-    table, final = _table(data, draws, reps)
-    poi, improvement = _improvement(data, draws, reps)
+    area, area_summary = _table(data, draws, reps, Summary.AREA)
+    table, final = _table(data, draws, reps, Summary.FINAL)
+    poi_area, improvement_area = _improvement(data, draws, reps, Summary.AREA)
+    poi, improvement = _improvement(data, draws, reps, Summary.FINAL)
+    reach, reach_summary = _reach_lines(data)
+    start, start_summary = _start_lines(data)
     ref = data.record.get("reference")
+    poi_intro = (
+        [
+            f"P(X > Y): the probability that a run of **{variant_label(ref)}** (X) scores higher than a run of Y "
+            "on the same task, averaged over the tasks both have, with a 95 % stratified-bootstrap CI. "
+            "0.5 is a tie; a CI that includes 0.5 shows no clear difference.",
+            "",
+        ]
+        if ref
+        else []
+    )
     drawn = {
-        variant_label(v): {m: Estimate(*vals) for m, vals in entry.items()} for v, entry in improvement.items() if entry
+        variant_label(v): {m: Estimate(*vals) for m, vals in entry.items()}
+        for v, entry in improvement_area.items()
+        if entry
     }
     if ref and drawn:
-        improvement_figure(out / "improvement.png", variant_label(ref), drawn, list(METRICS))
-        poi += ["", f"![Probability of improvement of {variant_label(ref)}](improvement.png)"]
+        area_label = SUMMARY_LABELS[Summary.AREA]
+        improvement_figure(out / "improvement.png", variant_label(ref), drawn, list(METRICS), area_label)
+        poi_area += ["", f"![Probability of improvement of {variant_label(ref)}](improvement.png)"]
     done = sum(1 for c in data.cells if c.done)
     md = [
         f"# Grid `{data.name}`: {done} of {len(data.cells)} cells done",
@@ -275,10 +400,16 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
         "",
         f"Scores are evaluations of {data.eval_episodes()} rollouts (success: the task's criterion met "
         "during the episode; normalised return: the episode's return over the scripted expert's mean return, "
-        "which can exceed 1 because that expert is not return-optimal) "
-        "at the end of each cell's budget, aggregated as the interquartile mean (IQM) over tasks and seeds with 95 % "
-        f"stratified-bootstrap confidence intervals ({reps} resamples; Agarwal et al. 2021). "
-        "Pre-training steps are not counted.",
+        "which can exceed 1 because that expert is not return-optimal), aggregated as the interquartile mean "
+        f"(IQM) over tasks and seeds with 95 % stratified-bootstrap confidence intervals ({reps} resamples; "
+        "Agarwal et al. 2021). Pre-training steps are not counted. The headline is the **area under the "
+        "curve**: each cell's mean over every evaluation of its budget, learning step 0 included, because "
+        "neighbouring evaluations swing by 0.5 and more, so that the last one alone is mostly noise. The final "
+        "score stands beside it.",
+        "",
+        "## Area under the curve",
+        "",
+        *area,
         "",
         "## Final performance",
         "",
@@ -286,7 +417,22 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
         "",
         "## Probability of improvement",
         "",
+        *poi_intro,
+        "Of the area under the curve:",
+        "",
+        *poi_area,
+        "",
+        "Of the final score:",
+        "",
         *poi,
+        "",
+        "## Reaching the threshold, and keeping it",
+        "",
+        *reach,
+        "",
+        "## Start: what pre-training alone gives",
+        "",
+        *start,
         "",
         "## Budgets: the steps SAC on the true reward needs",
         "",
@@ -307,6 +453,16 @@ def write_report(results: Path, out: Path, reps: int = 2000, seed: int = 0) -> d
         "",
     ]
     (out / "report.md").write_text("\n".join(md))
-    summary = {"grid": data.name, "done": done, "cells": len(data.cells), "final": final, "improvement": improvement}
+    summary = {
+        "grid": data.name,
+        "done": done,
+        "cells": len(data.cells),
+        "area": area_summary,
+        "final": final,
+        "improvement_area": improvement_area,
+        "improvement": improvement,
+        "reach": reach_summary,
+        "start": start_summary,
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary

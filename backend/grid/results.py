@@ -5,17 +5,32 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from enum import StrEnum
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from backend.grid import stability
 from backend.grid.cell import SITTINGS_NAME, read_result
 from backend.grid.runner import CELLS_DIR, GRID_NAME
 
 METRICS = ("success", "normalized_return")
 METRIC_LABELS = {"success": "success rate", "normalized_return": "normalised return"}
+
+
+class Summary(StrEnum):
+    """What one cell's curve is reduced to, for the tables and the probability of improvement."""
+
+    AREA = "area"
+    """The mean over every evaluation of the budget, learning step 0 included (the headline:
+    evaluations swing by 0.5 and more between neighbours, so one point is mostly noise)."""
+    FINAL = "final"
+    """The evaluation at the end of the budget."""
+
+
+SUMMARY_LABELS = {Summary.AREA: "area under the curve", Summary.FINAL: "final"}
 
 
 @dataclass(frozen=True)
@@ -49,9 +64,18 @@ class CellState:
                 out[k] = float(p[metric])
         return out
 
+    @property
+    def last(self) -> int:
+        """The evaluation index of the budget's end."""
+        return self.steps // self.eval_interval
+
     def final(self, metric: str) -> float | None:
-        pts = self.points(metric)
-        return pts.get(self.steps // self.eval_interval)
+        return self.points(metric).get(self.last)
+
+    def summary(self, metric: str, how: Summary) -> float | None:
+        if how is Summary.FINAL:
+            return self.final(metric)
+        return stability.area(self.points(metric), self.last)
 
 
 @dataclass
@@ -104,10 +128,13 @@ class GridData:
                 out.append(np.array(vals))
         return out
 
-    def finals(self, variant: str, metric: str, tasks: list[str] | None = None) -> list[np.ndarray]:
+    def summaries(
+        self, variant: str, metric: str, how: Summary = Summary.FINAL, tasks: list[str] | None = None
+    ) -> list[np.ndarray]:
+        """Per task (of ``tasks``, default all) that has any, the variant's done cells reduced by ``how``."""
         out = []
         for t in tasks or self.tasks:
-            vals = [c.final(metric) for c in self.of(variant, t)]
+            vals = [c.summary(metric, how) for c in self.of(variant, t)]
             vals = [v for v in vals if v is not None]
             if vals:
                 out.append(np.array(vals))

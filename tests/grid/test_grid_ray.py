@@ -173,7 +173,15 @@ def test_report_has_iqm_with_cis_figures_and_improvement(uninterrupted: Path, tm
     assert "| SAC (true reward) | 1 |" in md  # P(AILP > SAC) over the one task
     assert set(summary["final"]) == {"ailp", "sac"}
     assert summary["improvement"]["sac"]["success"][1] <= summary["improvement"]["sac"]["success"][2]
-    for png in ("all_variants.png", "per_task.png", "improvement.png"):
+    # The headline is the area under each curve; the final score, reach, collapse and start beside it.
+    assert md.index("## Area under the curve") < md.index("## Final performance")
+    for variant in ("ailp", "sac"):
+        assert 0 <= summary["area"][variant]["success"][0] <= 1
+        reach = summary["reach"][variant]["point-reach"]
+        assert len(reach["first"]) == 2 and reach["collapsed"] <= reach["reached"] <= 2
+    assert set(summary["start"]) == {"point-reach"} and 0 <= summary["start"]["point-reach"]["mean"] <= 1
+    assert "P(X > Y), area under the curve, success rate" in md
+    for png in ("all_variants.png", "all_variants_profile.png", "per_task.png", "improvement.png"):
         data = (out / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, png
     # The report folder is self-contained: it rebuilds from its own copy of the results.
