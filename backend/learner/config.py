@@ -177,6 +177,12 @@ class LDREConfig:
     """Stored actions are clipped to +-this before atanh in log pi (experts act at exactly +-1)."""
     updates_per_interval: int = bounded(1, ge=1, le=1000)
     """LDRE gradient steps at each update (the LEOPARD preprint found AILP sensitive to it)."""
+    gradient_penalty: float = bounded(0.0, ge=0, le=1e4)
+    """Weight of a gradient penalty on phi, (|grad phi| - 1)^2 at points drawn uniformly between
+    a replay and a demonstration (s, a) pair of each demonstration-loss batch (Gulrajani et al.
+    2017; the choice that mattered most in Orsini et al. 2021's study of adversarial imitation).
+    0: off, as in the paper. A stabiliser to try: it keeps the reward -phi from sharpening
+    without bound between the policy's and the expert's samples."""
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,19 @@ class LDRE:
             logit_pi, torch.ones_like(logit_pi)
         ) + F.binary_cross_entropy_with_logits(logit_demo, torch.zeros_like(logit_demo))
 
+    def gradient_penalty(
+        self,
+        policy: tuple[torch.Tensor, torch.Tensor],
+        demo: tuple[torch.Tensor, torch.Tensor],
+        mix: torch.Tensor,
+    ) -> torch.Tensor:
+        """Mean (|grad_x phi(x)| - 1)^2 at x = mix * demo + (1 - mix) * policy, per pair; the
+        gradient is kept in the graph, so that the penalty trains phi."""
+        x_pi, x_demo = torch.cat(policy, dim=-1), torch.cat(demo, dim=-1)
+        x = (mix * x_demo + (1 - mix) * x_pi).detach().requires_grad_(True)
+        (grad,) = torch.autograd.grad(self.net(x).sum(), x, create_graph=True)
+        return ((grad.norm(dim=-1) - 1) ** 2).mean()
+
     def mean_returns(
         self,
         obs: torch.Tensor,
@@ -85,14 +98,21 @@ class LDRE:
         prefs: Sequence[Comparison],
         store: TrajectoryStore,
         actor: SquashedGaussianActor,
+        mix: torch.Tensor | None = None,
     ) -> dict[str, float]:
-        """One gradient step on L_dem + alpha * L_pref; either part may be absent."""
+        """One gradient step on L_dem + alpha * L_pref (+ the gradient penalty at the points
+        ``mix`` places between the two batches, (batch, 1) in [0, 1], when it is on); either
+        part may be absent."""
         loss = torch.zeros((), device=self.device)
         metrics: dict[str, float] = {}
         if policy_batch is not None and demo_batch is not None:
             l_dem = self.demo_loss(*policy_batch, *demo_batch)
             loss = loss + l_dem
             metrics["train/ldre_demo_loss"] = l_dem.item()
+            if self.cfg.gradient_penalty > 0 and mix is not None:
+                gp = self.gradient_penalty(policy_batch, demo_batch, mix)
+                loss = loss + self.cfg.gradient_penalty * gp
+                metrics["train/ldre_gradient_penalty"] = gp.item()
         if prefs and self.cfg.alpha > 0:
             l_pref = self.pref_loss(prefs, store, actor)
             loss = loss + self.cfg.alpha * l_pref

@@ -87,3 +87,35 @@ def test_preference_loss_trains_phi_but_not_the_policy() -> None:
     assert r_after[0] - r_after[1] >= ldre.cfg.margin - 1e-6
     for p, q in zip(actor_before, sac.actor.parameters(), strict=True):
         torch.testing.assert_close(p, q)
+
+
+def _train_on_separable(gradient_penalty: float) -> tuple[float, torch.Tensor]:
+    """Expert (s, a) at a = +0.5, policy (s, a) at a = -0.5: a classifier can make phi as steep
+    between them as it likes."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    ldre = LDRE(2, 1, LDREConfig(lr=3e-3, gradient_penalty=gradient_penalty), torch.device("cpu"))
+    actor = SAC(2, 1, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0).actor
+    store = TrajectoryStore(torch.device("cpu"))
+    metrics: dict[str, float] = {}
+    for _ in range(400):
+        obs = torch.as_tensor(rng.uniform(-1, 1, (128, 2)), dtype=torch.float32)
+        demo = (obs, torch.full((128, 1), 0.5))
+        policy = (obs, torch.full((128, 1), -0.5))
+        mix = torch.as_tensor(rng.uniform(size=(128, 1)), dtype=torch.float32)
+        metrics = ldre.update(policy, demo, [], store, actor, mix)
+    between = torch.cat([torch.as_tensor(rng.uniform(-1, 1, (256, 2)), dtype=torch.float32),
+                         torch.as_tensor(rng.uniform(-0.5, 0.5, (256, 1)), dtype=torch.float32)], dim=-1)  # fmt: skip
+    between.requires_grad_(True)
+    (grad,) = torch.autograd.grad(ldre.net(between).sum(), between)
+    return metrics.get("train/ldre_gradient_penalty", float("nan")), grad.norm(dim=-1)
+
+
+def test_the_gradient_penalty_keeps_phi_from_sharpening_between_the_classes() -> None:
+    unpenalised, steep = _train_on_separable(0.0)
+    penalty, gentle = _train_on_separable(10.0)
+    assert np.isnan(unpenalised)  # off: neither computed nor reported
+    assert penalty < 0.5
+    # Without it the gradient between the classes grows far past 1; with it, it stays near 1.
+    assert steep.median() > 5.0
+    assert abs(float(gentle.median()) - 1.0) < 0.2

@@ -43,23 +43,29 @@ def test_same_seed_same_run_different_seed_different_run(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize(
-    ("kind", "clips", "gold"),
+    ("kind", "clips", "gold", "penalty"),
     [
-        (FeedbackKind.PREFERENCE, 2, 0.0),
-        (FeedbackKind.RANKING, 3, 0.0),
-        (FeedbackKind.RATING, 3, 0.0),
-        (FeedbackKind.PREFERENCE, 2, 0.25),
+        (FeedbackKind.PREFERENCE, 2, 0.0, 0.0),
+        (FeedbackKind.RANKING, 3, 0.0, 0.0),
+        (FeedbackKind.RATING, 3, 0.0, 0.0),
+        (FeedbackKind.PREFERENCE, 2, 0.25, 0.0),
+        (FeedbackKind.PREFERENCE, 2, 0.0, 1.0),  # the LDRE's gradient penalty draws from the run's generator
     ],
 )
-def test_resumed_run_continues_exactly(tmp_path: Path, kind: FeedbackKind, clips: int, gold: float) -> None:
+def test_resumed_run_continues_exactly(
+    tmp_path: Path, kind: FeedbackKind, clips: int, gold: float, penalty: float
+) -> None:
     feedback = replace(tiny_config(tmp_path).feedback, kind=kind, clips_per_query=clips, gold_rate=gold)
-    straight = build_trainer(tiny_config(tmp_path / "s", feedback=feedback), tmp_path / "straight")
+    ldre = replace(tiny_config(tmp_path).ldre, gradient_penalty=penalty)
+    straight = build_trainer(tiny_config(tmp_path / "s", feedback=feedback, ldre=ldre), tmp_path / "straight")
     straight.train()
     assert (
         straight.algo.rounds.prefs.counts()["feedback/comparisons"] >= straight.algo.labels() * clips * (clips - 1) // 2
     )
 
-    cfg = tiny_config(tmp_path / "r", steps=200, feedback=feedback)
+    # The run is shorter than one log line: what the next one would report.
+    assert ("train/ldre_gradient_penalty" in straight.averager.counts) == (penalty > 0)
+    cfg = tiny_config(tmp_path / "r", steps=200, feedback=feedback, ldre=ldre)
     first = build_trainer(cfg, tmp_path / "resumed")
     first.train()
     assert first.learning_steps >= 200

@@ -53,13 +53,15 @@ class AILP(AsksPreferences):
 
     def _ldre_update(self) -> None:
         t, c = self.t, self.t.cfg.ldre
-        policy_batch = demo_batch = None
+        policy_batch = demo_batch = mix = None
         if len(t.demos) > 0:
             tr = t.replay.sample(c.batch_size, t.rng)
             policy_batch = (tr.obs, tr.actions)
             demo_batch = t.demos.sample(c.batch_size, t.rng)
+            if c.gradient_penalty > 0:  # drawn only when on: a run without it keeps its stream
+                mix = torch.as_tensor(t.rng.uniform(size=(c.batch_size, 1)), dtype=tr.obs.dtype, device=t.device)
         prefs = self.rounds.prefs.sample(c.pref_batch_size, t.rng) if self.info.uses_preferences else []
-        t.averager.add(self.ldre.update(policy_batch, demo_batch, prefs, t.store, t.sac.actor))
+        t.averager.add(self.ldre.update(policy_batch, demo_batch, prefs, t.store, t.sac.actor, mix))
 
     def on_boundary(self) -> None:
         if self.info.uses_preferences and self.rounds.due():
