@@ -1,15 +1,23 @@
 """Env steps per second of every method's loop (AILP, AIRL, PEBBLE, BC+PEBBLE, D-REX+PEBBLE,
-SAC on the true reward) and of SB3's SAC.
+SAC on the true reward) and of SB3's SAC, each against the limit that the machine's matrix
+products and the simulator allow, measured in the same run (``bench/throughput_limit.py``).
 
-    python bench/throughput.py --steps 3000 --repeats 2
+    python bench/throughput.py --steps 3000 --repeats 3
     python bench/throughput.py --methods ailp pebble --no-sb3
 
 The methods run at the default precision (``auto``: bfloat16 hidden-layer products
 where the hardware has them); ``ailp_fp32`` is the AILP loop in float32 throughout (skip with
-``--no-fp32``). Each cell is timed ``--repeats`` times in turn (the machine's speed drifts
-between phases) and the median is reported. All run on button-press at the paper's settings
-(actor and critics 3x256, batch 512, one update per environment step) after the same warm-up:
-1000 uniform random steps, then ``--warmup`` training steps that are not timed. Writes
+``--no-fp32``). The cells are timed in turn, ``--repeats`` times (ailp, sac, sb3, ailp, sac,
+sb3, ...: the machine's speed drifts between phases), and each one's median and spread are
+reported, the ratios from the medians. All run on button-press at the paper's settings (actor
+and critics 3x256, batch 512, one update per environment step) after the same warm-up: 1000
+uniform random steps, then ``--warmup`` training steps that are not timed.
+
+The limit of a method: 1 / (its FLOPs per env step / the peak product rate + the simulator's
+step time), where the FLOPs are counted over one episode of its own loop and the peak is that
+of a (batch x hidden) @ (hidden x hidden) product in its precision. ``<method>_of_limit`` is
+its rate over the limit of SAC's loop (``limit_steps_per_s``, the same yardstick for all), and
+``<method>_of_own_limit`` over the limit of the work it does itself. Writes
 ``bench/results/throughput.json``.
 """
 
@@ -26,6 +34,7 @@ import numpy as np
 import torch
 from machine import cpu_flags
 from sb3_adapter import GymAdapter, paper_sac
+from throughput_limit import count_flops, env_step_seconds, limit, product_rate
 
 from backend.compose import build_trainer
 from backend.envs import make_env
@@ -44,12 +53,11 @@ from backend.learner.trainer import Progress
 RANDOM_STEPS = 1000
 
 
-def _timed_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> float:
-    warmup = args.warmup
-    cfg = RunConfig(
+def _config(method: Method, args: argparse.Namespace, precision: Precision, steps: int) -> RunConfig:
+    return RunConfig(
         task=args.task,
         method=method,
-        steps=warmup + args.steps,
+        steps=steps,
         demos=1,
         device=args.device,
         threads=args.threads,
@@ -60,7 +68,17 @@ def _timed_trainer(method: Method, args: argparse.Namespace, precision: Precisio
         feedback=FeedbackConfig(),  # 20 queries every 5000 steps, the first at the start
         sac=SACConfig(precision=precision),
     )
-    trainer = build_trainer(cfg, None)
+
+
+def _counted_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> float:
+    """FLOPs per env step of the method's loop, over one episode after the warm-up."""
+    trainer = build_trainer(_config(method, args, precision, args.warmup + 2000), None)
+    return count_flops(trainer.train, args.warmup)
+
+
+def _timed_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> float:
+    warmup = args.warmup
+    trainer = build_trainer(_config(method, args, precision, warmup + args.steps), None)
     marks: list[tuple[float, int]] = []
 
     def on_progress(p: Progress) -> None:
@@ -98,7 +116,7 @@ def main() -> None:
     p.add_argument("--task", default="button-press")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--repeats", type=int, default=1, help="run the whole sequence this many times; medians")
+    p.add_argument("--repeats", type=int, default=3, help="run the whole sequence this many times; medians")
     p.add_argument("--out", default="bench/results/throughput.json")
     p.add_argument("--data-dir", default="data")
     p.add_argument("--no-fp32", action="store_true", help="skip the float32 variant of the AILP loop")
@@ -115,6 +133,24 @@ def main() -> None:
         cells["ailp_fp32"] = lambda: _timed_trainer(Method.AILP, args, Precision.FLOAT32)
     if not args.no_sb3:
         cells["sb3_sac"] = lambda: _timed_sb3(args.task, args.warmup, args.steps, args.device)
+    # The limit first, on the same warm machine: the product rate in each precision, the
+    # simulator alone, and each loop's own FLOPs.
+    precisions = {name: torch.float32 if name == "ailp_fp32" else default_dtype for name in cells if name != "sb3_sac"}
+    sac_cfg = SACConfig()
+    shape = (sac_cfg.batch_size, sac_cfg.hidden_sizes[0], sac_cfg.hidden_sizes[0])
+    peak = {dtype_name(d): product_rate(*shape, d) for d in {*precisions.values(), torch.float32}}
+    env_seconds = env_step_seconds(args.task)
+    flops = {
+        name: _counted_trainer(
+            Method.AILP if name == "ailp_fp32" else Method(name),
+            args,
+            Precision.FLOAT32 if name == "ailp_fp32" else Precision.AUTO,
+        )
+        for name in precisions
+    }
+    own_limit = {name: limit(flops[name], peak[dtype_name(d)], env_seconds) for name, d in precisions.items()}
+    for name in precisions:
+        print(f"{name:10s} {flops[name] / 1e9:6.2f} GFLOP per env step; limit {own_limit[name]:7.1f} env steps/s")
     samples: dict[str, list[float]] = {name: [] for name in cells}
     for rep in range(args.repeats):
         for name, cell in cells.items():
@@ -122,6 +158,24 @@ def main() -> None:
             print(f"[{rep + 1}/{args.repeats}] {name:10s} {samples[name][-1]:7.1f} env steps/s", flush=True)
     results: dict[str, Any] = {name: float(np.median(v)) for name, v in samples.items()}
     results["samples"] = samples
+    results["spread"] = {
+        name: {"min": min(v), "max": max(v), "range_over_median": (max(v) - min(v)) / float(np.median(v))}
+        for name, v in samples.items()
+    }
+    yardstick = own_limit.get("sac")
+    results["limit"] = {
+        "product_shape": list(shape),
+        "peak_gflops": {k: v / 1e9 for k, v in peak.items()},
+        "env_step_ms": env_seconds * 1000,
+        "gflop_per_env_step": {k: v / 1e9 for k, v in flops.items()},
+        "limit_steps_per_s": own_limit,
+    }
+    if yardstick is not None:
+        results["limit_steps_per_s"] = yardstick
+    for name in precisions:
+        results[f"{name}_of_own_limit"] = results[name] / own_limit[name]
+        if yardstick is not None:
+            results[f"{name}_of_limit"] = results[name] / yardstick
     for name in list(cells):
         if name != "sac" and "sac" in results:
             results[f"{name}_over_sac"] = results[name] / results["sac"]
@@ -141,8 +195,10 @@ def main() -> None:
     }
     print(f"default products in {results['settings']['default_precision']}; {results['settings']['cpu_flags']}")
     for k, v in results.items():
-        if "_over_" in k:
+        if "_over_" in k or k.endswith("_limit"):
             print(f"{k:28s} {v:.3f}")
+    for name, sp in results["spread"].items():
+        print(f"{name:10s} median {results[name]:7.1f}, range {sp['min']:.1f}-{sp['max']:.1f} env steps/s")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
 
