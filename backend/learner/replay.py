@@ -36,6 +36,8 @@ class ReplayBuffer:
         self.env_rewards = torch.zeros(capacity, device=device)
         self.size = 0
         self.pos = 0
+        self.adds = 0
+        """Transitions ever added (a slot's content changes when this passes it by a lap)."""
 
     def add(
         self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, terminated: bool, env_reward: float
@@ -48,6 +50,7 @@ class ReplayBuffer:
         self.env_rewards[i] = float(env_reward)
         self.pos = (self.pos + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.adds += 1
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Transitions:
         idx = torch.from_numpy(rng.integers(0, self.size, size=batch_size)).to(self.device)
@@ -69,6 +72,7 @@ class ReplayBuffer:
             "env_rewards": self.env_rewards[:n].clone(),
             "size": self.size,
             "pos": self.pos,
+            "adds": self.adds,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -79,3 +83,4 @@ class ReplayBuffer:
             getattr(self, name)[:n] = state[name].to(self.device)
         self.size = n
         self.pos = int(state["pos"])
+        self.adds = int(state.get("adds", n))  # checkpoints before it: as if never wrapped

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import torch
@@ -24,6 +25,62 @@ class LDREReward:
     @torch.no_grad()
     def __call__(self, batch: Transitions) -> torch.Tensor:
         return -self.ldre.phi(batch.obs, batch.actions)
+
+
+class CachedReward:
+    """Rewards of replay transitions under a model that changes only at known moments (PEBBLE's
+    ensemble, at a reward update): a transition's reward is computed when it is first sampled
+    under the model's current ``version`` and kept until the version changes or its slot is
+    written again. The same numbers as computing every sampled batch afresh (to the products'
+    rounding, which may differ with the batch), for a fraction of the work: with a buffer of
+    tens of thousands of transitions and batches of 512, most of a batch was already rewarded
+    since the last reward update. (LDRE rewards change every ``ldre.update_interval`` steps, so
+    AILP gains nothing from this.)"""
+
+    def __init__(
+        self,
+        compute: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        version: Callable[[], int],
+        replay: ReplayBuffer,
+    ) -> None:
+        self.compute = compute
+        self.version = version
+        self.replay = replay
+        self.values = torch.zeros(replay.capacity, device=replay.device)
+        self.version_of = torch.full((replay.capacity,), -1, dtype=torch.long, device=replay.device)
+        """Per slot, the model version its value was computed under (-1: none)."""
+        self.seen = replay.adds
+
+    def _forget_rewritten(self) -> None:
+        new, cap = self.replay.adds - self.seen, self.replay.capacity
+        if new >= cap:
+            self.version_of.fill_(-1)
+        elif new > 0:
+            slots = torch.arange(self.replay.pos - new, self.replay.pos, device=self.version_of.device) % cap
+            self.version_of[slots] = -1
+        self.seen = self.replay.adds
+
+    @torch.no_grad()
+    def __call__(self, batch: Transitions) -> torch.Tensor:
+        self._forget_rewritten()
+        v = self.version()
+        stale = batch.idx[self.version_of.index_select(0, batch.idx) != v]
+        if stale.numel():
+            stale = torch.unique(stale)
+            obs, actions = self.replay.obs.index_select(0, stale), self.replay.actions.index_select(0, stale)
+            self.values[stale] = self.compute(obs, actions).to(self.values.dtype)
+            self.version_of[stale] = v
+        return self.values.index_select(0, batch.idx)
+
+    def state_dict(self) -> dict[str, Any]:
+        n = self.replay.size  # what a resumed run's batches would compute alike, kept so it need not
+        return {"values": self.values[:n].clone(), "version_of": self.version_of[:n].clone(), "seen": self.seen}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        n = len(state["values"])
+        self.values[:n] = state["values"].to(self.values.device)
+        self.version_of[:n] = state["version_of"].to(self.version_of.device)
+        self.seen = int(state["seen"])
 
 
 class StateEntropyReward:

@@ -2,9 +2,10 @@
 
 - The reward is an ensemble (``reward_ensemble.py``) trained only when new labels arrived
   (looked for every ``pebble.poll_interval`` steps), over all recent labels.
-- Relabelling: SAC's rewards are computed from the current ensemble when a batch is sampled.
-  The ensemble changes only at a reward update, so this *is* relabelling the whole replay
-  after each update, without its cost (``tests/learner/algorithms/test_pebble.py`` checks it).
+- Relabelling: SAC's rewards are those of the current ensemble, computed when a transition is
+  first sampled after a reward update and kept until the next (``rewards.CachedReward``). The
+  ensemble changes only at a reward update, so this *is* relabelling the whole replay after
+  each update, without its cost (``tests/learner/algorithms/test_pebble.py`` checks it).
 - Queries: the run's selector (disagreement or entropy) on each member's returns; the first
   round, before the reward was ever trained, is uniform (B-Pref).
 """
@@ -24,6 +25,7 @@ from backend.learner.algorithms.rounds import AsksPreferences
 from backend.learner.config import Method
 from backend.learner.expansion import Comparison
 from backend.learner.replay import Transitions
+from backend.learner.rewards import CachedReward
 
 if TYPE_CHECKING:
     from backend.learner.trainer import Trainer
@@ -46,11 +48,12 @@ class PEBBLE(AsksPreferences):
         env = trainer.env
         seed = int(np.random.SeedSequence([trainer.cfg.seed, 2]).generate_state(1)[0])
         self.ensemble = RewardEnsemble(env.obs_dim, env.act_dim, trainer.cfg.pebble, trainer.device, seed)
+        self._reward = CachedReward(self.ensemble.reward, lambda: self.ensemble.updates, trainer.replay)
         self.automatic: list[Comparison] = []
         """Preferences the method made itself (D-REX); never counted as a teacher's."""
 
     def reward(self, batch: Transitions) -> torch.Tensor:
-        return self.ensemble.reward(batch.obs, batch.actions)
+        return self._reward(batch)
 
     def on_step(self) -> None:
         if self.t.env_steps % self.t.cfg.pebble.poll_interval == 0:
@@ -85,10 +88,17 @@ class PEBBLE(AsksPreferences):
 
     def state_dict(self) -> dict[str, Any]:
         auto = [(p.first, p.second, p.target) for p in self.automatic]
-        return {"reward_ensemble": self.ensemble.state_dict(), "automatic": auto, **super().state_dict()}
+        return {
+            "reward_ensemble": self.ensemble.state_dict(),
+            "reward_cache": self._reward.state_dict(),
+            "automatic": auto,
+            **super().state_dict(),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.ensemble.load_state_dict(state["reward_ensemble"])
+        if "reward_cache" in state:  # else (older checkpoints) every reward is computed afresh
+            self._reward.load_state_dict(state["reward_cache"])
         # Checkpoints before responses were typed hold the label "first" or "second".
         legacy = {"first": 1.0, "second": 0.0}
         self.automatic = [

@@ -3,7 +3,11 @@ sampling-time rewards being the relabelled replay."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
+import pytest
 import torch
 
 from backend.learner.algorithms.reward_ensemble import RewardEnsemble
@@ -11,6 +15,7 @@ from backend.learner.config import PebbleConfig
 from backend.learner.expansion import Comparison
 from backend.learner.query import DisagreementSelector, EntropySelector
 from backend.learner.replay import ReplayBuffer
+from backend.learner.rewards import CachedReward
 from backend.learner.trajectory_store import TrajectoryStore
 from tests import factories as f
 
@@ -75,15 +80,22 @@ def test_sampling_time_rewards_are_the_relabelled_buffer() -> None:
         buf.add(rng.normal(size=4), rng.uniform(-1, 1, 2), rng.normal(size=4), False, 0.0)
     store = _store(6)
     ens = _ensemble()
+    cached = CachedReward(ens.reward, lambda: ens.updates, buf)  # what PEBBLE trains SAC on
     relabelled = torch.zeros(buf.capacity)
     for update in range(3):
         prefs = [Comparison(a, a + 1, 1.0 if (a + update) % 2 else 0.0) for a in range(5)]
         ens.train(prefs, store, rng)
-        for start in range(0, buf.size, 128):  # B-Pref relabels in chunks
-            end = min(buf.size, start + 128)
-            relabelled[start:end] = ens.reward(buf.obs[start:end], buf.actions[start:end])
-        t = buf.sample(64, rng)
-        torch.testing.assert_close(ens.reward(t.obs, t.actions), relabelled.index_select(0, t.idx))
+        for _ in range(2):
+            for start in range(0, buf.size, 128):  # B-Pref relabels in chunks
+                end = min(buf.size, start + 128)
+                relabelled[start:end] = ens.reward(buf.obs[start:end], buf.actions[start:end])
+            for _ in range(4):  # batches overlap: a cached reward must still be this update's
+                t = buf.sample(256, rng)
+                torch.testing.assert_close(ens.reward(t.obs, t.actions), relabelled.index_select(0, t.idx))
+                torch.testing.assert_close(cached(t), relabelled.index_select(0, t.idx))
+            for _ in range(150):  # new transitions under the same ensemble, overwriting the oldest once full
+                buf.add(rng.normal(size=4), rng.uniform(-1, 1, 2), rng.normal(size=4), False, 0.0)
+    assert buf.adds == 1400 > 2 * buf.capacity  # the ring wrapped: rewritten slots were recomputed
 
 
 def test_demonstrations_reach_a_method_only_when_it_reads_them(tmp_path: object) -> None:
@@ -134,3 +146,32 @@ def test_demonstrations_reach_a_method_only_when_it_reads_them(tmp_path: object)
     assert taken[Method.BC_PEBBLE] == (1, 1)
     assert taken[Method.PEBBLE] == (0, 0)
     assert taken[Method.AILP] == (1, 1)
+
+
+def test_cached_rewards_train_as_rewards_computed_for_every_batch(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The cache changes the work, not the learning: a fixed-seed run's first updates with each
+    batch's rewards computed afresh (as before the cache) give the same networks, to the
+    products' rounding (a reward computed in a batch of another size may differ in its last
+    bits, and SAC's updates carry that on), far below what the updates themselves moved."""
+    from backend.compose import build_trainer
+    from backend.learner.algorithms.pebble import PEBBLE
+    from backend.learner.config import Method
+    from tests.conftest import tiny_config
+
+    cfg = replace(tiny_config(tmp_path, method=Method.PEBBLE, steps=60),
+                  pebble=PebbleConfig(hidden_sizes=(16, 16), max_epochs=3, poll_interval=10))  # fmt: skip
+    start = [p.detach().clone() for p in build_trainer(cfg, None).sac.actor.parameters()]
+    cached = build_trainer(cfg, None)
+    cached.train()
+    monkeypatch.setattr(PEBBLE, "reward", lambda self, batch: self.ensemble.reward(batch.obs, batch.actions))
+    fresh = build_trainer(cfg, None)
+    fresh.train()
+    assert cached.algo.ensemble.updates == fresh.algo.ensemble.updates >= 1  # type: ignore[attr-defined]
+    with torch.no_grad():
+        pairs = [(s, c.detach(), f.detach()) for s, c, f in zip(start, cached.sac.actor.parameters(),
+                 fresh.sac.actor.parameters(), strict=True)]  # fmt: skip
+    moved = max(float((c - s).abs().max()) for s, c, _ in pairs)
+    apart = max(float((c - f).abs().max()) for _, c, f in pairs)
+    assert apart <= 1e-5 and apart < moved / 1000
