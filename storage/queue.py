@@ -49,13 +49,15 @@ def lock_open_run(session: Session, run_id: int) -> RunStatus:
     demonstration either reaches the learner's final state or is refused (the run has ended):
     never accepted and then left unused. Raises :class:`RunEnded` for an ended run.
 
-    The lock is shared (PostgreSQL's ``FOR SHARE``): feedback writes need not wait for each
-    other, only a change of the run's row (a completion, a transition, a claim) waits for them
-    all, and they for it. An exclusive lock made the teachers of one run queue behind each
-    other's commits. SQLite serialises every write transaction (BEGIN IMMEDIATE) anyway. Only
-    the status is read, as this runs on every answer; the row cannot change while it is held.
+    The lock is exclusive, so the teachers of one run also queue behind each other's answers.
+    A shared lock (``FOR SHARE``) spares them that wait, at the price of a PostgreSQL multixact
+    whenever two hold it; with 20 paced teachers on one run the two measured alike, within
+    this machine's spread from run to run (p99 of answer-then-next 51-88 ms either way,
+    ``bench/api_latency.py``), so the lock stays the one whose behaviour was known. SQLite
+    serialises every write transaction (BEGIN IMMEDIATE) anyway. Only the status is read, as
+    this runs on every answer; the row cannot change while it is held.
     """
-    status = session.scalars(select(Run.status).where(Run.id == run_id).with_for_update(read=True)).one()
+    status = session.scalars(select(Run.status).where(Run.id == run_id).with_for_update()).one()
     if status in TERMINAL_STATUSES:
         raise RunEnded(f"run {run_id} is {status.value}; it takes no more feedback")
     return status

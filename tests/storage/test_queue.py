@@ -242,29 +242,3 @@ def test_pausing_or_stopping_a_run_releases_its_leases(setup: Any, action: RunAc
         with transaction(factory) as s:
             request(s, s.get(Run, ids["run"]), RunAction.RESUME)
             assert lease_next(s, ids["t1"], [ids["run"]], 60) is not None
-
-
-def test_teachers_of_one_run_answer_without_waiting_for_each_other(setup: Any, database_url: str) -> None:
-    """Feedback writes share the run's row lock: a teacher whose answer is still being committed
-    holds back the learner's completion (test_run_states), not the other teachers."""
-    if not database_url.startswith("postgresql"):
-        pytest.skip("SQLite serialises every write transaction (BEGIN IMMEDIATE)")
-    factory, ids = setup
-    with transaction(factory) as s:
-        a = lease_next(s, ids["t1"], [ids["run"]], 60)
-        b = lease_next(s, ids["t2"], [ids["run"]], 60)
-    assert a is not None and b is not None
-    done: list[int] = []
-
-    def second_teacher() -> None:
-        with transaction(factory) as s:
-            done.append(answer(s, s.get(QueryRecord, b.id), ids["t2"], SECOND, 1, 100).label.id)
-
-    with transaction(factory) as s:
-        answer(s, s.get(QueryRecord, a.id), ids["t1"], FIRST, 1, 100)  # its transaction stays open
-        other = threading.Thread(target=second_teacher)
-        other.start()
-        other.join(5)
-        assert not other.is_alive() and len(done) == 1  # answered while the first was uncommitted
-    with transaction(factory) as s:
-        assert s.scalar(select(func.count()).select_from(LabelRecord)) == 2
