@@ -14,6 +14,7 @@ matplotlib.use("Agg")  # no display; chosen before pyplot is imported
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.artist import Artist
+from matplotlib.figure import Figure
 
 from backend.grid.results import METRIC_LABELS
 from backend.grid.stats import Estimate
@@ -62,14 +63,24 @@ def _panel(ax: plt.Axes, curves: Sequence[Curve], metric: str, fraction: bool, y
 
 def aggregate_figure(path: Path, title: str, curves: dict[str, list[Curve]], fraction: bool, subtitle: str) -> None:
     """One panel per metric: the IQM over tasks and seeds, with its 95 % stratified-bootstrap band."""
-    metrics = [m for m in curves if curves[m]]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(6.2 * len(metrics), 4.6), squeeze=False)
-    for ax, m in zip(axes[0], metrics, strict=True):
+    fig, panels = _metric_row([m for m in curves if curves[m]])
+    for ax, m in panels:
         _panel(ax, curves[m], m, fraction, f"IQM {METRIC_LABELS[m]}")
         ax.set_title(f"IQM {METRIC_LABELS[m]} (95 % CI)", fontsize=10)
-    handles, labels = axes[0][0].get_legend_handles_labels()
+    _save_row(fig, panels, path, f"{title}\n{subtitle}")
+
+
+def _metric_row(metrics: list[str]) -> tuple[Figure, list[tuple[plt.Axes, str]]]:
+    """A figure of one panel per metric, side by side."""
+    fig, axes = plt.subplots(1, len(metrics), figsize=(6.2 * len(metrics), 4.6), squeeze=False)
+    return fig, list(zip(axes[0], metrics, strict=True))
+
+
+def _save_row(fig: Figure, panels: list[tuple[plt.Axes, str]], path: Path, title: str) -> None:
+    """The first panel's legend under the row, the title above it; written and closed."""
+    handles, labels = panels[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False, fontsize=9)
-    fig.suptitle(f"{title}\n{subtitle}", fontsize=11)
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout(rect=(0, 0.1 if len(labels) <= 4 else 0.16, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -103,9 +114,8 @@ def profile_figure(path: Path, title: str, profiles: dict[str, list[Profile]], s
     """rliable's performance profiles, one panel per metric: the fraction of runs whose area under
     the curve exceeds τ, with its 95 % stratified-bootstrap band; a curve above another is better
     at every threshold."""
-    metrics = [m for m in profiles if profiles[m]]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(6.2 * len(metrics), 4.6), squeeze=False)
-    for ax, m in zip(axes[0], metrics, strict=True):
+    fig, panels = _metric_row([m for m in profiles if profiles[m]])
+    for ax, m in panels:
         for i, p in enumerate(profiles[m]):
             ax.plot(p.taus, p.fraction, color=f"C{i}", label=p.label)
             ax.fill_between(p.taus, p.low, p.high, color=f"C{i}", alpha=0.18)
@@ -114,12 +124,7 @@ def profile_figure(path: Path, title: str, profiles: dict[str, list[Profile]], s
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
         ax.set_title(f"Performance profile, {METRIC_LABELS[m]} (95 % CI)", fontsize=10)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), frameon=False, fontsize=9)
-    fig.suptitle(f"{title}\n{subtitle}", fontsize=11)
-    fig.tight_layout(rect=(0, 0.1 if len(labels) <= 4 else 0.16, 1, 1))
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save_row(fig, panels, path, f"{title}\n{subtitle}")
 
 
 def improvement_figure(

@@ -75,9 +75,8 @@ class Reach:
         median cell never reached it."""
         if not self.steps:
             return None
-        ordered = np.sort(np.array([np.inf if s is None else float(s) for s in self.steps]))
-        m = float(np.median(ordered))
-        return None if np.isinf(m) or np.isnan(m) else m
+        m = float(np.median([np.inf if s is None else float(s) for s in self.steps]))
+        return None if np.isinf(m) else m
 
     def __str__(self) -> str:
         m = self.median()
