@@ -13,8 +13,10 @@ from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
+from functools import cache
+from typing import Any
 
-from sqlalchemy import ColumnElement, and_, case, delete, func, select, true
+from sqlalchemy import BindParameter, ColumnElement, and_, bindparam, case, delete, func, select, true
 from sqlalchemy.orm import Session
 
 from storage.models import (
@@ -97,26 +99,38 @@ class TeacherProgress:
     """Pairs the learner asked in that round."""
 
 
+@cache
+def _progress_statement(scoped: bool, of_run: bool) -> Any:
+    """The teacher's (:user_id) standing labels over :run_ids (``scoped``) or all runs and, for
+    ``of_run``, :run_id's latest round, its size and its answered pairs: one statement, built
+    once (this runs on every /next)."""
+    labels = select(func.count()).where(standing(), LabelRecord.user_id == bindparam("user_id"))
+    if scoped:
+        labels = labels.where(LabelRecord.run_id.in_(bindparam("run_ids", expanding=True)))
+    if not of_run:
+        return labels
+    run: BindParameter[int] = bindparam("run_id")
+    latest = select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run).scalar_subquery()
+    return select(
+        labels.scalar_subquery(),
+        latest,
+        func.count(),
+        func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1))),
+    ).where(QueryRecord.run_id == run, QueryRecord.round == latest)
+
+
 def teacher_progress(
     session: Session, user_id: int, run_ids: Sequence[int] | None, run_id: int | None
 ) -> TeacherProgress:
     """The teacher's label count over ``run_ids`` (None: all runs), and the progress of
     ``run_id``'s latest round."""
-    labels = select(func.count()).where(standing(user_id=user_id))
-    if run_ids is not None:
-        labels = labels.where(LabelRecord.run_id.in_(run_ids))
+    params: dict[str, Any] = {"user_id": user_id, "run_ids": list(run_ids or ()), "run_id": run_id}
+    stmt = _progress_statement(run_ids is not None, run_id is not None)
     if run_id is None:
-        return TeacherProgress(labels=int(session.scalar(labels) or 0), round=None, round_answered=0, round_size=0)
-    # The count, the latest round and its progress in one statement: this runs on every /next.
-    latest = select(func.max(QueryRecord.round)).where(QueryRecord.run_id == run_id).scalar_subquery()
-    n_labels, rnd, size, done = session.execute(
-        select(
-            labels.scalar_subquery(),
-            latest,
-            func.count(),
-            func.count(case((QueryRecord.status == QueryStatus.ANSWERED, 1))),
-        ).where(QueryRecord.run_id == run_id, QueryRecord.round == latest)
-    ).one()
+        return TeacherProgress(
+            labels=int(session.scalar(stmt, params) or 0), round=None, round_answered=0, round_size=0
+        )
+    n_labels, rnd, size, done = session.execute(stmt, params).one()
     if rnd is None:
         return TeacherProgress(labels=int(n_labels or 0), round=None, round_answered=0, round_size=0)
     return TeacherProgress(labels=int(n_labels), round=int(rnd), round_answered=int(done), round_size=int(size))
@@ -213,16 +227,21 @@ class QueueTally:
     """Until the next query is ready (None: one is ready, or none is being made)."""
 
 
-def queue_tally(session: Session, run_ids: Sequence[int] | None) -> QueueTally:
-    """The queue over ``run_ids`` (None: every run), as a teacher waiting for a query sees it."""
+@cache
+def _tally_statement(scoped: bool) -> Any:
+    """Pending ready queries and open ones with a clip to render, over :run_ids (``scoped``) or
+    every run; built once, as this runs on every /next."""
     open_ = QueryRecord.status.in_(OPEN_QUERY_STATUSES)
     counts = select(
         func.count(case((and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)), 1))),
         func.count(case((and_(open_, QueryRecord.ready.is_(False)), 1))),
     ).where(open_)
-    if run_ids is not None:
-        counts = counts.where(QueryRecord.run_id.in_(run_ids))
-    row = session.execute(counts).one()
+    return counts.where(QueryRecord.run_id.in_(bindparam("run_ids", expanding=True))) if scoped else counts
+
+
+def queue_tally(session: Session, run_ids: Sequence[int] | None) -> QueueTally:
+    """The queue over ``run_ids`` (None: every run), as a teacher waiting for a query sees it."""
+    row = session.execute(_tally_statement(run_ids is not None), {"run_ids": list(run_ids or ())}).one()
     ready, rendering = int(row[0]), int(row[1])
     estimate, now_rendering = None, 0
     if rendering:

@@ -12,9 +12,10 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
+from functools import cache
 from typing import Any
 
-from sqlalchemy import ColumnElement, and_, func, or_, select, update
+from sqlalchemy import BindParameter, ColumnElement, Select, and_, bindparam, func, or_, select, update
 from sqlalchemy.orm import Session
 from sqlalchemy.orm.attributes import set_committed_value
 
@@ -42,6 +43,20 @@ class RunEnded(QueueConflict):
     """Feedback for a run that has ended (HTTP 409)."""
 
 
+_LOCK_RUN = select(Run.status).where(Run.id == bindparam("run_id")).with_for_update()
+_ANSWER = (
+    update(QueryRecord)
+    .where(
+        QueryRecord.id == bindparam("query_id"),
+        QueryRecord.status == QueryStatus.LEASED,
+        QueryRecord.leased_to == bindparam("user_id"),
+    )
+    .values(status=QueryStatus.ANSWERED, answered_at=bindparam("now"))
+    .execution_options(synchronize_session=False)
+)
+"""The answer's compare-and-set: only the query's holder answers it, once."""
+
+
 def lock_open_run(session: Session, run_id: int) -> RunStatus:
     """Lock the run until the transaction ends, for writing feedback to it; returns its status.
 
@@ -57,7 +72,7 @@ def lock_open_run(session: Session, run_id: int) -> RunStatus:
     serialises every write transaction (BEGIN IMMEDIATE) anyway. Only the status is read, as
     this runs on every answer; the row cannot change while it is held.
     """
-    status = session.scalars(select(Run.status).where(Run.id == run_id).with_for_update()).one()
+    status = session.scalars(_LOCK_RUN, {"run_id": run_id}).one()
     if status in TERMINAL_STATUSES:
         raise RunEnded(f"run {run_id} is {status.value}; it takes no more feedback")
     return status
@@ -70,7 +85,7 @@ def _mirror(obj: QueryRecord, **values: Any) -> None:
         set_committed_value(obj, key, value)
 
 
-def _available(now: datetime) -> ColumnElement[bool]:
+def _available(now: datetime | BindParameter[datetime]) -> ColumnElement[bool]:
     return or_(
         QueryRecord.status == QueryStatus.PENDING,
         and_(QueryRecord.status == QueryStatus.LEASED, QueryRecord.lease_expires_at < now),
@@ -82,9 +97,62 @@ LEASING_STATUSES = (RunStatus.QUEUED, RunStatus.RUNNING)
 (its leases were released when the admin asked), so nobody labels a run its admin has halted."""
 
 
-def _leasing_runs(run_ids: Sequence[int] | None) -> ColumnElement[bool]:
-    cond = Run.status.in_(LEASING_STATUSES)
-    return and_(cond, Run.id.in_(run_ids)) if run_ids is not None else cond
+# The two statements of every lease, built once with bound parameters: building a statement
+# costs about as much Python as running it, and this runs on every answer of every teacher.
+# ``scoped`` is whether the caller names its runs (:run_ids) or may lease from any (admin).
+def _leasing_ids(scoped: bool) -> Any:
+    cond: ColumnElement[bool] = Run.status.in_(LEASING_STATUSES)
+    if scoped:
+        cond = and_(cond, Run.id.in_(bindparam("run_ids", expanding=True)))
+    return select(Run.id).where(cond).scalar_subquery()
+
+
+@cache
+def _held_statement(scoped: bool) -> Select[int, int, bool]:
+    """The teacher's leases on leasing runs, and whether each is unexpired at :now."""
+    return (
+        select(QueryRecord.id, QueryRecord.run_id, QueryRecord.lease_expires_at >= bindparam("now"))
+        .where(
+            QueryRecord.leased_to == bindparam("user_id"),
+            QueryRecord.status == QueryStatus.LEASED,
+            QueryRecord.run_id.in_(_leasing_ids(scoped)),
+        )
+        .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+    )
+
+
+@cache
+def _lease_statement(scoped: bool) -> Any:
+    """Lease the highest-priority ready pair to :user_id until :expires, skipping the runs in
+    :full and the queries in :exclude; returns the leased row."""
+    available = _available(bindparam("now"))
+    # PostgreSQL locks the picked row (SKIP LOCKED: concurrent teachers take the next one
+    # instead of waiting), so the lease cannot miss; SQLite runs one write transaction at a time.
+    pick = (
+        select(QueryRecord.id)
+        .where(
+            QueryRecord.run_id.in_(_leasing_ids(scoped)),
+            QueryRecord.run_id.not_in(bindparam("full", expanding=True)),
+            QueryRecord.ready.is_(True),
+            available,
+            QueryRecord.id.not_in(bindparam("exclude", expanding=True)),
+        )
+        .order_by(QueryRecord.priority.desc(), QueryRecord.id)
+        .limit(1)
+        .with_for_update(skip_locked=True)
+        .scalar_subquery()
+    )
+    return (
+        update(QueryRecord)
+        .where(QueryRecord.id == pick, available)
+        .values(
+            status=QueryStatus.LEASED,
+            leased_to=bindparam("user_id"),
+            lease_expires_at=bindparam("expires"),
+            shown_at=func.coalesce(QueryRecord.shown_at, bindparam("now")),
+        )
+        .returning(QueryRecord)
+    )
 
 
 def lease_next(
@@ -103,18 +171,13 @@ def lease_next(
     and its lease), each write a compare-and-set."""
     now = utcnow()
     expires = now + timedelta(seconds=lease_seconds)
-    leasing = select(Run.id).where(_leasing_runs(run_ids)).scalar_subquery()
+    scoped = run_ids is not None
+    params: dict[str, Any] = {"now": now, "user_id": user_id}
+    if scoped:
+        params["run_ids"] = list(run_ids or ())
     # One read gives both what the teacher holds and how many unexpired leases per run: an
     # expired lease is anybody's, so it never counts towards the limit.
-    mine = session.execute(
-        select(QueryRecord.id, QueryRecord.run_id, QueryRecord.lease_expires_at >= now)
-        .where(
-            QueryRecord.leased_to == user_id,
-            QueryRecord.status == QueryStatus.LEASED,
-            QueryRecord.run_id.in_(leasing),
-        )
-        .order_by(QueryRecord.priority.desc(), QueryRecord.id)
-    ).all()
+    mine = session.execute(_held_statement(scoped), params).all()
     skip = set(exclude)
     for qid, _, _ in mine:
         if qid in skip:
@@ -129,33 +192,9 @@ def lease_next(
             return session.get(QueryRecord, qid, populate_existing=True)
     live = Counter(run_id for _, run_id, unexpired in mine if unexpired)
     full = [run_id for run_id, n in live.items() if n >= MAX_LEASES_PER_TEACHER]
-    # The pick and the lease in one statement. PostgreSQL locks the picked row (SKIP LOCKED:
-    # concurrent teachers take the next one instead of waiting), so the lease cannot miss;
-    # SQLite runs one write transaction at a time.
-    pick = (
-        select(QueryRecord.id)
-        .where(
-            QueryRecord.run_id.in_(leasing),
-            QueryRecord.run_id.not_in(full),
-            QueryRecord.ready.is_(True),
-            _available(now),
-            QueryRecord.id.not_in(list(exclude)),
-        )
-        .order_by(QueryRecord.priority.desc(), QueryRecord.id)
-        .limit(1)
-        .with_for_update(skip_locked=True)
-        .scalar_subquery()
-    )
     return session.scalars(
-        update(QueryRecord)
-        .where(QueryRecord.id == pick, _available(now))
-        .values(
-            status=QueryStatus.LEASED,
-            leased_to=user_id,
-            lease_expires_at=expires,
-            shown_at=func.coalesce(QueryRecord.shown_at, now),
-        )
-        .returning(QueryRecord),
+        _lease_statement(scoped),
+        {**params, "expires": expires, "full": full, "exclude": list(exclude)},
         execution_options={"synchronize_session": False},
     ).first()
 
@@ -201,12 +240,7 @@ def answer(
     now = utcnow()
     # The compare-and-set first: a query its holder still holds has no standing label (an undo
     # leases it back), so the label lookup is needed only to explain a refusal.
-    done = session.execute(
-        update(QueryRecord)
-        .where(QueryRecord.id == query.id, QueryRecord.status == QueryStatus.LEASED, QueryRecord.leased_to == user_id)
-        .values(status=QueryStatus.ANSWERED, answered_at=now)
-        .execution_options(synchronize_session=False)
-    )
+    done = session.execute(_ANSWER, {"query_id": query.id, "user_id": user_id, "now": now})
     if done.rowcount != 1:  # type: ignore[attr-defined]
         existing = session.scalars(select(LabelRecord).where(LabelRecord.query_id == query.id, standing())).first()
         if existing is not None and existing.user_id == user_id and existing.response == response:

@@ -91,6 +91,17 @@ class SAC:
     def update(self, batch: Batch) -> dict[str, float]:
         cfg = self.cfg
         temperature = self.temperature.detach()
+        metrics = self._critic_step(batch, temperature)
+        if self.updates % cfg.actor_update_interval == 0:
+            metrics.update(self._actor_step(batch, temperature))
+        if self.updates % cfg.target_update_interval == 0:
+            with torch.no_grad():
+                torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
+        self.updates += 1
+        return metrics
+
+    def _critic_step(self, batch: Batch, temperature: torch.Tensor) -> dict[str, float]:
+        cfg = self.cfg
         with torch.no_grad():
             next_a, next_logp = self.actor.sample(batch.next_obs, self.generator)
             target_q = self.critic_target(batch.next_obs, next_a).min(0).values - temperature * next_logp
@@ -100,30 +111,26 @@ class SAC:
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
-        metrics = {"train/critic_loss": critic_loss.item()}
+        return {"train/critic_loss": critic_loss.item()}
 
-        if self.updates % cfg.actor_update_interval == 0:
-            # The critic is frozen here so that backward computes no critic weight gradients.
-            self.critic.requires_grad_(False)
-            a, logp = self.actor.sample(batch.obs, self.generator)
-            q_pi = self.critic(batch.obs, a).min(0).values
-            self.critic.requires_grad_(True)
-            actor_loss = (temperature * logp - q_pi).mean()
-            # temperature is detached in the actor loss and logp in the temperature loss, so the sum's
-            # gradient is each loss's gradient on its own parameters.
-            temperature_loss = (self.log_temperature * (-logp.detach() - self.target_entropy)).mean()
-            self.actor_opt.zero_grad(set_to_none=True)
-            (actor_loss + temperature_loss).backward()
-            self.actor_opt.step()
-            metrics["train/actor_loss"] = actor_loss.item()
-            metrics["train/sac_temperature"] = float(temperature)
-            metrics["train/entropy"] = -logp.detach().mean().item()
-
-        if self.updates % cfg.target_update_interval == 0:
-            with torch.no_grad():
-                torch._foreach_lerp_(self._target_params, self._online_params, cfg.tau)
-        self.updates += 1
-        return metrics
+    def _actor_step(self, batch: Batch, temperature: torch.Tensor) -> dict[str, float]:
+        # The critic is frozen here so that backward computes no critic weight gradients.
+        self.critic.requires_grad_(False)
+        a, logp = self.actor.sample(batch.obs, self.generator)
+        q_pi = self.critic(batch.obs, a).min(0).values
+        self.critic.requires_grad_(True)
+        actor_loss = (temperature * logp - q_pi).mean()
+        # temperature is detached in the actor loss and logp in the temperature loss, so the sum's
+        # gradient is each loss's gradient on its own parameters.
+        temperature_loss = (self.log_temperature * (-logp.detach() - self.target_entropy)).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        (actor_loss + temperature_loss).backward()
+        self.actor_opt.step()
+        return {
+            "train/actor_loss": actor_loss.item(),
+            "train/sac_temperature": float(temperature),
+            "train/entropy": -logp.detach().mean().item(),
+        }
 
     def layout(self) -> dict[str, Any]:
         """The shape of this agent's state: saved state from another layout cannot be loaded."""
