@@ -122,6 +122,9 @@ def test_progress_counts_live_labels_and_the_latest_round(setup: Any, tmp_path: 
         assert (p.labels, p.round_answered) == (1, 2)
         assert teacher_progress(s, t2, [run], run).labels == 1
         assert teacher_progress(s, t1, [], None) == type(p)(labels=0, round=None, round_answered=0, round_size=0)
+        # Every shape of the prebuilt statement: all runs (admin) and no run named.
+        assert teacher_progress(s, t1, None, run) == p
+        assert teacher_progress(s, t1, None, None).labels == teacher_progress(s, t1, [run], None).labels == 1
         # A new round of the learner starts a new count.
         r = s.get(Run, run)
         assert r is not None
