@@ -16,7 +16,7 @@ from functools import cache
 from typing import Any
 
 from sqlalchemy import BindParameter, ColumnElement, Select, and_, bindparam, func, or_, select, update
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, lazyload
 from sqlalchemy.orm.attributes import set_committed_value
 
 from storage.events import add_event
@@ -152,6 +152,8 @@ def _lease_statement(scoped: bool) -> Any:
             shown_at=func.coalesce(QueryRecord.shown_at, bindparam("now")),
         )
         .returning(QueryRecord)
+        # Its clips are read with their trajectories by whoever shows it (one statement).
+        .options(lazyload(QueryRecord.items))
     )
 
 

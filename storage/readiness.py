@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from datetime import timedelta
 
-from sqlalchemy import ColumnElement, exists, select, update
+from sqlalchemy import ColumnElement, bindparam, exists, select, update
 from sqlalchemy.orm import Session, aliased
 
 from storage.events import add_event
@@ -31,6 +31,20 @@ CLIP = aliased(TrajectoryRecord, name="clip")
 def query_clip_ids(q: QueryRecord) -> list[int]:
     """The trajectories a query shows, in order (left to right)."""
     return [item.trajectory_id for item in q.items]
+
+
+_QUERY_TRAJECTORIES = (
+    select(TrajectoryRecord)
+    .join(QueryItem, QueryItem.trajectory_id == TrajectoryRecord.id)
+    .where(QueryItem.query_id == bindparam("query_id"))
+    .order_by(QueryItem.position)
+)
+
+
+def query_trajectories(session: Session, query_id: int) -> list[TrajectoryRecord]:
+    """The trajectories a query shows, in order, in one statement (whether or not the query's
+    items are loaded: every pair a teacher is shown goes through here)."""
+    return list(session.scalars(_QUERY_TRAJECTORIES, {"query_id": query_id}))
 
 
 def _clips_where(condition: ColumnElement[bool]) -> ColumnElement[bool]:

@@ -63,7 +63,7 @@ from storage.models import (
     TrajectoryRecord,
 )
 from storage.queue import QueueConflict, answer, lease_next, release_leases, undo_last
-from storage.readiness import query_clip_ids
+from storage.readiness import query_clip_ids, query_trajectories
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[IdText | None, Query(description="Only this run")]
@@ -106,15 +106,14 @@ def _explanation(session: Session, q: QueryRecord, caller: Caller) -> Explanatio
 
 
 def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRecord, caller: Caller) -> QueryOut:
-    ids = query_clip_ids(q)
-    trajs = {t.id: t for t in session.scalars(select(TrajectoryRecord).where(TrajectoryRecord.id.in_(ids)))}
+    clips = query_trajectories(session, q.id)
     return QueryOut(
         id=q.id,
         run_id=q.run_id,
         round=q.round,
         status=q.status,
         kind=FeedbackKind(q.kind),
-        clips=[_clip(request, signer, trajs[tid], caller) for tid in ids],
+        clips=[_clip(request, signer, rec, caller) for rec in clips],
         rating_scale=list(RATING_SCALE),
         lease_expires_at=q.lease_expires_at if q.leased_to == caller.user.id else None,
         explanation=_explanation(session, q, caller),
