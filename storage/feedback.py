@@ -34,6 +34,17 @@ from storage.models import (
 from storage.readiness import OPEN_QUERY_STATUSES, RECLAIM_AFTER, query_clip_ids
 
 
+def in_scope(run_id: Any) -> ColumnElement[bool]:
+    """``run_id`` among the :run_ids of a statement built once (an expanding parameter, given by
+    :func:`scope_params`): the runs a caller may see, for the statements of every request."""
+    return run_id.in_(bindparam("run_ids", expanding=True))
+
+
+def scope_params(run_ids: Sequence[int] | None) -> dict[str, Any]:
+    """The :run_ids of :func:`in_scope` (none when the caller sees every run)."""
+    return {} if run_ids is None else {"run_ids": list(run_ids)}
+
+
 def standing(run_id: int | None = None, user_id: int | None = None) -> ColumnElement[bool]:
     """Labels that stand (not taken back), of the run and the teacher if given."""
     cond: ColumnElement[bool] = LabelRecord.retracted_at.is_(None)
@@ -106,7 +117,7 @@ def _progress_statement(scoped: bool, of_run: bool) -> Any:
     once (this runs on every /next)."""
     labels = select(func.count()).where(standing(), LabelRecord.user_id == bindparam("user_id"))
     if scoped:
-        labels = labels.where(LabelRecord.run_id.in_(bindparam("run_ids", expanding=True)))
+        labels = labels.where(in_scope(LabelRecord.run_id))
     if not of_run:
         return labels
     run: BindParameter[int] = bindparam("run_id")
@@ -124,7 +135,7 @@ def teacher_progress(
 ) -> TeacherProgress:
     """The teacher's label count over ``run_ids`` (None: all runs), and the progress of
     ``run_id``'s latest round."""
-    params: dict[str, Any] = {"user_id": user_id, "run_ids": list(run_ids or ()), "run_id": run_id}
+    params: dict[str, Any] = {"user_id": user_id, "run_id": run_id, **scope_params(run_ids)}
     stmt = _progress_statement(run_ids is not None, run_id is not None)
     if run_id is None:
         return TeacherProgress(
@@ -236,12 +247,12 @@ def _tally_statement(scoped: bool) -> Any:
         func.count(case((and_(QueryRecord.status == QueryStatus.PENDING, QueryRecord.ready.is_(True)), 1))),
         func.count(case((and_(open_, QueryRecord.ready.is_(False)), 1))),
     ).where(open_)
-    return counts.where(QueryRecord.run_id.in_(bindparam("run_ids", expanding=True))) if scoped else counts
+    return counts.where(in_scope(QueryRecord.run_id)) if scoped else counts
 
 
 def queue_tally(session: Session, run_ids: Sequence[int] | None) -> QueueTally:
     """The queue over ``run_ids`` (None: every run), as a teacher waiting for a query sees it."""
-    row = session.execute(_tally_statement(run_ids is not None), {"run_ids": list(run_ids or ())}).one()
+    row = session.execute(_tally_statement(run_ids is not None), scope_params(run_ids)).one()
     ready, rendering = int(row[0]), int(row[1])
     estimate, now_rendering = None, 0
     if rendering:

@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session, lazyload
 from sqlalchemy.orm.attributes import set_committed_value
 
 from storage.events import add_event
-from storage.feedback import standing
+from storage.feedback import in_scope, scope_params, standing
 from storage.models import (
     TERMINAL_STATUSES,
     LabelRecord,
@@ -103,7 +103,7 @@ LEASING_STATUSES = (RunStatus.QUEUED, RunStatus.RUNNING)
 def _leasing_ids(scoped: bool) -> Any:
     cond: ColumnElement[bool] = Run.status.in_(LEASING_STATUSES)
     if scoped:
-        cond = and_(cond, Run.id.in_(bindparam("run_ids", expanding=True)))
+        cond = and_(cond, in_scope(Run.id))
     return select(Run.id).where(cond).scalar_subquery()
 
 
@@ -174,9 +174,7 @@ def lease_next(
     now = utcnow()
     expires = now + timedelta(seconds=lease_seconds)
     scoped = run_ids is not None
-    params: dict[str, Any] = {"now": now, "user_id": user_id}
-    if scoped:
-        params["run_ids"] = list(run_ids or ())
+    params: dict[str, Any] = {"now": now, "user_id": user_id, **scope_params(run_ids)}
     # One read gives both what the teacher holds and how many unexpired leases per run: an
     # expired lease is anybody's, so it never counts towards the limit.
     mine = session.execute(_held_statement(scoped), params).all()

@@ -63,7 +63,7 @@ from storage.models import (
     TrajectoryRecord,
 )
 from storage.queue import QueueConflict, answer, lease_next, release_leases, undo_last
-from storage.readiness import query_clip_ids, query_trajectories
+from storage.readiness import query_trajectories
 
 router = APIRouter(prefix="/queries", tags=["queries"], responses=ERROR_RESPONSES)
 RunFilter = Annotated[IdText | None, Query(description="Only this run")]
@@ -279,9 +279,7 @@ def query_rewards(query_id: int, session: SessionDep, caller: CallerDep, artifac
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only oracle tokens may read true rewards")
     q = _query_for(session, caller, query_id)
     out = []
-    for tid in query_clip_ids(q):
-        rec = session.get(TrajectoryRecord, tid)
-        assert rec is not None
+    for rec in query_trajectories(session, q.id):
         traj = load_trajectories(artifacts.path(rec.array_path))[0][0]
         out.append([float(r) for r in traj.rewards])
     return QueryRewards(query_id=q.id, clips=out)
