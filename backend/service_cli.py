@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import os
@@ -68,6 +69,14 @@ def _settings(args: argparse.Namespace) -> Any:
         raise ConfigError(f"{str(err['loc'][0]).upper()}: {err['msg']}") from None
 
 
+def _freeze_startup_heap() -> None:
+    """Move what start-up allocated (torch, scipy, the app: some 330,000 tracked objects) out of
+    the collector's reach. A full collection otherwise walks all of them with the GIL held: a
+    stall of 100-180 ms for every request in flight, each time one runs (docs/architecture.md)."""
+    gc.collect()
+    gc.freeze()
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -84,6 +93,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
             name = f"{os.uname().nodename}-serve-{i}"
             cmd = [sys.executable, "-m", "backend.cli", "worker", "--name", name, "--parent-pid", str(os.getpid())]
             procs.append(subprocess.Popen(cmd))
+        _freeze_startup_heap()
         try:
             yield
         finally:

@@ -12,6 +12,7 @@ from urllib.parse import urlencode
 
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
+from starlette.applications import Starlette
 from starlette.requests import Request
 
 from backend.service.schemas import TokenOut
@@ -107,7 +108,7 @@ class ClipSigner:
         from the request's Host header: a forged Host would get a valid signature on a foreign
         host."""
         expires, sig = self.sign(trajectory_id, token_id)
-        path = request.scope.get("root_path", "") + request.app.url_path_for("get_clip", trajectory_id=trajectory_id)
+        path = request.scope.get("root_path", "") + _clip_path(request.app).format(trajectory_id)
         return f"{path}?{urlencode({'expires': expires, 'tok': token_id, 'sig': sig})}"
 
     def pseudonym(self, user_id: int) -> str:
@@ -122,6 +123,19 @@ class ClipSigner:
     def verify(self, trajectory_id: int, expires: int, token_id: int, signature: str) -> bool:
         return expires >= time.time() and hmac.compare_digest(self._mac(trajectory_id, expires, token_id).encode(),
                                                               signature.encode())  # fmt: skip
+
+
+_SENTINEL_ID = 9_876_543_210_123
+
+
+def _clip_path(app: Starlette) -> str:
+    """The clip route's path with ``{}`` for its id, resolved once per app (kept in its state):
+    ``url_path_for`` walks every route, and this runs for every clip of every query shown."""
+    path: str | None = getattr(app.state, "clip_path", None)
+    if path is None:
+        path = app.url_path_for("get_clip", trajectory_id=_SENTINEL_ID).replace(str(_SENTINEL_ID), "{}")
+        app.state.clip_path = path
+    return path
 
 
 def token_live(session: Session, token_id: int) -> bool:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from dataclasses import dataclass, replace
 from typing import Annotated
 
@@ -14,6 +14,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BeforeValidator, Field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 from starlette.convertors import IntegerConvertor, register_url_convertor
 
 from backend.service.auth import ClipSigner, hash_token, token_for
@@ -22,10 +23,26 @@ from storage.artifacts import ArtifactStore
 from storage.models import Role, Run, RunAccess, User
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    factory = request.app.state.sessionmaker
-    with factory() as session, session.begin():
+def _end(session: Session, commit: bool) -> None:
+    try:
+        if commit:
+            session.commit()
+    finally:
+        session.close()  # rolls back what was not committed
+
+
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    # Async, so that FastAPI opens the session in the event loop: a session connects at its first
+    # statement, not here, and a hop to the thread pool per request is felt under load. Its end
+    # (the commit) does I/O, and goes to the thread pool.
+    session: Session = request.app.state.sessionmaker()
+    session.begin()
+    try:
         yield session
+    except BaseException:
+        await run_in_threadpool(_end, session, False)
+        raise
+    await run_in_threadpool(_end, session, True)
 
 
 # scope="function": the transaction commits before the response is sent, so an acknowledged
@@ -122,11 +139,13 @@ class CallerCache:
             self._entries[token] = (time.monotonic() + self.ttl, caller, run_ids)
 
 
-def get_caller(
+async def get_caller(
     request: Request,
     session: SessionDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> Caller:
+    # Async: a cached token is answered in the event loop; only a miss reads the database, in
+    # the thread pool.
     if credentials is None or credentials.scheme.lower() != "bearer":
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED, "missing bearer token", headers={"WWW-Authenticate": "Bearer"}
@@ -138,7 +157,7 @@ def get_caller(
         caller, runs = hit
         session.info["ailp_runs"] = (caller.user.id, runs)
         return caller
-    found = caller_of(session, credentials.credentials)
+    found = await run_in_threadpool(caller_of, session, credentials.credentials)
     if found is None:
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED, "invalid, expired or revoked token", headers={"WWW-Authenticate": "Bearer"}
@@ -166,7 +185,7 @@ def caller_of(session: Session, token: str) -> tuple[Caller, list[int] | None] |
 CallerDep = Annotated[Caller, Depends(get_caller)]
 
 
-def require_admin(caller: CallerDep) -> Caller:
+async def require_admin(caller: CallerDep) -> Caller:
     if not caller.is_admin:
         raise HTTPException(status.HTTP_403_FORBIDDEN, "only the admin may do this")
     return caller
