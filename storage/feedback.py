@@ -135,16 +135,21 @@ def teacher_progress(
 ) -> TeacherProgress:
     """The teacher's label count over ``run_ids`` (None: all runs), and the progress of
     ``run_id``'s latest round."""
-    params: dict[str, Any] = {"user_id": user_id, "run_id": run_id, **scope_params(run_ids)}
     stmt = _progress_statement(run_ids is not None, run_id is not None)
-    if run_id is None:
-        return TeacherProgress(
-            labels=int(session.scalar(stmt, params) or 0), round=None, round_answered=0, round_size=0
-        )
-    n_labels, rnd, size, done = session.execute(stmt, params).one()
-    if rnd is None:
-        return TeacherProgress(labels=int(n_labels or 0), round=None, round_answered=0, round_size=0)
-    return TeacherProgress(labels=int(n_labels), round=int(rnd), round_answered=int(done), round_size=int(size))
+    return _progress_of(session.execute(stmt, _progress_params(user_id, run_ids, run_id)).one())
+
+
+def _progress_params(user_id: int, run_ids: Sequence[int] | None, run_id: int | None) -> dict[str, Any]:
+    return {"user_id": user_id, "run_id": run_id, **scope_params(run_ids)}
+
+
+def _progress_of(row: Sequence[Any]) -> TeacherProgress:
+    """A row of :func:`_progress_statement`: the label count, then (of a run) its latest round,
+    that round's size and its answered pairs."""
+    n_labels = int(row[0] or 0)
+    if len(row) == 1 or row[1] is None:
+        return TeacherProgress(labels=n_labels, round=None, round_answered=0, round_size=0)
+    return TeacherProgress(labels=n_labels, round=int(row[1]), round_answered=int(row[3]), round_size=int(row[2]))
 
 
 def clips_waiting(session: Session, run_id: int) -> int:
@@ -253,7 +258,29 @@ def _tally_statement(scoped: bool) -> Any:
 def queue_tally(session: Session, run_ids: Sequence[int] | None) -> QueueTally:
     """The queue over ``run_ids`` (None: every run), as a teacher waiting for a query sees it."""
     row = session.execute(_tally_statement(run_ids is not None), scope_params(run_ids)).one()
-    ready, rendering = int(row[0]), int(row[1])
+    return _tally_of(session, run_ids, int(row[0]), int(row[1]))
+
+
+def queue_and_progress(
+    session: Session, user_id: int, run_ids: Sequence[int] | None, run_id: int | None
+) -> tuple[QueueTally, TeacherProgress]:
+    """:func:`queue_tally` and :func:`teacher_progress` in one statement (both are on every
+    /next); a queue still rendering is then looked into further, as by :func:`queue_tally`."""
+    stmt = _queue_and_progress_statement(run_ids is not None, run_id is not None)
+    row = session.execute(stmt, _progress_params(user_id, run_ids, run_id)).one()
+    return _tally_of(session, run_ids, int(row[0]), int(row[1])), _progress_of(row[2:])
+
+
+@cache
+def _queue_and_progress_statement(scoped: bool, of_run: bool) -> Any:
+    # Both are one-row aggregates: joined on nothing, one row, the tally's columns first.
+    tally, progress = _tally_statement(scoped).subquery(), _progress_statement(scoped, of_run).subquery()
+    return select(tally, progress).select_from(tally.join(progress, true()))
+
+
+def _tally_of(session: Session, run_ids: Sequence[int] | None, ready: int, rendering: int) -> QueueTally:
+    """The tally of ``ready`` and ``rendering`` queries, with, while clips render, how many are
+    being rendered now and an estimate of the wait."""
     estimate, now_rendering = None, 0
     if rendering:
         busy = select(func.count()).where(

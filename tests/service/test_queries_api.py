@@ -220,11 +220,12 @@ def test_clip_urls_never_take_their_host_from_the_request(api: Any) -> None:
         assert api.client.get(clip["url"]).status_code == 200
 
 
-def test_an_answer_and_the_next_pair_take_ten_statements(api: Any) -> None:
-    """The request every teacher sends after every answer: each statement costs the app and a
+def test_an_answer_and_the_next_pair_take_nine_statements(api: Any) -> None:
+    """What a teacher's client asks after every answer: each statement costs the app and a
     round trip to the database, and 20 teachers' p99 is what they add up to
-    (bench/api_latency.py). It took 17 before the lease became one compare-and-set, and 11
-    before the next pair's clips were read with their trajectories in one statement."""
+    (bench/api_latency.py). It took 17 before the lease became one compare-and-set, 11 before
+    the next pair's clips were read with their trajectories in one statement, and 10 before the
+    queue and the teacher's progress were read in one."""
     engine = api.factory.kw["bind"]
     q = api.get("/api/queries/next", "teacher").json()["query"]
     statements: list[str] = []
@@ -239,4 +240,4 @@ def test_an_answer_and_the_next_pair_take_ten_statements(api: Any) -> None:
         event.remove(engine, "before_cursor_execute", count)
     assert r.status_code == 200 and r.json()["next"]["query"]["id"] != q["id"]
     sql = [s for s in statements if not s.startswith("BEGIN")]
-    assert len(sql) <= 10, "\n".join(sql)
+    assert len(sql) <= 9, "\n".join(sql)

@@ -9,7 +9,7 @@ from sqlalchemy import func, select, update
 
 from storage.artifacts import ArtifactStore
 from storage.db import transaction
-from storage.feedback import teacher_progress
+from storage.feedback import queue_and_progress, queue_tally, teacher_progress
 from storage.models import LabelRecord, QueryRecord, QueryStatus, Role, Run, RunStatus, User, utcnow
 from storage.queue import (
     QueueConflict,
@@ -132,6 +132,29 @@ def test_progress_counts_live_labels_and_the_latest_round(setup: Any, tmp_path: 
     with transaction(factory) as s:
         p = teacher_progress(s, t1, [run], run)
         assert (p.labels, p.round, p.round_answered, p.round_size) == (1, 1, 0, 1)
+
+
+def test_queue_and_progress_in_one_statement_agree_with_each_on_its_own(setup: Any) -> None:
+    factory, ids = setup
+    run, t1 = ids["run"], ids["t1"]
+
+    def check(expect_ready: int, expect_rendering: int) -> None:
+        with transaction(factory) as s:
+            for scope in (None, [run], []):
+                for of_run in (run, None):
+                    both = queue_and_progress(s, t1, scope, of_run)
+                    assert both == (queue_tally(s, scope), teacher_progress(s, t1, scope, of_run))
+            tally, progress = queue_and_progress(s, t1, [run], run)
+            assert (tally.ready, tally.rendering, progress.labels) == (expect_ready, expect_rendering, 1)
+
+    with transaction(factory) as s:
+        q = lease_next(s, t1, [run], 60)
+        assert q is not None
+        answer(s, q, t1, FIRST, 1, 5)
+    check(3, 0)
+    with transaction(factory) as s:  # a pair whose clips are still rendering: the tally looks further
+        s.execute(update(QueryRecord).where(QueryRecord.id == ids["queries"][0]).values(ready=False))
+    check(2, 1)
 
 
 def test_ended_runs_leave_the_queue(setup: Any) -> None:

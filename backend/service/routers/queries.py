@@ -54,7 +54,7 @@ from backend.service.schemas import (
 )
 from backend.settings import Settings
 from storage.db import no_flush_wait
-from storage.feedback import queue_tally, teacher_progress
+from storage.feedback import QueueTally, TeacherProgress, queue_and_progress, teacher_progress
 from storage.models import (
     TERMINAL_STATUSES,
     LabelRecord,
@@ -120,8 +120,7 @@ def query_out(request: Request, session: Session, signer: ClipSigner, q: QueryRe
     )
 
 
-def _queue_state(session: Session, run_ids: list[int] | None) -> QueueState:
-    t = queue_tally(session, run_ids)
+def _queue_state(t: QueueTally) -> QueueState:
     return QueueState(
         ready=t.ready, rendering=t.rendering, rendering_now=t.rendering_now, estimate_seconds=t.estimate_seconds
     )
@@ -140,11 +139,20 @@ def _subject_run(session: Session, allowed: list[int] | None, run_id: int | None
     return ids[0] if len(ids) == 1 else None
 
 
-def _progress(session: Session, caller: Caller, allowed: list[int] | None, run_id: int | None) -> LabelProgress:
+def _progress_run(allowed: list[int] | None, run_id: int | None) -> int | None:
+    """The run whose latest round a teacher's progress shows: the one asked about, or their
+    only one."""
     if run_id is None and allowed is not None and len(allowed) == 1:
-        run_id = allowed[0]
-    p = teacher_progress(session, caller.user.id, allowed, run_id)
+        return allowed[0]
+    return run_id
+
+
+def _label_progress(p: TeacherProgress) -> LabelProgress:
     return LabelProgress(labels=p.labels, round=p.round, round_answered=p.round_answered, round_size=p.round_size)
+
+
+def _progress(session: Session, caller: Caller, allowed: list[int] | None, run_id: int | None) -> LabelProgress:
+    return _label_progress(teacher_progress(session, caller.user.id, allowed, _progress_run(allowed, run_id)))
 
 
 @router.get("/progress", summary="The caller's label count and the progress of the run's latest round")
@@ -177,11 +185,14 @@ def _next(
 ) -> NextQuery:
     allowed = _scope(session, caller, run_id)
     q = lease_next(session, caller.user.id, allowed, settings.lease_seconds, exclude or ())
+    shown = query_out(request, session, signer, q, caller) if q is not None else None
+    of_run = _progress_run(allowed, run_id if run_id is not None or q is None else q.run_id)
+    tally, progress = queue_and_progress(session, caller.user.id, allowed, of_run)
     return NextQuery(
-        query=query_out(request, session, signer, q, caller) if q is not None else None,
+        query=shown,
         run_id=_subject_run(session, allowed, run_id, q),
-        queue=_queue_state(session, allowed),
-        progress=_progress(session, caller, allowed, run_id if run_id is not None or q is None else q.run_id),
+        queue=_queue_state(tally),
+        progress=_label_progress(progress),
     )
 
 
