@@ -8,9 +8,13 @@ learning curves of both.
 
 from __future__ import annotations
 
+import logging
+
 import torch
 
 from backend.learner.config import Precision
+
+log = logging.getLogger(__name__)
 
 
 def native_bfloat16(device: torch.device) -> bool:
@@ -27,6 +31,14 @@ def native_bfloat16(device: torch.device) -> bool:
 def compute_dtype(precision: Precision, device: torch.device) -> torch.dtype:
     """The dtype of hidden-layer matrix products for ``precision`` on ``device``."""
     if precision is Precision.BFLOAT16:
+        if not native_bfloat16(device):
+            # Emulated products: a batched critic product took 113 ms against 1.7 ms in float32
+            # on an AVX2-only CPU (bench/profile_step.py). Asked for, so kept, but said.
+            log.warning(
+                "sac.precision=bfloat16 on %s, which has no native bfloat16 products: they are emulated, "
+                "many times slower than float32 ('auto' would take float32 here)",
+                device,
+            )
         return torch.bfloat16
     if precision is Precision.AUTO and native_bfloat16(device):
         return torch.bfloat16

@@ -1,6 +1,10 @@
+import logging
+
 import numpy as np
+import pytest
 import torch
 
+from backend.learner import precision
 from backend.learner.config import Precision, SACConfig
 from backend.learner.networks import SquashedGaussianActor, TwinCritic
 from backend.learner.precision import compute_dtype, native_bfloat16
@@ -84,6 +88,23 @@ def test_precision_resolves_to_the_products_dtype() -> None:
     expected = torch.bfloat16 if native_bfloat16(cpu) else torch.float32
     assert compute_dtype(Precision.AUTO, cpu) == expected
     assert SAC(6, 2, SACConfig(hidden_sizes=(8,)), cpu, seed=0).compute_dtype == expected
+
+
+def test_bfloat16_asked_for_where_it_is_emulated_is_kept_and_said(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    cpu = torch.device("cpu")
+    for native in (True, False):
+        # The CPU's features are fixed on a machine: both answers of the probe are tried here.
+        monkeypatch.setattr(precision, "native_bfloat16", lambda _device, n=native: n)
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger=precision.__name__):
+            assert compute_dtype(Precision.BFLOAT16, cpu) == torch.bfloat16
+            assert compute_dtype(Precision.AUTO, cpu) == (torch.bfloat16 if native else torch.float32)
+            assert compute_dtype(Precision.FLOAT32, cpu) == torch.float32
+        warned = [r.getMessage() for r in caplog.records]
+        assert warned == ([] if native else [warned[0]])
+        assert native or ("sac.precision=bfloat16" in warned[0] and "emulated" in warned[0])
 
 
 def test_bf16_networks_keep_float32_outputs_and_weights() -> None:
