@@ -6,6 +6,10 @@ pairs, and times answer-then-next-query round trips from N concurrent teacher th
     .venv/bin/python bench/api_latency.py --teachers 20 --rounds 30
     .venv/bin/python bench/api_latency.py --explanation off on --out bench/results/strip_cost.json
 
+``--pg-synchronous-commit off`` runs PostgreSQL without waiting for the disk's flush at commit:
+a diagnosis of how much of the tail is the flush, never a setting for a service (an acknowledged
+answer could be lost).
+
 ``--explanation on`` stores with every pair the learner's explanation (the label page's strip:
 2 clips x 250 steps of reward, the prediction and the selection score) and lets teachers see it
 (``feedback.show_prediction``), so the cost of serving the strip is the difference.
@@ -199,6 +203,12 @@ def main() -> None:
         choices=["off", "on"],
         help="serve each pair without, or with, the learner's explanation (the strip)",
     )
+    p.add_argument(
+        "--pg-synchronous-commit",
+        choices=["on", "off"],
+        default="on",
+        help="diagnosis only: off measures PostgreSQL without the commit's disk flush",
+    )
     p.add_argument("--out", default=str(ROOT / "bench" / "results" / "api_latency.json"))
     args = p.parse_args()
     results = []
@@ -207,7 +217,10 @@ def main() -> None:
     ]
     for kind, think, combined, explain in grid:
         with tempfile.TemporaryDirectory() as d, scratch_database(kind, Path(d)) as url:
+            if kind == "postgresql" and args.pg_synchronous_commit == "off":
+                url = url.replace("?options=", "?options=-csynchronous_commit%3Doff%20")
             results.append(measure(kind, url, args.teachers, args.rounds, think, combined, Path(d), explain == "on"))
+            results[-1]["synchronous_commit"] = args.pg_synchronous_commit if kind == "postgresql" else None
         print(json.dumps(results[-1]))
     Path(args.out).write_text(json.dumps({"machine": machine_info(), "results": results}, indent=2) + "\n")
 
