@@ -104,6 +104,7 @@ def _teacher(
     seed: int,
     combined: bool,
     server: list[float],
+    calls: list[tuple[float, float]],
 ) -> None:
     rng = np.random.default_rng(seed)
     with httpx.Client(base_url=api, headers={"Authorization": f"Bearer {token}"}, timeout=30) as c:
@@ -125,8 +126,10 @@ def _teacher(
                 q = r.json()["next"]["query"]
                 continue
             r = c.post(f"/api/queries/{q['id']}/answer", json=body)
+            t1 = time.perf_counter()
             nxt = c.get("/api/queries/next")
             out.append(time.perf_counter() - t0)
+            calls.append((t1 - t0, out[-1] - (t1 - t0)))
             server.append(_server_ms(r, nxt))
             if r.status_code != 200 or nxt.status_code != 200:
                 errors.append(f"{r.status_code} {nxt.status_code}")
@@ -149,8 +152,9 @@ def measure(
         lat: list[float] = []
         errors: list[str] = []
         server: list[float] = []
+        calls: list[tuple[float, float]] = []
         threads = [
-            threading.Thread(target=_teacher, args=(api, t, rounds, lat, errors, think_ms, i, combined, server))
+            threading.Thread(target=_teacher, args=(api, t, rounds, lat, errors, think_ms, i, combined, server, calls))
             for i, t in enumerate(tokens)
         ]
         t0 = time.perf_counter()
@@ -181,6 +185,21 @@ def measure(
         "server_p50_ms": round(float(np.percentile(server, 50)), 1),
         "server_p99_ms": round(float(np.percentile(server, 99)), 1),
         "answers_per_second": round(len(lat) / wall, 1),
+        # Each call of the pair on its own: the label page shows the prefetched pair once its
+        # answer is saved, and fetches the next one behind it.
+        **_per_call(calls),
+    }
+
+
+def _per_call(calls: list[tuple[float, float]]) -> dict[str, float]:
+    if not calls:
+        return {}
+    answer_ms, next_ms = (np.array(c) * 1000 for c in zip(*calls, strict=True))
+    return {
+        "answer_p50_ms": round(float(np.percentile(answer_ms, 50)), 1),
+        "answer_p99_ms": round(float(np.percentile(answer_ms, 99)), 1),
+        "next_p50_ms": round(float(np.percentile(next_ms, 50)), 1),
+        "next_p99_ms": round(float(np.percentile(next_ms, 99)), 1),
     }
 
 

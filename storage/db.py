@@ -75,8 +75,9 @@ def no_flush_wait(session: Session) -> None:
     (PostgreSQL's ``synchronous_commit = off``, for this transaction only): for work a crash may
     lose without harm, such as a lease on a query, which then returns to the queue. Never for a
     transaction that holds feedback."""
-    if session.get_bind().dialect.name == "postgresql":
-        session.execute(text("SET LOCAL synchronous_commit = off"))
+    conn = session.connection()
+    if conn.dialect.name == "postgresql":
+        conn.exec_driver_sql("SET LOCAL synchronous_commit = off")
 
 
 @contextmanager

@@ -15,7 +15,7 @@ from datetime import datetime, timedelta
 from functools import cache
 from typing import Any
 
-from sqlalchemy import BindParameter, ColumnElement, Select, and_, bindparam, func, or_, select, update
+from sqlalchemy import BindParameter, ColumnElement, Select, and_, bindparam, func, insert, or_, select, update
 from sqlalchemy.orm import Session, lazyload
 from sqlalchemy.orm.attributes import set_committed_value
 
@@ -55,6 +55,7 @@ _ANSWER = (
     .execution_options(synchronize_session=False)
 )
 """The answer's compare-and-set: only the query's holder answers it, once."""
+_INSERT_LABEL = insert(LabelRecord).returning(LabelRecord)
 
 
 def lock_open_run(session: Session, run_id: int) -> RunStatus:
@@ -250,16 +251,22 @@ def answer(
         if existing is not None:
             raise QueueConflict(f"query {query.id} was answered by another teacher")
         raise QueueConflict(f"you do not hold query {query.id} (it is {query.status.value}); fetch the next query")
-    rec = LabelRecord(
-        query_id=query.id,
-        run_id=query.run_id,
-        user_id=user_id,
-        response=response,
-        response_version=version,
-        time_taken_ms=time_taken_ms,
-    )
-    session.add(rec)
-    session.flush()
+    # An INSERT ... RETURNING, not session.add: the unit of work's flush costs more Python than
+    # the rest of the answer.
+    rec = session.scalars(
+        _INSERT_LABEL,
+        [
+            {
+                "query_id": query.id,
+                "run_id": query.run_id,
+                "user_id": user_id,
+                "response": response,
+                "response_version": version,
+                "time_taken_ms": time_taken_ms,
+                "created_at": now,
+            }
+        ],
+    ).one()
     add_event(session, query.run_id, "label", {"query_id": query.id, "response": response})
     _mirror(query, status=QueryStatus.ANSWERED, answered_at=now)
     return AnswerResult(rec, created=True)

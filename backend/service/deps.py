@@ -5,9 +5,9 @@ from __future__ import annotations
 import re
 import threading
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, replace
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
@@ -22,6 +22,8 @@ from backend.settings import Settings
 from storage.artifacts import ArtifactStore
 from storage.models import Role, Run, RunAccess, User
 
+T = TypeVar("T")
+
 
 def _end(session: Session, commit: bool) -> None:
     try:
@@ -34,7 +36,8 @@ def _end(session: Session, commit: bool) -> None:
 async def get_session(request: Request) -> AsyncIterator[Session]:
     # Async, so that FastAPI opens the session in the event loop: a session connects at its first
     # statement, not here, and a hop to the thread pool per request is felt under load. Its end
-    # (the commit) does I/O, and goes to the thread pool.
+    # (the commit) does I/O, and goes to the thread pool, unless the endpoint committed already
+    # (:func:`committed`): closing a session that holds no connection does no I/O.
     session: Session = request.app.state.sessionmaker()
     session.begin()
     try:
@@ -42,7 +45,26 @@ async def get_session(request: Request) -> AsyncIterator[Session]:
     except BaseException:
         await run_in_threadpool(_end, session, False)
         raise
-    await run_in_threadpool(_end, session, True)
+    if session.in_transaction():
+        await run_in_threadpool(_end, session, True)
+    else:
+        session.close()
+
+
+async def committed(session: Session, work: Callable[[], T]) -> T:
+    """``work()`` and then the commit, in one trip to the thread pool.
+
+    For the endpoints every teacher calls on every answer: a plain (sync) endpoint goes to the
+    thread pool for its body and once more for the commit of :data:`SessionDep`, and under load
+    each trip is a wait for a thread and for the interpreter lock. An error raised by ``work``
+    rolls back, as in any endpoint."""
+
+    def run() -> T:
+        out = work()
+        session.commit()
+        return out
+
+    return await run_in_threadpool(run)
 
 
 # scope="function": the transaction commits before the response is sent, so an acknowledged

@@ -3,6 +3,9 @@ from __future__ import annotations
 import re
 from typing import Any
 
+import anyio
+import anyio.to_thread
+import pytest
 from sqlalchemy import event, select
 
 from storage.models import LabelRecord
@@ -241,3 +244,27 @@ def test_an_answer_and_the_next_pair_take_nine_statements(api: Any) -> None:
     assert r.status_code == 200 and r.json()["next"]["query"]["id"] != q["id"]
     sql = [s for s in statements if not s.startswith("BEGIN")]
     assert len(sql) <= 9, "\n".join(sql)
+
+
+@pytest.mark.parametrize("path", ["answer", "answer-and-next"])
+def test_an_answer_and_the_next_pair_take_one_trip_to_the_thread_pool_each(
+    api: Any, path: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every call of every answer does its work and its commit in one trip to the thread pool:
+    under 20 teachers' load each trip is a wait for a worker thread and for the interpreter
+    lock, and a plain endpoint made two (its body, then the session's commit)."""
+    api.get("/api/queries/progress", "teacher")  # the teacher's token is cached from here on
+    q = api.get("/api/queries/next", "teacher").json()["query"]
+    trips: list[str] = []
+    real = anyio.to_thread.run_sync
+
+    async def counted(func: Any, *args: Any, **kwargs: Any) -> Any:
+        trips.append(getattr(func, "__qualname__", repr(func)))
+        return await real(func, *args, **kwargs)
+
+    monkeypatch.setattr(anyio.to_thread, "run_sync", counted)
+    r = api.post(f"/api/queries/{q['id']}/{path}", "teacher", json={"response": FIRST})
+    assert r.status_code == 200, r.text
+    nxt = api.get("/api/queries/next", "teacher")
+    assert nxt.status_code == 200 and nxt.json()["query"] is not None
+    assert len(trips) == 2, trips  # the answer's one, the next pair's one

@@ -31,6 +31,7 @@ from backend.service.deps import (
     SessionDep,
     SettingsDep,
     SignerDep,
+    committed,
     get_run_for,
     valid_id,
     visible_run_ids,
@@ -160,8 +161,10 @@ def progress(session: SessionDep, caller: CallerDep, run_id: RunFilter = None) -
     return _progress(session, caller, _scope(session, caller, run_id), run_id)
 
 
+# The three calls of every answer are async and do their work and commit in one trip to the
+# thread pool (``committed``); the work itself is the plain functions below them.
 @router.get("/next", summary="Lease the next pair to label (or get the one already held)")
-def next_query(
+async def next_query(
     request: Request,
     session: SessionDep,
     caller: CallerDep,
@@ -170,8 +173,11 @@ def next_query(
     run_id: RunFilter = None,
     exclude: ExcludeFilter = None,
 ) -> NextQuery:
-    no_flush_wait(session)  # a lease lost in a crash returns to the queue: no fsync to wait for
-    return _next(request, session, caller, settings, signer, run_id, exclude)
+    def work() -> NextQuery:
+        no_flush_wait(session)  # a lease lost in a crash returns to the queue: no fsync to wait for
+        return _next(request, session, caller, settings, signer, run_id, exclude)
+
+    return await committed(session, work)
 
 
 def _next(
@@ -227,7 +233,12 @@ def get_query(query_id: int, request: Request, session: SessionDep, caller: Call
     summary="Answer a held query; repeating the same answer is harmless",
     responses=responses(409),
 )
-def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: CallerDep) -> LabelOut:
+async def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: CallerDep) -> LabelOut:
+    # The label is committed before this response is sent.
+    return await committed(session, lambda: _answer(session, caller, query_id, body))
+
+
+def _answer(session: Session, caller: Caller, query_id: int, body: AnswerIn) -> LabelOut:
     q = _query_for(session, caller, query_id)
     try:
         response = response_from_json(body.response.model_dump())
@@ -239,7 +250,6 @@ def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: Cal
         result = answer(session, q, caller.user.id, response_to_json(response), RESPONSE_VERSION, body.time_taken_ms)
     except QueueConflict as exc:
         raise HTTPException(status.HTTP_409_CONFLICT, str(exc)) from None
-    # The label is committed (by the session dependency) before this response is sent.
     return label_out(result.label)
 
 
@@ -248,7 +258,7 @@ def answer_query(query_id: int, body: AnswerIn, session: SessionDep, caller: Cal
     summary="Answer a held query and lease the next pair, in one round trip",
     responses=responses(409),
 )
-def answer_and_next(
+async def answer_and_next(
     query_id: int,
     body: AnswerIn,
     request: Request,
@@ -259,9 +269,12 @@ def answer_and_next(
     run_id: RunFilter = None,
     exclude: ExcludeFilter = None,
 ) -> AnsweredNext:
-    label = answer_query(query_id, body, session, caller)
-    nxt = _next(request, session, caller, settings, signer, run_id, exclude)  # the answer's commit waits
-    return AnsweredNext(label=label, next=nxt)
+    def work() -> AnsweredNext:
+        label = _answer(session, caller, query_id, body)
+        nxt = _next(request, session, caller, settings, signer, run_id, exclude)  # the answer's commit waits
+        return AnsweredNext(label=label, next=nxt)
+
+    return await committed(session, work)
 
 
 @router.post("/undo", summary="Take back your last answer, if the learner has not used it yet",
