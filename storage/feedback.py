@@ -267,7 +267,7 @@ def queue_and_progress(
     """:func:`queue_tally` and :func:`teacher_progress` in one statement (both are on every
     /next); a queue still rendering is then looked into further, as by :func:`queue_tally`."""
     stmt = _queue_and_progress_statement(run_ids is not None, run_id is not None)
-    row = session.execute(stmt, _progress_params(user_id, run_ids, run_id)).one()
+    row = session.connection().execute(stmt, _progress_params(user_id, run_ids, run_id)).one()
     return _tally_of(session, run_ids, int(row[0]), int(row[1])), _progress_of(row[2:])
 
 

@@ -73,7 +73,9 @@ def lock_open_run(session: Session, run_id: int) -> RunStatus:
     serialises every write transaction (BEGIN IMMEDIATE) anyway. Only the status is read, as
     this runs on every answer; the row cannot change while it is held.
     """
-    status = session.scalars(_LOCK_RUN, {"run_id": run_id}).one()
+    # On the session's connection, past the ORM's statement handling: no object is loaded here,
+    # and this runs on every answer (as do the other column-only statements of this module).
+    status = session.connection().execute(_LOCK_RUN, {"run_id": run_id}).scalar_one()
     if status in TERMINAL_STATUSES:
         raise RunEnded(f"run {run_id} is {status.value}; it takes no more feedback")
     return status
@@ -178,7 +180,7 @@ def lease_next(
     params: dict[str, Any] = {"now": now, "user_id": user_id, **scope_params(run_ids)}
     # One read gives both what the teacher holds and how many unexpired leases per run: an
     # expired lease is anybody's, so it never counts towards the limit.
-    mine = session.execute(_held_statement(scoped), params).all()
+    mine = session.connection().execute(_held_statement(scoped), params).all()
     skip = set(exclude)
     for qid, _, _ in mine:
         if qid in skip:
@@ -241,8 +243,8 @@ def answer(
     now = utcnow()
     # The compare-and-set first: a query its holder still holds has no standing label (an undo
     # leases it back), so the label lookup is needed only to explain a refusal.
-    done = session.execute(_ANSWER, {"query_id": query.id, "user_id": user_id, "now": now})
-    if done.rowcount != 1:  # type: ignore[attr-defined]
+    done = session.connection().execute(_ANSWER, {"query_id": query.id, "user_id": user_id, "now": now})
+    if done.rowcount != 1:
         existing = session.scalars(select(LabelRecord).where(LabelRecord.query_id == query.id, standing())).first()
         if existing is not None and existing.user_id == user_id and existing.response == response:
             return AnswerResult(existing, created=False)
