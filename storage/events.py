@@ -7,7 +7,7 @@ from typing import Any
 from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
-from storage.models import EventRecord, utcnow
+from storage.models import EventRecord
 
 _INSERT = insert(EventRecord.__table__)  # type: ignore[arg-type]
 
@@ -16,6 +16,4 @@ def add_event(session: Session, run_id: int, kind: str, payload: dict[str, Any] 
     """Append an event in the session's transaction, written at once: a plain INSERT, as the
     stream is never read back through the session (an ORM object would cost a flush of the
     unit of work on every answer)."""
-    session.connection().execute(
-        _INSERT, {"run_id": run_id, "kind": kind, "payload": payload or {}, "created_at": utcnow()}
-    )
+    session.connection().execute(_INSERT, {"run_id": run_id, "kind": kind, "payload": payload or {}})

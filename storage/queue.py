@@ -52,7 +52,6 @@ _ANSWER = (
         QueryRecord.leased_to == bindparam("user_id"),
     )
     .values(status=QueryStatus.ANSWERED, answered_at=bindparam("now"))
-    .execution_options(synchronize_session=False)
 )
 """The answer's compare-and-set: only the query's holder answers it, once."""
 _INSERT_LABEL = insert(LabelRecord).returning(LabelRecord)
