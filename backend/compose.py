@@ -28,6 +28,7 @@ from backend.learner.config import (
 )
 from backend.learner.feedback import FeedbackSource
 from backend.learner.imported import ImportedFeedback
+from backend.learner.memory import keep_freed_memory
 from backend.learner.metrics import MetricsLog, MetricsSink
 from backend.learner.query import DisagreementSelector, EntropySelector, QuerySelector, UniformSelector
 from backend.learner.trainer import PretrainCache, Trainer
@@ -189,6 +190,7 @@ def build_trainer(
     none: the config's), the service's worker its database feedback source, metrics sink, a
     hook that records each checkpoint and the reader of its own runs' datasets (``init_from``)."""
     cfg = check_config(cfg)
+    keep_freed_memory()  # process-wide: every caller that trains (worker, CLI, grid cell) gets it
     demos, file_expert_return = load_demos(cfg)
     expert_return = expert_mean_return(cfg.task) or file_expert_return
     seeds = np.random.SeedSequence([cfg.seed, 1]).generate_state(3)

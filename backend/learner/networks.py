@@ -29,7 +29,10 @@ def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
 
 
 class EnsembleLinear(nn.Module):
-    """E independent linear layers evaluated as one batched matmul: x (E, B, in) -> (E, B, out)."""
+    """The weights of E independent linear layers, stacked: weight (E, in, out), bias (E, 1, out).
+
+    Stacked so that a checkpoint holds one tensor per layer whatever E is; ``TwinCritic``
+    evaluates the members one by one (why: its docstring)."""
 
     def __init__(self, ensemble: int, in_dim: int, out_dim: int) -> None:
         super().__init__()
@@ -40,13 +43,20 @@ class EnsembleLinear(nn.Module):
         nn.init.uniform_(self.weight, -bound, bound)
         nn.init.uniform_(self.bias, -bound, bound)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        # Weights are cast to the input's dtype; autograd casts their gradients back.
-        return torch.baddbmm(self.bias.to(x.dtype), x, self.weight.to(x.dtype))
+    def members(self, dtype: torch.dtype) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Each member's (weight (in, out), bias (1, out)), cast to ``dtype`` (autograd casts their
+        gradients back). One ``unbind`` per tensor: its backward stacks the members' gradients,
+        where indexing each member would fill a zero gradient per member and add them."""
+        return list(zip(self.weight.to(dtype).unbind(0), self.bias.to(dtype).unbind(0), strict=True))
 
 
 class TwinCritic(nn.Module):
-    """Both Q networks of SAC as one ensemble: one batched matmul per layer instead of two."""
+    """Both Q networks of SAC, member by member: one 2-D product per layer and member.
+
+    One batched product per layer (``baddbmm`` over the stacked weights) did the same FLOPs
+    slower on CPU: it copies the broadcast bias into its output before the product, and its
+    256 x 1 output layer ran at a few GFLOP/s. Per member, the update took 34 ms against 38 ms
+    on one AVX2 core (``bench/throughput.py`` has the loop's figures)."""
 
     def __init__(
         self,
@@ -60,16 +70,28 @@ class TwinCritic(nn.Module):
         self.ensemble = ensemble
         self.compute_dtype = compute_dtype
         dims = (obs_dim + act_dim, *hidden)
-        self.hidden = nn.ModuleList(EnsembleLinear(ensemble, a, b) for a, b in itertools.pairwise(dims))
+        self._hidden = [EnsembleLinear(ensemble, a, b) for a, b in itertools.pairwise(dims)]
+        self.hidden = nn.ModuleList(self._hidden)
         self.out = EnsembleLinear(ensemble, dims[-1], 1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         """(B, obs), (B, act) -> (E, B) Q-values."""
-        x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(self.ensemble, -1, -1)
-        x = F.relu(self.hidden[0](x)).to(self.compute_dtype)
-        for layer in self.hidden[1:]:
-            x = F.relu(layer(x))
-        return self.out(x.float()).squeeze(-1)
+        x = torch.cat([obs, act], dim=-1)
+        dt = self.compute_dtype
+        first, *rest = self._hidden
+        inner = [layer.members(dt) for layer in rest]
+        q = []
+        for e, ((w, b), (w_out, b_out)) in enumerate(
+            zip(first.members(torch.float32), self.out.members(torch.float32), strict=True)
+        ):
+            # In place: a product's backward does not read its output, and a fresh buffer per
+            # activation is a fresh page-faulting allocation on CPU.
+            h = torch.addmm(b, x, w).relu_().to(dt)
+            for layer in inner:
+                w_e, b_e = layer[e]
+                h = torch.addmm(b_e, h, w_e).relu_()
+            q.append(torch.addmm(b_out, h.float(), w_out).squeeze(-1))
+        return torch.stack(q)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -92,9 +114,9 @@ class SquashedGaussianActor(nn.Module):
     def _head(self, obs: torch.Tensor) -> torch.Tensor:
         # In float32 every cast below is a no-op and this is exactly ``self.trunk(obs)``.
         dt, first, last = self.compute_dtype, self._linears[0], self._linears[-1]
-        x = F.relu(first(obs)).to(dt)
+        x = first(obs).relu_().to(dt)  # in place, as in TwinCritic.forward
         for layer in self._linears[1:-1]:
-            x = F.relu(F.linear(x, layer.weight.to(dt), layer.bias.to(dt)))
+            x = F.linear(x, layer.weight.to(dt), layer.bias.to(dt)).relu_()
         return F.linear(x.float(), last.weight, last.bias)
 
     def _dist(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

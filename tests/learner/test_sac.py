@@ -147,3 +147,78 @@ def test_bf16_input_layers_see_millimetres() -> None:
         actor = SquashedGaussianActor(6, 2, (64, 64), (-5.0, 2.0), compute_dtype=torch.bfloat16)
         actors.append(not torch.equal(actor.mean_action(obs), actor.mean_action(near)))
     assert sum(critics) >= 3 and sum(actors) >= 3
+
+
+def _batched_forward(critic: TwinCritic, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    """The twin critic as it was before it ran member by member: one ``baddbmm`` per layer over
+    the stacked weights (the same parameters, the same maths)."""
+
+    def layer(lin: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(lin.bias.to(x.dtype), x, lin.weight.to(x.dtype))
+
+    x = torch.cat([obs, act], dim=-1).unsqueeze(0).expand(critic.ensemble, -1, -1)
+    x = torch.relu(layer(critic.hidden[0], x)).to(critic.compute_dtype)
+    for lin in critic.hidden[1:]:
+        x = torch.relu(layer(lin, x))
+    return layer(critic.out, x.float()).squeeze(-1)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_member_by_member_critic_computes_the_batched_one(dtype: torch.dtype) -> None:
+    critic = TwinCritic(39, 4, (64, 64, 64), compute_dtype=dtype)
+    obs, act = torch.randn(256, 39), torch.rand(256, 4) * 2 - 1
+    new, old = critic(obs, act), _batched_forward(critic, obs, act)
+    # float32: the same products up to summation order; bfloat16: one rounding of 8 bits.
+    tol = 1e-5 if dtype == torch.float32 else 2e-2
+    assert new.shape == old.shape == (2, 256)
+    assert torch.allclose(new, old, rtol=tol, atol=tol)
+    grads = []
+    for q in (new, old):
+        critic.zero_grad()
+        q.square().sum().backward()
+        grads.append([p.grad.clone() for p in critic.parameters() if p.grad is not None])
+    assert len(grads[0]) == len(grads[1]) == 8
+    for g_new, g_old in zip(*grads, strict=True):
+        assert torch.allclose(g_new, g_old, rtol=10 * tol, atol=10 * tol)
+
+
+def test_first_updates_of_a_fixed_seed_match_the_batched_critic(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Old against new at the paper's network sizes: 30 updates from one seed on one stream of
+    batches. The products sum in another order, so gradients differ by about 1e-7 relative;
+    Adam's step is the gradient over its running scale, so where a gradient is near zero that
+    difference can change the step's sign. The stated tolerance: the losses agree to 1e-4
+    relative, the weights on average to 2 % of one Adam step (lr) and each to 3 steps, while
+    the 30 updates move each of the critic's weights by 5-8 steps on average."""
+    cfg = SACConfig(precision=Precision.FLOAT32, batch_size=128)
+
+    def run(forward: object) -> tuple[SAC, list[dict[str, float]]]:
+        if forward is not None:
+            monkeypatch.setattr(TwinCritic, "forward", forward)
+        sac = SAC(39, 4, cfg, torch.device("cpu"), seed=3)
+        g = torch.Generator().manual_seed(4)
+        metrics = []
+        for _ in range(30):
+            batch = Batch(
+                torch.randn(128, 39, generator=g),
+                torch.rand(128, 4, generator=g) * 2 - 1,
+                torch.randn(128, generator=g),
+                torch.randn(128, 39, generator=g),
+                (torch.rand(128, generator=g) > 0.01).float(),
+            )
+            metrics.append(sac.update(batch))
+        monkeypatch.undo()
+        return sac, metrics
+
+    new, m_new = run(None)
+    old, m_old = run(_batched_forward)
+    for a, b in zip(m_new, m_old, strict=True):
+        for key in ("train/critic_loss", "train/actor_loss", "train/entropy"):
+            assert a[key] == pytest.approx(b[key], rel=1e-4, abs=1e-5), key
+    for net in ("actor", "critic", "critic_target"):
+        for (name, p), q in zip(getattr(new, net).named_parameters(), getattr(old, net).parameters(), strict=True):
+            d = (p - q).abs() / cfg.lr
+            assert d.mean() <= 0.02 and d.max() <= 3.0, f"{net}.{name}: {d.mean():.4f}, {d.max():.2f} steps"
+    # And the updates did move the weights, by far more than the tolerance.
+    fresh = SAC(39, 4, cfg, torch.device("cpu"), seed=3)
+    for p, q in zip(new.critic.parameters(), fresh.critic.parameters(), strict=True):
+        assert (p - q).abs().mean() / cfg.lr > 2.0  # 100 times the tolerance on the mean
