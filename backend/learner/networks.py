@@ -126,11 +126,20 @@ class SquashedGaussianActor(nn.Module):
         log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (log_std + 1)
         return mu, log_std
 
+    def _noise(self, mu: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        return torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
+
+    def sample_action(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """The action of ``sample`` without its log-probability (acting needs none): the same
+        draw from ``generator``, so a run's random stream does not depend on which was called."""
+        mu, log_std = self._dist(obs)
+        return torch.tanh(mu + log_std.exp() * self._noise(mu, generator))
+
     def sample(self, obs: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparametrised sample and its log-probability."""
         mu, log_std = self._dist(obs)
         std = log_std.exp()
-        eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
+        eps = self._noise(mu, generator)
         u = mu + std * eps
         a = torch.tanh(u)
         log_prob = (-0.5 * eps.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)

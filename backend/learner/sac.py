@@ -75,13 +75,10 @@ class SAC:
     def temperature(self) -> torch.Tensor:
         return self.log_temperature.exp()
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         o = torch.as_tensor(obs, dtype=torch.float32, device=self.device).unsqueeze(0)
-        if deterministic:
-            a = self.actor.mean_action(o)
-        else:
-            a, _ = self.actor.sample(o, self.generator)
+        a = self.actor.mean_action(o) if deterministic else self.actor.sample_action(o, self.generator)
         return a.squeeze(0).cpu().numpy().astype(np.float64)
 
     def reset_critic(self) -> None:

@@ -222,3 +222,13 @@ def test_first_updates_of_a_fixed_seed_match_the_batched_critic(monkeypatch: pyt
     fresh = SAC(39, 4, cfg, torch.device("cpu"), seed=3)
     for p, q in zip(new.critic.parameters(), fresh.critic.parameters(), strict=True):
         assert (p - q).abs().mean() / cfg.lr > 2.0  # 100 times the tolerance on the mean
+
+
+def test_acting_draws_what_sampling_draws() -> None:
+    actor = SquashedGaussianActor(6, 2, (16, 16), (-5.0, 2.0))
+    obs = torch.randn(3, 6)
+    g1, g2 = torch.Generator().manual_seed(7), torch.Generator().manual_seed(7)
+    for _ in range(3):  # and the generators stay in step
+        a, _ = actor.sample(obs, g1)
+        assert torch.equal(actor.sample_action(obs, g2), a)
+    assert not torch.equal(actor.sample_action(obs, g2), a)
