@@ -3,10 +3,10 @@
 glibc hands out blocks above its mmap threshold (128 KiB at first, then as large as the largest
 block freed) as fresh pages, and gives the top of its heap back once more than twice that is
 free. A 512 x 256 float32 activation is 512 KiB and an update allocates and frees dozens, so
-every update page-faulted on memory it had freed a moment before: 580,000 minor faults in 650
-updates, against 68,000 with the thresholds raised, and 1-2 ms of a 20-35 ms update on an AVX2
-CPU. Blocks above ``MMAP_THRESHOLD`` (the replay buffer, checkpoints) are still mapped and
-unmapped as before.
+every update page-faulted on memory it had freed a moment before: 232 minor faults per SAC update
+at the paper's sizes with glibc's defaults, 6 with these thresholds
+(``tests/learner/test_memory.py``). Blocks above ``MMAP_THRESHOLD`` (the replay buffer,
+checkpoints) are still mapped and unmapped as before.
 """
 
 from __future__ import annotations

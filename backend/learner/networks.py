@@ -55,8 +55,8 @@ class TwinCritic(nn.Module):
 
     One batched product per layer (``baddbmm`` over the stacked weights) did the same FLOPs
     slower on CPU: it copies the broadcast bias into its output before the product, and its
-    256 x 1 output layer ran at a few GFLOP/s. Per member, the update took 34 ms against 38 ms
-    on one AVX2 core (``bench/throughput.py`` has the loop's figures)."""
+    256 x 1 output layer ran at a few GFLOP/s. Per member (with in-place activations), an update
+    took 33 ms against 37 ms on one AVX2 core (``bench/sac_update.py`` times it alone)."""
 
     def __init__(
         self,
