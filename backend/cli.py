@@ -300,7 +300,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_pretrain(args: argparse.Namespace) -> int:
     """Pre-train each seed into the cache the service's workers read, as they would (their
-    threads, device and DATA_DIR), so that runs created later start learning at once."""
+    threads, device and DATA_DIR, unless flags name others), so that runs created later start
+    learning at once."""
     import time
     from dataclasses import replace
 
@@ -315,8 +316,11 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         raise ConfigError(f"method: {cfg.method.value} does not pre-train on state entropy; nothing to warm")
     seeds = parse_seeds(args.seeds) if args.seeds is not None else [cfg.seed]
     settings = _settings(args)
-    cfg = run_config_for_worker(to_dict(cfg), settings)
-    if settings.worker_threads == 0:  # as a worker would: from what else keeps the machine busy
+    # --data-dir, --threads and --device, where given, win over the worker's settings (DATA_DIR,
+    # WORKER_THREADS, WORKER_DEVICE): a cache warmed elsewhere, or at a fixed thread count.
+    given = {k: v for k, v in _overrides(args).items() if k in ("data_dir", "threads", "device")}
+    cfg = replace(run_config_for_worker(to_dict(cfg), settings), **given)
+    if settings.worker_threads == 0 and "threads" not in given:  # as a worker would: from the load
         from backend.machine import OtherLoad, choose_threads
 
         load = OtherLoad()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -116,6 +117,12 @@ def test_ailp_pretrain_warms_the_services_cache(tmp_path: Path, monkeypatch: pyt
                     sac=SACConfig(hidden_sizes=(32, 32), batch_size=32), data_dir="elsewhere")  # fmt: skip
     seen = run_config_for_worker(to_dict(cfg), Settings())
     assert all(cache_ready(replace(seen, seed=s)) for s in (0, 1, 2))
+    # Flags name another cache folder: the cache goes there, not to DATA_DIR.
+    other = tmp_path / "other"
+    assert main(["pretrain", *flags, "--seeds", "3", "--data-dir", str(other), "--threads", "1"]) == 0
+    warmed = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert warmed["cache"] == "warmed" and Path(warmed["path"]).parent.parent == other
+    assert cache_ready(replace(seen, seed=3, data_dir=str(other))) and not cache_ready(replace(seen, seed=3))
     assert main(["pretrain", "--task", "point-reach", "--method", "sac"]) == 2
     assert "does not pre-train" in capsys.readouterr().err
     assert main(["pretrain", "--task", "point-reach", "--seeds", "4-2"]) == 2
