@@ -308,7 +308,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     from backend.learner.algorithms import pretrain_length, shares_pretraining
     from backend.learner.config import to_dict
     from backend.service_cli import _settings
-    from backend.settings import run_config_for_worker
+    from backend.settings import MACHINE_FIELDS, run_config_for_worker
     from backend.warm_start import cache_ready, parse_seeds, warm
 
     cfg = _run_config(args)
@@ -318,7 +318,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     settings = _settings(args)
     # --data-dir, --threads and --device, where given, win over the worker's settings (DATA_DIR,
     # WORKER_THREADS, WORKER_DEVICE): a cache warmed elsewhere, or at a fixed thread count.
-    given = {k: v for k, v in _overrides(args).items() if k in ("data_dir", "threads", "device")}
+    given = {k: v for k, v in _overrides(args).items() if k in MACHINE_FIELDS}
     cfg = replace(run_config_for_worker(to_dict(cfg), settings), **given)
     if settings.worker_threads == 0 and "threads" not in given:  # as a worker would: from the load
         from backend.machine import OtherLoad, choose_threads

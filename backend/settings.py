@@ -120,6 +120,10 @@ class Settings(BaseSettings):
         return value
 
 
+MACHINE_FIELDS = ("data_dir", "threads", "device")
+"""The RunConfig fields that :func:`run_config_for_worker` takes from this machine's settings."""
+
+
 def run_config_for_worker(config: dict[str, Any], settings: Settings) -> RunConfig:
     """A run's stored config as this machine's worker trains it (the API asks too, to choose a
     seed whose pre-training this machine has cached)."""

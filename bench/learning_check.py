@@ -26,6 +26,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from results_log import append_entry  # noqa: E402
+
 from backend.grid.stability import area  # noqa: E402
 
 FIGURES = ("success_auc", "return_auc", "final_success")
@@ -94,9 +96,7 @@ def main() -> int:
     entry = {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "label": args.label, "steps": args.steps,
              "old_dir": _shown(args.old), "new_dir": _shown(args.new), "old": old, "new": new,
              "old_range": ranges, "mean": mean, "seed_within": within, "mean_within": passed}  # fmt: skip
-    entries = json.loads(args.out.read_text()) if args.out.exists() else []
-    entries.append(entry)
-    args.out.write_text(json.dumps(entries, indent=1) + "\n")
+    append_entry(args.out, entry)
     print(f"appended to {args.out}")
     return 0 if all(passed.values()) else 1
 

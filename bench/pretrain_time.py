@@ -25,6 +25,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from results_log import append_entry  # noqa: E402
+
 from backend.machine import machine_info  # noqa: E402
 
 
@@ -68,9 +70,7 @@ def main() -> int:
     entry = {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "task": args.task, "seed": args.seed,
              "threads": args.threads, "machine": machine_info(), "seconds": seconds,
              "checkouts": {name: str(path) for name, path in args.checkout}}  # fmt: skip
-    entries = json.loads(args.out.read_text()) if args.out.exists() else []
-    entries.append(entry)
-    args.out.write_text(json.dumps(entries, indent=1) + "\n")
+    append_entry(args.out, entry)
     print(f"appended to {args.out}")
     return 0
 

@@ -14,7 +14,6 @@ checkouts, then skipped). Appends to ``bench/results/sac_update.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 from machine import cpu_flags
+from results_log import append_entry
 
 from backend.learner.config import Precision, SACConfig
 from backend.learner.sac import SAC, Batch
@@ -93,10 +93,7 @@ def main() -> None:
             f"(range {min(s):.2f}-{max(s):.2f}); kept freed memory: {kept}",
             flush=True,
         )
-    out = Path(args.out)
-    runs = json.loads(out.read_text()) if out.exists() else []
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps([*runs, entry], indent=1))
+    append_entry(Path(args.out), entry)
 
 
 if __name__ == "__main__":

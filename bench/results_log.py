@@ -1,0 +1,14 @@
+"""Benchmarks that keep a history: each run appends one entry to a JSON list under bench/results/."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+
+def append_entry(path: Path, entry: dict[str, Any]) -> None:
+    """Append ``entry`` to the JSON list in ``path`` (a new list if there is none yet)."""
+    entries = json.loads(path.read_text()) if path.exists() else []
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([*entries, entry], indent=1) + "\n")
