@@ -6,10 +6,14 @@ the success at step N.
     python bench/learning_check.py                       # issue 24's check (the defaults)
     python bench/learning_check.py --new runs/grids/speed-check/cells/button-press/ailp_demos=1 \
         --old docs/results/fig2-reduced/cells/button-press/ailp_demos=1 --steps 20000
+    python bench/learning_check.py --new A --new B --old C --old D   # several sittings a side
 
 The check passes when the new seeds' mean of each figure lies in [min, max] of the old seeds'
 figures: with 3 seeds whose curves swing by 0.5-1.0 between evaluations, a range is all that a
 check this size can test. Each new seed's own place in that range is printed beside it.
+Beside the range, an exact two-sided permutation test of the difference of the means (every
+split of the pooled seeds into two groups of the same sizes) says how often seed noise alone
+parts the two sides that far; it is reported, the pass rule stays the range.
 Prints a table, appends a JSON entry to ``bench/results/learning_check.json``, and exits 1 if
 the check fails.
 """
@@ -17,6 +21,7 @@ the check fails.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -46,9 +51,28 @@ def seed_figures(result: dict[str, Any], steps: int) -> dict[str, float] | None:
     return {"success_auc": s_auc, "return_auc": r_auc, "final_success": success[last]}
 
 
-def load(variant_dir: Path, steps: int) -> dict[str, dict[str, Any]]:
+def permutation_p(a: list[float], b: list[float]) -> float:
+    """Two-sided exact permutation p-value of mean(b) - mean(a): the share of the splits of the
+    pooled values into groups of len(a) and len(b) whose difference is at least as large."""
+    pooled, n = [*a, *b], len(a)
+    observed = abs(sum(b) / len(b) - sum(a) / n)
+    total, extreme = 0, 0
+    for idx in itertools.combinations(range(len(pooled)), n):
+        chosen = set(idx)
+        ga = [pooled[i] for i in idx]
+        gb = [v for i, v in enumerate(pooled) if i not in chosen]
+        total += 1
+        # The tolerance keeps the observed split itself counted despite rounding of the sums.
+        extreme += abs(sum(gb) / len(gb) - sum(ga) / n) >= observed - 1e-12
+    return extreme / total
+
+
+def load(variant_dirs: list[Path], steps: int) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
-    for f in sorted(variant_dir.glob("seed-*/result.json")):
+    files = sorted(f for d in variant_dirs for f in d.glob("seed-*/result.json"))
+    for f in files:
+        if f.parent.name in out:
+            raise SystemExit(f"{f}: {f.parent.name} is in more than one folder of the same side")
         result = json.loads(f.read_text())
         figures = seed_figures(result, steps)
         if figures is None:
@@ -66,15 +90,18 @@ def _shown(path: Path) -> str:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--new", type=Path, default=ROOT / "docs/results/speed-check/cells/button-press/ailp_demos=1")
-    p.add_argument("--old", type=Path, default=ROOT / "docs/results/fig2-reduced/cells/button-press/ailp_demos=1")
+    p.add_argument("--new", type=Path, action="append", help="a variant's cells folder (repeat for several sittings)")
+    p.add_argument("--old", type=Path, action="append", help="the same, for the cells compared against")
     p.add_argument("--steps", type=int, default=20000, help="learning steps compared (from step 0)")
     p.add_argument("--label", default="", help="what the new cells are (the code they ran)")
     p.add_argument("--out", type=Path, default=ROOT / "bench/results/learning_check.json")
     args = p.parse_args()
-    for flag, d in (("--new", args.new), ("--old", args.old)):
-        if not d.is_dir():
-            p.error(f"{flag}: {d} is not a folder")
+    args.new = args.new or [ROOT / "docs/results/speed-check/cells/button-press/ailp_demos=1"]
+    args.old = args.old or [ROOT / "docs/results/fig2-reduced/cells/button-press/ailp_demos=1"]
+    for flag, dirs in (("--new", args.new), ("--old", args.old)):
+        for d in dirs:
+            if not d.is_dir():
+                p.error(f"{flag}: {d} is not a folder")
     if args.steps <= 0:
         p.error("--steps: must be positive")
     old, new = load(args.old, args.steps), load(args.new, args.steps)
@@ -88,14 +115,17 @@ def main() -> int:
     within = {s: all(ranges[k][0] <= f[k] <= ranges[k][1] for k in FIGURES) for s, f in new.items()}
     mean = {k: {"old": sum(v[k] for v in old.values()) / len(old), "new": sum(v[k] for v in new.values()) / len(new)}
             for k in FIGURES}  # fmt: skip
+    p_value = {k: permutation_p([v[k] for v in old.values()], [v[k] for v in new.values()]) for k in FIGURES}
     for k in FIGURES:
-        print(f"mean {k}: old {mean[k]['old']:.3f}, new {mean[k]['new']:.3f}")
+        print(f"mean {k}: old {mean[k]['old']:.3f}, new {mean[k]['new']:.3f}, "
+              f"permutation p = {p_value[k]:.3f} ({len(old)} old, {len(new)} new seeds)")  # fmt: skip
     print("each new seed within the old range: " + ", ".join(f"{s} {'yes' if w else 'no'}" for s, w in within.items()))
     passed = {k: ranges[k][0] <= mean[k]["new"] <= ranges[k][1] for k in FIGURES}
     print("new mean within the old range: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in passed.items()))
     entry = {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "label": args.label, "steps": args.steps,
-             "old_dir": _shown(args.old), "new_dir": _shown(args.new), "old": old, "new": new,
-             "old_range": ranges, "mean": mean, "seed_within": within, "mean_within": passed}  # fmt: skip
+             "old_dirs": [_shown(d) for d in args.old], "new_dirs": [_shown(d) for d in args.new],
+             "old": old, "new": new, "old_range": ranges, "mean": mean, "permutation_p": p_value,
+             "seed_within": within, "mean_within": passed}  # fmt: skip
     append_entry(args.out, entry)
     print(f"appended to {args.out}")
     return 0 if all(passed.values()) else 1
