@@ -1,8 +1,9 @@
-"""A tiny grid through a real local Ray and the real CLI: it runs, survives its driver being
-killed (the re-run resumes each cell and gives the uninterrupted results), and reports."""
+"""A tiny grid through a real local Ray and the real CLI: it runs, survives its driver and its
+Ray being killed (the re-run resumes each cell and gives the uninterrupted results), and reports."""
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
@@ -103,9 +104,23 @@ def test_uninterrupted_grid_finishes_every_cell(uninterrupted: Path) -> None:
     assert max(r["curve"][-1]["success"] for r in sac) >= 0.3
 
 
+def _session_pids(env: dict[str, str]) -> list[int]:
+    """Every process of the Ray session started with ``env`` (raylet, GCS, workers), found by
+    the session folder they all inherit."""
+    mark = f"RAY_TMPDIR={env['RAY_TMPDIR']}".encode()
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and mark in (proc / "environ").read_bytes().split(b"\0"):
+                pids.append(int(proc.name))
+        except OSError:  # ended meanwhile, or not ours to read
+            continue
+    return pids
+
+
 def test_killed_driver_resumes_each_cell_to_the_same_results(uninterrupted: Path, tmp_path: Path) -> None:
-    grid, results = _grid(tmp_path), tmp_path / "results"
-    driver = subprocess.Popen(_cmd(grid, results), env=_env(tmp_path), stdout=subprocess.DEVNULL,
+    grid, results, env = _grid(tmp_path), tmp_path / "results", _env(tmp_path)
+    driver = subprocess.Popen(_cmd(grid, results), env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.PIPE, text=True)  # fmt: skip
 
     def mid_learning() -> bool:
@@ -123,8 +138,15 @@ def test_killed_driver_resumes_each_cell_to_the_same_results(uninterrupted: Path
     try:
         wait_until(mid_learning, 300, "a cell checkpointed mid-learning", every=0.05)
     finally:
-        driver.send_signal(signal.SIGKILL)
+        # The driver and its whole Ray session at once, as when the machine dies: Ray alone
+        # ends a dead driver's workers only after a while, in which a fast machine finished
+        # the cell that was mid-learning and left nothing to resume.
+        session = [p for p in _session_pids(env) if p != driver.pid]
+        for pid in [driver.pid, *session]:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
         driver.wait(30)
+    assert session, "no process of the grid's Ray session was found to kill"
     wait_until(lambda: all(_unlocked(results / "cells" / c) for c in CELLS), 60, "the killed driver's cells to end")
     unfinished = [c for c in CELLS if not (results / "cells" / c / RESULT_NAME).exists()]
     assert unfinished, "the driver was killed after every cell had finished"
