@@ -11,9 +11,11 @@ the success at step N.
 The check passes when the new seeds' mean of each figure lies in [min, max] of the old seeds'
 figures: with 3 seeds whose curves swing by 0.5-1.0 between evaluations, a range is all that a
 check this size can test. Each new seed's own place in that range is printed beside it.
-Beside the range, an exact two-sided permutation test of the difference of the means (every
-split of the pooled seeds into two groups of the same sizes) says how often seed noise alone
-parts the two sides that far; it is reported, the pass rule stays the range.
+Beside the range, an exact permutation test of the difference of the means (every split of the
+pooled seeds into two groups of the same sizes) says how often seed noise alone parts the two
+sides that far: two-sided by default, one-sided with ``--alternative less`` (new below old) or
+``greater`` for a confirmatory test stated in advance. It is reported; the pass rule stays the
+range.
 Prints a table, appends a JSON entry to ``bench/results/learning_check.json``, and exits 1 if
 the check fails.
 """
@@ -51,11 +53,22 @@ def seed_figures(result: dict[str, Any], steps: int) -> dict[str, float] | None:
     return {"success_auc": s_auc, "return_auc": r_auc, "final_success": success[last]}
 
 
-def permutation_p(a: list[float], b: list[float]) -> float:
-    """Two-sided exact permutation p-value of mean(b) - mean(a): the share of the splits of the
-    pooled values into groups of len(a) and len(b) whose difference is at least as large."""
+ALTERNATIVES = ("two-sided", "less", "greater")
+
+
+def permutation_p(a: list[float], b: list[float], alternative: str = "two-sided") -> float:
+    """Exact permutation p-value of d = mean(b) - mean(a): the share of the splits of the pooled
+    values into groups of len(a) and len(b) whose d is at least as extreme as the observed one,
+    in |d| (two-sided), downwards (``less``: b below a) or upwards (``greater``)."""
+    if alternative not in ALTERNATIVES:
+        raise ValueError(f"alternative must be one of {ALTERNATIVES}, not {alternative!r}")
+    sign = {"two-sided": 1.0, "less": -1.0, "greater": 1.0}[alternative]
+
+    def statistic(d: float) -> float:
+        return abs(d) if alternative == "two-sided" else sign * d
+
     pooled, n = [*a, *b], len(a)
-    observed = abs(sum(b) / len(b) - sum(a) / n)
+    observed = statistic(sum(b) / len(b) - sum(a) / n)
     total, extreme = 0, 0
     for idx in itertools.combinations(range(len(pooled)), n):
         chosen = set(idx)
@@ -63,7 +76,7 @@ def permutation_p(a: list[float], b: list[float]) -> float:
         gb = [v for i, v in enumerate(pooled) if i not in chosen]
         total += 1
         # The tolerance keeps the observed split itself counted despite rounding of the sums.
-        extreme += abs(sum(gb) / len(gb) - sum(ga) / n) >= observed - 1e-12
+        extreme += statistic(sum(gb) / len(gb) - sum(ga) / n) >= observed - 1e-12
     return extreme / total
 
 
@@ -94,6 +107,8 @@ def main() -> int:
     p.add_argument("--old", type=Path, action="append", help="the same, for the cells compared against")
     p.add_argument("--steps", type=int, default=20000, help="learning steps compared (from step 0)")
     p.add_argument("--label", default="", help="what the new cells are (the code they ran)")
+    p.add_argument("--alternative", choices=ALTERNATIVES, default="two-sided",
+                   help="the permutation test's direction: new below old (less), above (greater)")  # fmt: skip
     p.add_argument("--out", type=Path, default=ROOT / "bench/results/learning_check.json")
     args = p.parse_args()
     args.new = args.new or [ROOT / "docs/results/speed-check/cells/button-press/ailp_demos=1"]
@@ -115,17 +130,19 @@ def main() -> int:
     within = {s: all(ranges[k][0] <= f[k] <= ranges[k][1] for k in FIGURES) for s, f in new.items()}
     mean = {k: {"old": sum(v[k] for v in old.values()) / len(old), "new": sum(v[k] for v in new.values()) / len(new)}
             for k in FIGURES}  # fmt: skip
-    p_value = {k: permutation_p([v[k] for v in old.values()], [v[k] for v in new.values()]) for k in FIGURES}
+    p_value = {k: permutation_p([v[k] for v in old.values()], [v[k] for v in new.values()], args.alternative)
+               for k in FIGURES}  # fmt: skip
     for k in FIGURES:
         print(f"mean {k}: old {mean[k]['old']:.3f}, new {mean[k]['new']:.3f}, "
-              f"permutation p = {p_value[k]:.3f} ({len(old)} old, {len(new)} new seeds)")  # fmt: skip
+              f"permutation p ({args.alternative}) = {p_value[k]:.3f} "
+              f"({len(old)} old, {len(new)} new seeds)")  # fmt: skip
     print("each new seed within the old range: " + ", ".join(f"{s} {'yes' if w else 'no'}" for s, w in within.items()))
     passed = {k: ranges[k][0] <= mean[k]["new"] <= ranges[k][1] for k in FIGURES}
     print("new mean within the old range: " + ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in passed.items()))
     entry = {"time": time.strftime("%Y-%m-%dT%H:%M:%S"), "label": args.label, "steps": args.steps,
              "old_dirs": [_shown(d) for d in args.old], "new_dirs": [_shown(d) for d in args.new],
              "old": old, "new": new, "old_range": ranges, "mean": mean, "permutation_p": p_value,
-             "seed_within": within, "mean_within": passed}  # fmt: skip
+             "alternative": args.alternative, "seed_within": within, "mean_within": passed}  # fmt: skip
     append_entry(args.out, entry)
     print(f"appended to {args.out}")
     return 0 if all(passed.values()) else 1
