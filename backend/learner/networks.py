@@ -32,7 +32,7 @@ class EnsembleLinear(nn.Module):
     """The weights of E independent linear layers, stacked: weight (E, in, out), bias (E, 1, out).
 
     Stacked so that a checkpoint holds one tensor per layer whatever E is; ``TwinCritic``
-    evaluates the members one by one (why: its docstring)."""
+    evaluates its hidden layers member by member (why: its docstring)."""
 
     def __init__(self, ensemble: int, in_dim: int, out_dim: int) -> None:
         super().__init__()
@@ -51,12 +51,17 @@ class EnsembleLinear(nn.Module):
 
 
 class TwinCritic(nn.Module):
-    """Both Q networks of SAC, member by member: one 2-D product per layer and member.
+    """Both Q networks of SAC: the hidden layers member by member (one 2-D product per layer and
+    member), the output layer as one batched product over both members.
 
-    One batched product per layer (``baddbmm`` over the stacked weights) did the same FLOPs
-    slower on CPU: it copies the broadcast bias into its output before the product, and its
-    256 x 1 output layer ran at a few GFLOP/s. Per member (with in-place activations), an update
-    took 33 ms against 37 ms on one AVX2 core (``bench/sac_update.py`` times it alone)."""
+    A batched product per hidden layer (``baddbmm`` over the stacked weights) did the same FLOPs
+    slower on CPU: it copies the broadcast bias into its output before the product. Member by
+    member, MKL's products sum in the same order as the batched ones, so the hidden layers are
+    bitwise the same. The 256 x 1 output layer is not: a batched ``baddbmm`` with one output
+    column takes another kernel than ``addmm``, which sums in another order, and that alone
+    made a float32 run part from the batched critic's within an evaluation and learn another
+    curve (issue 24's learning check). So it stays batched, and a float32 run is bitwise the
+    run of the batched critic on the machines measured (``bench/critic_identity.py``)."""
 
     def __init__(
         self,
@@ -80,18 +85,16 @@ class TwinCritic(nn.Module):
         dt = self.compute_dtype
         first, *rest = self._hidden
         inner = [layer.members(dt) for layer in rest]
-        q = []
-        for e, ((w, b), (w_out, b_out)) in enumerate(
-            zip(first.members(torch.float32), self.out.members(torch.float32), strict=True)
-        ):
+        last = []
+        for e, (w, b) in enumerate(first.members(torch.float32)):
             # In place: a product's backward does not read its output, and a fresh buffer per
             # activation is a fresh page-faulting allocation on CPU.
             h = torch.addmm(b, x, w).relu_().to(dt)
             for layer in inner:
                 w_e, b_e = layer[e]
                 h = torch.addmm(b_e, h, w_e).relu_()
-            q.append(torch.addmm(b_out, h.float(), w_out).squeeze(-1))
-        return torch.stack(q)
+            last.append(h)
+        return torch.baddbmm(self.out.bias, torch.stack(last).float(), self.out.weight).squeeze(-1)
 
 
 class SquashedGaussianActor(nn.Module):

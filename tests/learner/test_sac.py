@@ -150,8 +150,8 @@ def test_bf16_input_layers_see_millimetres() -> None:
 
 
 def _batched_forward(critic: TwinCritic, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-    """The twin critic as it was before it ran member by member: one ``baddbmm`` per layer over
-    the stacked weights (the same parameters, the same maths)."""
+    """The twin critic as it was before its hidden layers ran member by member: one ``baddbmm``
+    per layer over the stacked weights (the same parameters, the same maths)."""
 
     def layer(lin: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
         return torch.baddbmm(lin.bias.to(x.dtype), x, lin.weight.to(x.dtype))
@@ -164,7 +164,7 @@ def _batched_forward(critic: TwinCritic, obs: torch.Tensor, act: torch.Tensor) -
 
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
-def test_member_by_member_critic_computes_the_batched_one(dtype: torch.dtype) -> None:
+def test_critic_computes_the_batched_one(dtype: torch.dtype) -> None:
     critic = TwinCritic(39, 4, (64, 64, 64), compute_dtype=dtype)
     obs, act = torch.randn(256, 39), torch.rand(256, 4) * 2 - 1
     new, old = critic(obs, act), _batched_forward(critic, obs, act)
@@ -182,35 +182,39 @@ def test_member_by_member_critic_computes_the_batched_one(dtype: torch.dtype) ->
         assert torch.allclose(g_new, g_old, rtol=10 * tol, atol=10 * tol)
 
 
+def _thirty_updates(
+    cfg: SACConfig, monkeypatch: pytest.MonkeyPatch, forward: object | None
+) -> tuple[SAC, list[dict[str, float]]]:
+    """30 updates from one seed on one stream of batches at the paper's sizes, with the critic's
+    forward replaced by ``forward`` where one is given."""
+    if forward is not None:
+        monkeypatch.setattr(TwinCritic, "forward", forward)
+    sac = SAC(39, 4, cfg, torch.device("cpu"), seed=3)
+    g = torch.Generator().manual_seed(4)
+    metrics = []
+    for _ in range(30):
+        batch = Batch(
+            torch.randn(128, 39, generator=g),
+            torch.rand(128, 4, generator=g) * 2 - 1,
+            torch.randn(128, generator=g),
+            torch.randn(128, 39, generator=g),
+            (torch.rand(128, generator=g) > 0.01).float(),
+        )
+        metrics.append(sac.update(batch))
+    monkeypatch.undo()
+    return sac, metrics
+
+
 def test_first_updates_of_a_fixed_seed_match_the_batched_critic(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Old against new at the paper's network sizes: 30 updates from one seed on one stream of
-    batches. The products sum in another order, so gradients differ by about 1e-7 relative;
-    Adam's step is the gradient over its running scale, so where a gradient is near zero that
-    difference can change the step's sign. The stated tolerance: the losses agree to 1e-4
-    relative, the weights on average to 2 % of one Adam step (lr) and each to 3 steps, while
-    the 30 updates move each of the critic's weights by 5-8 steps on average."""
+    """Old against new, within a tolerance that holds on any BLAS. Where a machine's 2-D and
+    batched products sum in different orders, gradients differ by about 1e-7 relative, and as
+    Adam's step is the gradient over its running scale, where a gradient is near zero that can
+    change the step's sign. The stated tolerance: the losses agree to 1e-4 relative, the weights
+    on average to 2 % of one Adam step (lr) and each to 3 steps, while the 30 updates move each
+    of the critic's weights by 5-8 steps on average."""
     cfg = SACConfig(precision=Precision.FLOAT32, batch_size=128)
-
-    def run(forward: object) -> tuple[SAC, list[dict[str, float]]]:
-        if forward is not None:
-            monkeypatch.setattr(TwinCritic, "forward", forward)
-        sac = SAC(39, 4, cfg, torch.device("cpu"), seed=3)
-        g = torch.Generator().manual_seed(4)
-        metrics = []
-        for _ in range(30):
-            batch = Batch(
-                torch.randn(128, 39, generator=g),
-                torch.rand(128, 4, generator=g) * 2 - 1,
-                torch.randn(128, generator=g),
-                torch.randn(128, 39, generator=g),
-                (torch.rand(128, generator=g) > 0.01).float(),
-            )
-            metrics.append(sac.update(batch))
-        monkeypatch.undo()
-        return sac, metrics
-
-    new, m_new = run(None)
-    old, m_old = run(_batched_forward)
+    new, m_new = _thirty_updates(cfg, monkeypatch, None)
+    old, m_old = _thirty_updates(cfg, monkeypatch, _batched_forward)
     for a, b in zip(m_new, m_old, strict=True):
         for key in ("train/critic_loss", "train/actor_loss", "train/entropy"):
             assert a[key] == pytest.approx(b[key], rel=1e-4, abs=1e-5), key
@@ -222,6 +226,36 @@ def test_first_updates_of_a_fixed_seed_match_the_batched_critic(monkeypatch: pyt
     fresh = SAC(39, 4, cfg, torch.device("cpu"), seed=3)
     for p, q in zip(new.critic.parameters(), fresh.critic.parameters(), strict=True):
         assert (p - q).abs().mean() / cfg.lr > 2.0  # 100 times the tolerance on the mean
+
+
+def _products_sum_alike() -> bool:
+    """Whether this machine's BLAS sums the critic's hidden-layer products, 2-D, in the order of
+    the batched product (MKL does on the machines measured; nothing promises it elsewhere)."""
+    g = torch.Generator().manual_seed(0)
+    for in_dim in (43, 256):
+        x, w = torch.randn(2, 128, in_dim, generator=g), torch.randn(2, in_dim, 256, generator=g)
+        b = torch.randn(2, 1, 256, generator=g)
+        batched = torch.baddbmm(b, x, w)
+        if not all(torch.equal(torch.addmm(b[e], x[e], w[e]), batched[e]) for e in range(2)):
+            return False
+    return True
+
+
+def test_float32_updates_are_bitwise_those_of_the_batched_critic(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the hidden layers' products agree bitwise, so do 30 whole updates: the output layer,
+    whose 2-D product sums in another order than the batched one on every machine measured,
+    is batched. A 2-D output layer fails this (it made issue 24's learning check part)."""
+    if not _products_sum_alike():
+        pytest.skip("this machine's BLAS sums 2-D and batched products in different orders")
+    cfg = SACConfig(precision=Precision.FLOAT32, batch_size=128)
+    new, m_new = _thirty_updates(cfg, monkeypatch, None)
+    old, m_old = _thirty_updates(cfg, monkeypatch, _batched_forward)
+    assert m_new == m_old
+    for net in ("actor", "critic", "critic_target", "log_temperature"):
+        a, b = getattr(new, net), getattr(old, net)
+        pairs = zip(a.parameters(), b.parameters(), strict=True) if isinstance(a, torch.nn.Module) else [(a, b)]
+        for p, q in pairs:
+            assert torch.equal(p, q), net
 
 
 def test_acting_draws_what_sampling_draws() -> None:
