@@ -59,9 +59,10 @@ class TwinCritic(nn.Module):
     member, MKL's products sum in the same order as the batched ones, so the hidden layers are
     bitwise the same. The 256 x 1 output layer is not: a batched ``baddbmm`` with one output
     column takes another kernel than ``addmm``, which sums in another order, and that alone
-    made a float32 run part from the batched critic's within an evaluation and learn another
-    curve (issue 24's learning check). So it stays batched, and a float32 run is bitwise the
-    run of the batched critic on the machines measured (``bench/critic_identity.py``)."""
+    made a float32 run part from the batched critic's from its first evaluation on (issue 24).
+    So it stays batched, and a float32 run is bitwise the run of the batched critic on the
+    machines measured (``bench/critic_identity.py``). On one AVX512 EPYC core an update took
+    25 ms, against 28 all batched and 24 all 2-D (``bench/sac_update.py``)."""
 
     def __init__(
         self,
