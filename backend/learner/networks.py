@@ -61,8 +61,8 @@ class TwinCritic(nn.Module):
     column takes another kernel than ``addmm``, which sums in another order, and that alone
     made a float32 run part from the batched critic's from its first evaluation on (issue 24).
     So it stays batched, and a float32 run is bitwise the run of the batched critic on the
-    machines measured (``bench/critic_identity.py``). On one AVX512 EPYC core an update took
-    25 ms, against 28 all batched and 24 all 2-D (``bench/sac_update.py``)."""
+    machines measured (``bench/critic_identity.py``). On one idle AVX512 EPYC core an update
+    took 23-25 ms, against 26 all batched and 22-24 all 2-D (``bench/sac_update.py``)."""
 
     def __init__(
         self,
