@@ -62,10 +62,9 @@ def permutation_p(a: list[float], b: list[float], alternative: str = "two-sided"
     in |d| (two-sided), downwards (``less``: b below a) or upwards (``greater``)."""
     if alternative not in ALTERNATIVES:
         raise ValueError(f"alternative must be one of {ALTERNATIVES}, not {alternative!r}")
-    sign = {"two-sided": 1.0, "less": -1.0, "greater": 1.0}[alternative]
 
     def statistic(d: float) -> float:
-        return abs(d) if alternative == "two-sided" else sign * d
+        return abs(d) if alternative == "two-sided" else -d if alternative == "less" else d
 
     pooled, n = [*a, *b], len(a)
     observed = statistic(sum(b) / len(b) - sum(a) / n)
