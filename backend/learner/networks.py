@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import torch
 from torch import nn
@@ -50,6 +51,31 @@ class EnsembleLinear(nn.Module):
         return list(zip(self.weight.to(dtype).unbind(0), self.bias.to(dtype).unbind(0), strict=True))
 
 
+class _BatchedOutput(torch.autograd.Function):
+    """``baddbmm(bias, x, weight)`` for an output layer of one column: the forward is the batched
+    product (its value fixes a float32 run, see ``TwinCritic``), the backward is computed member by
+    member. Autograd's own backward of that product is two more batched products with a single
+    row or column, the slowest kernels of an update on CPU (0.2-2 ms each for 2 x 512 x 256 MACs,
+    ``bench/profile_step.py``). Its gradients are the same numbers: the input's gradient is an
+    outer product, one rounding per element whichever way it is formed; the weight's is a
+    per-member 2-D product, which MKL sums in the batched product's order, and the bias's is the
+    same reduction autograd uses (``test_sac.py`` holds a whole run to that, bitwise)."""
+
+    @staticmethod
+    def forward(ctx: Any, bias: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(x, weight)
+        return torch.baddbmm(bias, x, weight)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        x, weight = ctx.saved_tensors
+        need_bias, need_x, need_weight = ctx.needs_input_grad
+        grad_bias = grad.sum(1, keepdim=True) if need_bias else None
+        grad_x = grad * weight.transpose(1, 2) if need_x else None
+        grad_weight = torch.stack([xe.t().mm(ge) for xe, ge in zip(x, grad, strict=True)]) if need_weight else None
+        return grad_bias, grad_x, grad_weight
+
+
 class TwinCritic(nn.Module):
     """Both Q networks of SAC: the hidden layers member by member (one 2-D product per layer and
     member), the output layer as one batched product over both members.
@@ -60,8 +86,9 @@ class TwinCritic(nn.Module):
     bitwise the same. The 256 x 1 output layer is not: a batched ``baddbmm`` with one output
     column takes another kernel than ``addmm``, which sums in another order, and that alone
     made a float32 run part from the batched critic's from its first evaluation on (issue 24).
-    So it stays batched, and a float32 run is bitwise the run of the batched critic on the
-    machines measured (``bench/critic_identity.py``). On one idle AVX512 EPYC core an update
+    So its forward stays batched (its backward is member by member, ``_BatchedOutput``), and a
+    float32 run is bitwise the run of the batched critic on the machines measured
+    (``bench/critic_identity.py``). On one idle AVX512 EPYC core an update
     took 23-25 ms, against 26 all batched and 22-24 all 2-D (``bench/sac_update.py``)."""
 
     def __init__(
@@ -95,7 +122,8 @@ class TwinCritic(nn.Module):
                 w_e, b_e = layer[e]
                 h = torch.addmm(b_e, h, w_e).relu_()
             last.append(h)
-        return torch.baddbmm(self.out.bias, torch.stack(last).float(), self.out.weight).squeeze(-1)
+        out = _BatchedOutput.apply(self.out.bias, torch.stack(last).float(), self.out.weight)
+        return out.squeeze(-1)
 
 
 class SquashedGaussianActor(nn.Module):
