@@ -25,6 +25,13 @@ def add_parsers(sub: Any, positive_int: Any) -> None:
     r.add_argument("--cpus-per-cell", type=positive_int, default=1, help="CPUs (and torch threads) per cell")
     r.add_argument("--results", type=Path, help=f"results folder (default: {DEFAULT_RESULTS}/<grid name>)")
     r.add_argument("--dry-run", action="store_true", help="print the cells and their state; run nothing")
+    r.add_argument(
+        "--cells",
+        action="append",
+        metavar="PATTERN",
+        help="run only the cells whose id matches this shell-style pattern, e.g. 'window-open/sac/*' "
+        "(repeatable; the results folder still describes the whole grid)",
+    )
     r.add_argument("--progress-interval", type=positive_int, default=30, help="seconds between progress lines")
 
     p = g_sub.add_parser("report", help="IQM curves, final IQM [95%% CI] and probability of improvement")
@@ -33,13 +40,15 @@ def add_parsers(sub: Any, positive_int: Any) -> None:
     p.add_argument("--reps", type=positive_int, default=2000, help="bootstrap resamples")
 
 
-def _dry_run(spec: Any, results: Path) -> int:
+def _dry_run(spec: Any, results: Path, selected: Any) -> int:
     from backend.grid.cell import has_checkpoint, is_done
     from backend.grid.runner import cell_dir
 
     for c in spec.cells:
         d = cell_dir(results, c)
         state = "done" if is_done(d, c.config.steps) else "resumes" if has_checkpoint(d) else "new"
+        if state != "done" and c not in selected:
+            state = "skipped"  # unfinished, but not one of --cells
         print(f"{state:8s} {c.id}  ({c.config.steps} steps)")
     return 0
 
@@ -81,8 +90,9 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
     spec = load_grid(Path(args.grid))
     results = args.results or DEFAULT_RESULTS / spec.name
+    selected = spec.select(args.cells) if args.cells else spec.cells
     if args.dry_run:
-        return _dry_run(spec, results)
+        return _dry_run(spec, results, selected)
     from backend.grid.runner import run_grid
 
     def interrupt(_sig: int, _frame: object) -> None:
@@ -99,6 +109,7 @@ def cmd_grid(args: argparse.Namespace) -> int:
         address=args.address,
         cpus_per_cell=args.cpus_per_cell,
         progress_interval=args.progress_interval,
+        only=None if args.cells is None else {c.id for c in selected},
     )
     print(f"results in {results}; report with: ailp grid report {results}", file=sys.stderr)
     return 1 if outcome.failed else 0

@@ -17,7 +17,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -155,9 +155,12 @@ def run_grid(
     out: TextIO = sys.stderr,
     progress_interval: float = 30.0,
     on_result: Callable[[dict[str, Any]], None] | None = None,
+    only: Collection[str] | None = None,
 ) -> GridOutcome:
-    """Run every cell of ``spec`` that has not reached its budget; returns what is done and what
-    failed (a failed cell does not stop the others)."""
+    """Run every cell of ``spec`` that has not reached its budget (of those whose ids are in
+    ``only``, where given); returns what is done and what failed (a failed cell does not stop
+    the others). ``grid.json`` describes the whole grid either way, so that the report knows
+    what is missing."""
     results = results.resolve()
     results.mkdir(parents=True, exist_ok=True)
     (results / GRID_NAME).write_text(json.dumps(grid_record(spec, source_text), indent=1) + "\n")
@@ -165,13 +168,17 @@ def run_grid(
 
     outcome = GridOutcome()
     todo: list[tuple[Cell, RunConfig]] = []
+    skipped = 0
     for cell in spec.cells:
         if is_done(cell_dir(results, cell), cell.config.steps):
             outcome.done.append(cell.id)
+        elif only is not None and cell.id not in only:
+            skipped += 1
         else:
             todo.append((cell, replace(cell.config, threads=cpus_per_cell, data_dir=str(data_dir))))
     line = _Line(out, len(spec.cells), progress_interval)
-    out.write(f"grid {spec.name}: {len(spec.cells)} cells, {len(outcome.done)} done, {len(todo)} to run\n")
+    left_out = f" ({skipped} unfinished left out of this sitting)" if skipped else ""
+    out.write(f"grid {spec.name}: {len(spec.cells)} cells, {len(outcome.done)} done, {len(todo)} to run{left_out}\n")
     if not todo:
         return outcome
 

@@ -30,8 +30,10 @@ two names. Every cell's configuration is checked like any run's before anything 
 from __future__ import annotations
 
 import copy
+import fnmatch
 import itertools
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -145,6 +147,18 @@ class GridSpec:
 
     def budget(self, task: str) -> int:
         return next(c.config.steps for c in self.cells if c.config.task == task)
+
+    def select(self, patterns: Sequence[str]) -> tuple[Cell, ...]:
+        """The cells whose id matches any of the shell-style ``patterns`` (``window-open/sac/*``):
+        a sitting that runs part of the grid. A pattern that matches no cell is an error, so a
+        typo does not quietly run nothing."""
+        for pattern in patterns:
+            if not any(fnmatch.fnmatchcase(c.id, pattern) for c in self.cells):
+                raise ConfigError(
+                    f"--cells: {pattern!r} matches no cell of grid {self.name} "
+                    f"(cell ids look like {self.cells[0].id}; --dry-run lists them)"
+                )
+        return tuple(c for c in self.cells if any(fnmatch.fnmatchcase(c.id, p) for p in patterns))
 
 
 def _variant(cfg: RunConfig, paths: list[str]) -> str:

@@ -7,6 +7,7 @@ import contextlib
 import fcntl
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -172,6 +173,22 @@ def test_killed_driver_resumes_each_cell_to_the_same_results(uninterrupted: Path
     assert (results / "cells" / resumed[0] / CHECKPOINT_NAME).is_file()
     # Bit-identical: checkpoints are taken between episodes and hold every generator's state.
     assert _curves(results) == _curves(uninterrupted)
+
+
+def test_cells_runs_only_the_cells_it_names(uninterrupted: Path, tmp_path: Path) -> None:
+    results = tmp_path / "results"
+    shutil.copytree(uninterrupted, results)
+    for c in ("point-reach/sac/seed-1", "point-reach/ailp/seed-0"):
+        shutil.rmtree(results / "cells" / c)
+    proc = subprocess.run([*_cmd(_grid(tmp_path), results), "--cells", "point-reach/sac/*"],
+                          env=_env(tmp_path), capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "grid tiny: 4 cells, 2 done, 1 to run (1 unfinished left out of this sitting)" in proc.stderr
+    assert not (results / "cells" / "point-reach/ailp/seed-0").exists()
+    rerun = json.loads((results / "cells" / "point-reach/sac/seed-1" / RESULT_NAME).read_text())["curve"]
+    assert rerun == _curves(uninterrupted)["point-reach/sac/seed-1"]
+    # The record still describes the whole grid, so its report says what is missing.
+    assert len(json.loads((results / "grid.json").read_text())["cells"]) == 4
 
 
 def _report(results: Path, out: Path) -> dict[str, Any]:

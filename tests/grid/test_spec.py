@@ -90,6 +90,17 @@ def test_a_cell_that_no_run_could_have_is_refused() -> None:
         parse_grid(text)
 
 
+def test_cells_selects_by_id_pattern_and_refuses_a_pattern_that_matches_nothing() -> None:
+    g = parse_grid(BASE)
+    sac = g.select(["*/sac/*"])
+    assert [c.id for c in sac] == [c.id for c in g.cells if c.config.method is Method.SAC] and len(sac) == 4
+    # Several patterns: the union, in the grid's order, each cell once.
+    both = g.select(["drawer-close/sac/seed-1", "*/sac/seed-1"])
+    assert [c.id for c in both] == ["button-press/sac/seed-1", "drawer-close/sac/seed-1"]
+    with pytest.raises(ConfigError, match=r"--cells: 'button-press/sack/\*' matches no cell of grid t"):
+        g.select(["*/sac/*", "button-press/sack/*"])
+
+
 def test_shipped_grids_parse() -> None:
     files = sorted(Path("bench/grids").glob("*.toml"))
     assert {f.stem for f in files} >= {"fig2", "fig2-reduced", "fig3", "fig3-reduced", "fig5", "fig5-reduced"}
@@ -109,6 +120,10 @@ def test_shipped_grids_parse() -> None:
         ),
         (["grid", "report", "{tmp}"], "ailp: error: DIR: {tmp} is not a grid's results folder"),
         (["grid", "run", "{tmp}/bad.toml", "--cpus-per-cell", "0"], "--cpus-per-cell: '0' must be > 0"),
+        (
+            ["grid", "run", "{tmp}/good.toml", "--dry-run", "--cells", "*/sack/*"],
+            "ailp: error: --cells: '*/sack/*' matches no cell of grid t",
+        ),
     ],
 )
 def test_cli_errors_name_the_file_key_or_flag(
@@ -117,6 +132,7 @@ def test_cli_errors_name_the_file_key_or_flag(
     from backend.cli import main
 
     (tmp_path / "bad.toml").write_text(BASE.replace("alpha = [0.5, 1.0]", "alfa = [0.5]"))
+    (tmp_path / "good.toml").write_text(BASE)
     try:
         code = main([a.format(tmp=tmp_path) for a in argv])
     except SystemExit as exc:  # argparse's own errors
@@ -125,3 +141,16 @@ def test_cli_errors_name_the_file_key_or_flag(
     err = capsys.readouterr().err
     assert message.format(tmp=tmp_path) in err
     assert "Traceback" not in err
+
+
+def test_dry_run_marks_the_cells_left_out(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from backend.cli import main
+
+    (tmp_path / "t.toml").write_text(BASE)
+    argv = ["grid", "run", str(tmp_path / "t.toml"), "--results", str(tmp_path / "r"), "--dry-run"]
+    assert main([*argv, "--cells", "button-press/sac/*"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert "new      button-press/sac/seed-0  (3000 steps)" in lines
+    assert "skipped  drawer-close/sac/seed-0  (1000 steps)" in lines
+    assert sum(line.startswith("new ") for line in lines) == 2
+    assert len(lines) == len(parse_grid(BASE).cells)
