@@ -43,9 +43,11 @@ def _batches(n: int, batch_size: int) -> list[Batch]:
     ]
 
 
-def time_updates(threads: int, updates: int, repeats: int, warmup: int) -> list[float]:
+def time_updates(
+    threads: int, updates: int, repeats: int, warmup: int, precision: Precision = Precision.FLOAT32
+) -> list[float]:
     torch.set_num_threads(threads)
-    cfg = SACConfig(precision=Precision.FLOAT32)
+    cfg = SACConfig(precision=precision)
     sac = SAC(OBS_DIM, ACT_DIM, cfg, torch.device("cpu"), seed=0)
     batches = _batches(8, cfg.batch_size)
     for i in range(warmup):
@@ -67,6 +69,13 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=50)
     p.add_argument("--label", default="", help="what was measured (a commit, before or after)")
     p.add_argument("--keep-freed-memory", action="store_true", help="raise glibc's thresholds first")
+    p.add_argument(
+        "--precision",
+        type=Precision,
+        default=Precision.FLOAT32,
+        choices=list(Precision),
+        help="the hidden layers' products (bfloat16 is timed where it is native, or emulated)",
+    )
     p.add_argument("--out", default="bench/results/sac_update.json")
     args = p.parse_args()
     kept = False
@@ -80,16 +89,18 @@ def main() -> None:
     entry: dict[str, Any] = {
         "label": args.label,
         "kept_freed_memory": kept,
+        "precision": args.precision.value,
         "cpu_flags": cpu_flags(),
         "torch": torch.__version__,
         "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "ms_per_update": {},
     }
     for threads in args.threads:
-        s = time_updates(threads, args.updates, args.repeats, args.warmup)
+        s = time_updates(threads, args.updates, args.repeats, args.warmup, args.precision)
         entry["ms_per_update"][str(threads)] = {"median": float(np.median(s)), "min": min(s), "max": max(s)}
         print(
-            f"{args.label or 'this checkout'}: {threads} thread(s) {np.median(s):6.2f} ms per update "
+            f"{args.label or 'this checkout'}, {args.precision.value}: {threads} thread(s) "
+            f"{np.median(s):6.2f} ms per update "
             f"(range {min(s):.2f}-{max(s):.2f}); kept freed memory: {kept}",
             flush=True,
         )
