@@ -40,16 +40,11 @@ def add_parsers(sub: Any, positive_int: Any) -> None:
     p.add_argument("--reps", type=positive_int, default=2000, help="bootstrap resamples")
 
 
-def _dry_run(spec: Any, results: Path, selected: Any) -> int:
-    from backend.grid.cell import has_checkpoint, is_done
-    from backend.grid.runner import cell_dir
+def _dry_run(spec: Any, results: Path, only: set[str] | None) -> int:
+    from backend.grid.runner import cell_state
 
     for c in spec.cells:
-        d = cell_dir(results, c)
-        state = "done" if is_done(d, c.config.steps) else "resumes" if has_checkpoint(d) else "new"
-        if state != "done" and c not in selected:
-            state = "skipped"  # unfinished, but not one of --cells
-        print(f"{state:8s} {c.id}  ({c.config.steps} steps)")
+        print(f"{cell_state(results, c, only):8s} {c.id}  ({c.config.steps} steps)")
     return 0
 
 
@@ -90,9 +85,9 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
     spec = load_grid(Path(args.grid))
     results = args.results or DEFAULT_RESULTS / spec.name
-    selected = spec.select(args.cells) if args.cells else spec.cells
+    only = None if args.cells is None else {c.id for c in spec.select(args.cells)}
     if args.dry_run:
-        return _dry_run(spec, results, selected)
+        return _dry_run(spec, results, only)
     from backend.grid.runner import run_grid
 
     def interrupt(_sig: int, _frame: object) -> None:
@@ -109,7 +104,7 @@ def cmd_grid(args: argparse.Namespace) -> int:
         address=args.address,
         cpus_per_cell=args.cpus_per_cell,
         progress_interval=args.progress_interval,
-        only=None if args.cells is None else {c.id for c in selected},
+        only=only,
     )
     print(f"results in {results}; report with: ailp grid report {results}", file=sys.stderr)
     return 1 if outcome.failed else 0

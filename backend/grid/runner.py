@@ -45,6 +45,17 @@ def cell_dir(results: Path, cell: Cell) -> Path:
     return results / CELLS_DIR / cell.id
 
 
+def cell_state(results: Path, cell: Cell, only: Collection[str] | None = None) -> str:
+    """``done`` (reached its budget), ``skipped`` (unfinished, but not among the ids ``only``
+    names), else ``resumes`` (from its checkpoint) or ``new``."""
+    d = cell_dir(results, cell)
+    if is_done(d, cell.config.steps):
+        return "done"
+    if only is not None and cell.id not in only:
+        return "skipped"
+    return "resumes" if has_checkpoint(d) else "new"
+
+
 def grid_record(spec: GridSpec, source_text: str) -> dict[str, Any]:
     return {
         "name": spec.name,
@@ -170,9 +181,10 @@ def run_grid(
     todo: list[tuple[Cell, RunConfig]] = []
     skipped = 0
     for cell in spec.cells:
-        if is_done(cell_dir(results, cell), cell.config.steps):
+        state = cell_state(results, cell, only)
+        if state == "done":
             outcome.done.append(cell.id)
-        elif only is not None and cell.id not in only:
+        elif state == "skipped":
             skipped += 1
         else:
             todo.append((cell, replace(cell.config, threads=cpus_per_cell, data_dir=str(data_dir))))

@@ -55,8 +55,8 @@ class _BatchedOutput(torch.autograd.Function):
     """``baddbmm(bias, x, weight)`` for an output layer of one column: the forward is the batched
     product (its value fixes a float32 run, see ``TwinCritic``), the backward is computed member by
     member. Autograd's own backward of that product is two more batched products with a single
-    row or column, the slowest kernels of an update on CPU (0.2-2 ms each for 2 x 512 x 256 MACs,
-    ``bench/profile_step.py``). Its gradients are the same numbers: the input's gradient is an
+    row or column, the slowest kernels of an update on CPU (0.2-2 ms each for 2 x 512 x 256 MACs in a
+    profile by input shape; issue 24). Its gradients are the same numbers: the input's gradient is an
     outer product, one rounding per element whichever way it is formed; the weight's is a
     per-member 2-D product, which MKL sums in the batched product's order, and the bias's is the
     same reduction autograd uses (``test_sac.py`` holds a whole run to that, bitwise)."""
