@@ -59,7 +59,12 @@ class _BatchedOutput(torch.autograd.Function):
     profile by input shape; issue 24). Its gradients are the same numbers: the input's gradient is an
     outer product, one rounding per element whichever way it is formed; the weight's is a
     per-member 2-D product, which MKL sums in the batched product's order, and the bias's is the
-    same reduction autograd uses (``test_sac.py`` holds a whole run to that, bitwise)."""
+    same reduction autograd uses (``test_sac.py`` holds a whole run to that, bitwise).
+
+    The forward is torch's naive batched kernel for one output column (about 0.35 ms a call on
+    an AVX2 core): its sum is ``acc = b; for k: acc = acc + x[:, k] * w[k]``, one rounding per
+    step, unfused. No ``mul``/``sum``/``mv``/``addmm`` form gives those bits, so it stays, for
+    float32 runs that equal the batched critic's (about 2 % of an update; issue 24)."""
 
     @staticmethod
     def forward(ctx: Any, bias: torch.Tensor, x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
