@@ -17,11 +17,17 @@ from backend.learner.expansion import Comparison
 from backend.learner.trajectory_store import TrajectoryStore
 
 
-def _member(in_dim: int, hidden: tuple[int, ...]) -> nn.Sequential:
+def _member(in_dim: int, hidden: tuple[int, ...], inplace: bool = True) -> nn.Sequential:
+    """``inplace``: the LeakyReLU overwrites the product's output. A reward update runs every
+    step of every labelled trajectory through the members (128 pairs of 250 steps: 64,000 rows,
+    a 64 MiB activation per layer, above glibc's mmap threshold), so each fresh activation is
+    page-faulted memory; in place, an epoch took about 20 % less (issue 24). The numbers are the
+    same: LeakyReLU's backward reads the sign of its output, which is its input's sign
+    (``test_pebble.py`` holds a training run to that, bitwise)."""
     layers: list[nn.Module] = []
     d = in_dim
     for h in hidden:
-        layers += [nn.Linear(d, h), nn.LeakyReLU()]
+        layers += [nn.Linear(d, h), nn.LeakyReLU(inplace=inplace)]
         d = h
     layers += [nn.Linear(d, 1), nn.Tanh()]
     return nn.Sequential(*layers)

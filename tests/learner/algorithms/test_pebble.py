@@ -175,3 +175,28 @@ def test_cached_rewards_train_as_rewards_computed_for_every_batch(
     moved = max(float((c - s).abs().max()) for s, c, _ in pairs)
     apart = max(float((c - f).abs().max()) for _, c, f in pairs)
     assert apart <= 1e-5 and apart < moved / 1000
+
+
+def test_in_place_activations_train_bitwise_as_fresh_ones(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The in-place LeakyReLU of the reward members changes memory traffic, never a number."""
+    from backend.learner.algorithms import reward_ensemble
+
+    store = _store(8)
+    true = [store[i].true_return for i in range(8)]
+    prefs = [Comparison(a, b, 1.0 if true[a] > true[b] else 0.5) for a in range(8) for b in range(a + 1, 8)]
+
+    def trained() -> tuple[dict[str, float], list[torch.Tensor]]:
+        ens = _ensemble(max_epochs=5, batch_size=8)
+        metrics = ens.train(prefs, store, np.random.default_rng(3))
+        return metrics, [p.detach().clone() for p in ens.members.parameters()]
+
+    in_place_metrics, in_place = trained()
+    inplace_flags = [m.inplace for m in _ensemble().members.modules() if isinstance(m, torch.nn.LeakyReLU)]
+    assert inplace_flags and all(inplace_flags)
+    fresh_member = reward_ensemble._member
+    monkeypatch.setattr(reward_ensemble, "_member", lambda d, h: fresh_member(d, h, inplace=False))
+    assert not any(m.inplace for m in _ensemble().members.modules() if isinstance(m, torch.nn.LeakyReLU))
+    fresh_metrics, fresh = trained()
+    assert in_place_metrics == fresh_metrics
+    assert all(torch.equal(a, b) for a, b in zip(in_place, fresh, strict=True))
+    assert not torch.equal(in_place[0], _ensemble().members[0][0].weight)  # it trained

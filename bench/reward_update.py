@@ -1,0 +1,123 @@
+"""Seconds per epoch of one PEBBLE reward update (the ensemble of ``reward_ensemble.py``) at the
+paper's sizes, with the members' activations in place (as trained) and fresh (as before), in
+interleaved repeats (in place, fresh, in place, ...) after a warm-up.
+
+    python bench/reward_update.py --labels 160 --threads 1 --repeats 3
+
+Why it exists: late in a run a reward update takes up to ``pebble.max_epochs`` (50) epochs over
+every label, and each epoch runs every step of every labelled trajectory through the members. In
+the window-open grid cells (1 thread, AVX512-BF16) that took about 170 s per update at 160
+labels, against about 65 s for the 5,000 environment steps between updates, so it, not SAC, set
+the PEBBLE family's wall time. ``bench/throughput.py`` (1,500 steps, one update on few labels)
+does not see it. Trajectories are random (the time does not depend on the values), 250 steps as
+Meta-World's. Appends an entry with the CPU flags to ``bench/results/reward_update.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from results_log import append_entry  # noqa: E402
+
+from backend.learner.algorithms import reward_ensemble  # noqa: E402
+from backend.learner.config import PebbleConfig  # noqa: E402
+from backend.learner.expansion import Comparison  # noqa: E402
+from backend.learner.memory import keep_freed_memory  # noqa: E402
+from backend.learner.trajectory import Trajectory  # noqa: E402
+from backend.learner.trajectory_store import TrajectoryStore  # noqa: E402
+from backend.machine import machine_info  # noqa: E402
+
+CPU = torch.device("cpu")
+OBS, ACT = 39, 4  # Meta-World v3
+
+
+def _store(trajectories: int, steps: int, rng: np.random.Generator) -> TrajectoryStore:
+    store = TrajectoryStore(CPU)
+    for _ in range(trajectories):
+        zeros = np.zeros(steps)
+        store.add(
+            Trajectory(
+                obs=rng.normal(size=(steps, OBS)),
+                actions=rng.uniform(-1, 1, size=(steps, ACT)),
+                next_obs=rng.normal(size=(steps, OBS)),
+                rewards=zeros,
+                successes=zeros,
+                terminated=zeros,
+                qpos=np.zeros((steps, 9)),
+                qvel=np.zeros((steps, 9)),
+            )
+        )
+    return store
+
+
+def _seconds_per_epoch(inplace: bool, prefs: list[Comparison], store: TrajectoryStore, epochs: int) -> float:
+    fresh_member = reward_ensemble._member
+    reward_ensemble._member = lambda d, h: fresh_member(d, h, inplace=inplace)  # type: ignore[assignment]
+    try:
+        cfg = PebbleConfig(max_epochs=epochs, accuracy_stop=1.0)  # every epoch runs
+        ensemble = reward_ensemble.RewardEnsemble(OBS, ACT, cfg, CPU, seed=0)
+    finally:
+        reward_ensemble._member = fresh_member  # type: ignore[assignment]
+    start = time.perf_counter()
+    ensemble.train(prefs, store, np.random.default_rng(0))
+    return (time.perf_counter() - start) / epochs
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--labels", type=int, default=160, help="preference pairs in the update")
+    p.add_argument("--steps", type=int, default=250, help="steps per trajectory")
+    p.add_argument("--epochs", type=int, default=3, help="epochs timed per repeat")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--note", default="", help="how the machine was (idle, or what ran beside)")
+    p.add_argument("--out", default=str(ROOT / "bench/results/reward_update.json"))
+    args = p.parse_args()
+    for flag in ("labels", "steps", "epochs", "repeats", "threads"):
+        if getattr(args, flag) < 1:
+            p.error(f"--{flag} must be at least 1")
+    torch.set_num_threads(args.threads)
+    keep_freed_memory()  # as every training process runs (backend/compose.py)
+    rng = np.random.default_rng(0)
+    trajectories = max(2, args.labels)  # about as many as the labels, as in a run
+    store = _store(trajectories, args.steps, rng)
+    pairs = rng.integers(trajectories, size=(args.labels, 2))
+    prefs = [Comparison(int(a), int(b), float(rng.integers(2))) for a, b in pairs]
+    _seconds_per_epoch(True, prefs, store, 1)  # warm-up
+    times: dict[str, list[float]] = {"in_place": [], "fresh": []}
+    for _ in range(args.repeats):
+        for name in times:
+            times[name].append(_seconds_per_epoch(name == "in_place", prefs, store, args.epochs))
+    medians = {name: statistics.median(t) for name, t in times.items()}
+    max_epochs = PebbleConfig().max_epochs
+    for name, t in times.items():
+        print(
+            f"{name:8s} {medians[name]:.2f} s per epoch [{min(t):.2f}, {max(t):.2f}]; "
+            f"a {max_epochs}-epoch update: {medians[name] * max_epochs:.0f} s"
+        )
+    print(f"fresh / in place: {medians['fresh'] / medians['in_place']:.2f}")
+    append_entry(
+        Path(args.out),
+        {
+            "settings": {k: getattr(args, k) for k in ("labels", "steps", "epochs", "repeats", "threads", "note")},
+            "machine": machine_info(),
+            "torch": torch.__version__,
+            "seconds_per_epoch": times,
+            "median_seconds_per_epoch": medians,
+            "fresh_over_in_place": medians["fresh"] / medians["in_place"],
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()
