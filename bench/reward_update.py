@@ -1,6 +1,7 @@
 """Seconds per epoch of one PEBBLE reward update (the ensemble of ``reward_ensemble.py``) at the
-paper's sizes, with the members' activations in place (as trained) and fresh (as before), in
-interleaved repeats (in place, fresh, in place, ...) after a warm-up.
+paper's sizes, with the members' activations in place (as trained) and fresh (as before), and,
+where bfloat16 products are native, with ``pebble.precision = bfloat16``; in interleaved repeats
+(in place, fresh, bfloat16, in place, ...) after a warm-up.
 
     python bench/reward_update.py --labels 160 --threads 1 --repeats 3
 
@@ -30,9 +31,10 @@ sys.path.insert(0, str(ROOT))
 from results_log import append_entry  # noqa: E402
 
 from backend.learner.algorithms import reward_ensemble  # noqa: E402
-from backend.learner.config import PebbleConfig  # noqa: E402
+from backend.learner.config import PebbleConfig, Precision  # noqa: E402
 from backend.learner.expansion import Comparison  # noqa: E402
 from backend.learner.memory import keep_freed_memory  # noqa: E402
+from backend.learner.precision import native_bfloat16  # noqa: E402
 from backend.learner.trajectory import Trajectory  # noqa: E402
 from backend.learner.trajectory_store import TrajectoryStore  # noqa: E402
 from backend.machine import machine_info  # noqa: E402
@@ -60,11 +62,13 @@ def _store(trajectories: int, steps: int, rng: np.random.Generator) -> Trajector
     return store
 
 
-def _seconds_per_epoch(inplace: bool, prefs: list[Comparison], store: TrajectoryStore, epochs: int) -> float:
+def _seconds_per_epoch(variant: str, prefs: list[Comparison], store: TrajectoryStore, epochs: int) -> float:
+    inplace = variant != "fresh"
+    precision = Precision.BFLOAT16 if variant == "bfloat16" else Precision.FLOAT32
     fresh_member = reward_ensemble._member
     reward_ensemble._member = lambda d, h: fresh_member(d, h, inplace=inplace)  # type: ignore[assignment]
     try:
-        cfg = PebbleConfig(max_epochs=epochs, accuracy_stop=1.0)  # every epoch runs
+        cfg = PebbleConfig(max_epochs=epochs, accuracy_stop=1.0, precision=precision)  # every epoch runs
         ensemble = reward_ensemble.RewardEnsemble(OBS, ACT, cfg, CPU, seed=0)
     finally:
         reward_ensemble._member = fresh_member  # type: ignore[assignment]
@@ -93,11 +97,13 @@ def main() -> None:
     store = _store(trajectories, args.steps, rng)
     pairs = rng.integers(trajectories, size=(args.labels, 2))
     prefs = [Comparison(int(a), int(b), float(rng.integers(2))) for a, b in pairs]
-    _seconds_per_epoch(True, prefs, store, 1)  # warm-up
-    times: dict[str, list[float]] = {"in_place": [], "fresh": []}
+    variants = ["in_place", "fresh", *(["bfloat16"] if native_bfloat16(CPU) else [])]
+    for name in variants:
+        _seconds_per_epoch(name, prefs, store, 1)  # warm-up
+    times: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(args.repeats):
-        for name in times:
-            times[name].append(_seconds_per_epoch(name == "in_place", prefs, store, args.epochs))
+        for name in variants:
+            times[name].append(_seconds_per_epoch(name, prefs, store, args.epochs))
     medians = {name: statistics.median(t) for name, t in times.items()}
     max_epochs = PebbleConfig().max_epochs
     for name, t in times.items():
@@ -105,7 +111,9 @@ def main() -> None:
             f"{name:8s} {medians[name]:.2f} s per epoch [{min(t):.2f}, {max(t):.2f}]; "
             f"a {max_epochs}-epoch update: {medians[name] * max_epochs:.0f} s"
         )
-    print(f"fresh / in place: {medians['fresh'] / medians['in_place']:.2f}")
+    ratios = {f"{name}_over_in_place": medians[name] / medians["in_place"] for name in variants[1:]}
+    for name, ratio in ratios.items():
+        print(f"{name}: {ratio:.2f}")
     append_entry(
         Path(args.out),
         {
@@ -114,7 +122,7 @@ def main() -> None:
             "torch": torch.__version__,
             "seconds_per_epoch": times,
             "median_seconds_per_epoch": medians,
-            "fresh_over_in_place": medians["fresh"] / medians["in_place"],
+            **ratios,
         },
     )
 

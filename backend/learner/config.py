@@ -205,6 +205,13 @@ class PebbleConfig:
     max_preferences: int = bounded(10_000, ge=1, le=1_000_000)
     """The most recent this many (non-skipped) answers, with all their comparisons, train the
     reward (B-Pref keeps them all)."""
+    precision: Precision = Precision.FLOAT32
+    """Float type of the products between the reward members' hidden layers, as
+    ``sac.precision``; input and output layers, the loss and the weights stay float32. A reward
+    update late in a run (50 epochs over every labelled step) is most of the PEBBLE family's wall
+    time, and bfloat16 ran its epochs about 3x faster on AVX512-BF16 (``bench/reward_update.py``).
+    float32 by default: the grids' PEBBLE cells ran in float32, and no learning check of
+    bfloat16 rewards has run yet (issue 24)."""
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Which float type the SAC networks' hidden-layer matrix products use.
+"""Which float type the hidden-layer matrix products of the SAC networks and of PEBBLE's reward use.
 
 bfloat16 products run 3-4x faster than float32 on CPUs with native bfloat16 dot products
 (AVX512-BF16 or AMX) and on recent GPUs; elsewhere they are emulated and slower, so ``auto``
@@ -28,15 +28,17 @@ def native_bfloat16(device: torch.device) -> bool:
     return False
 
 
-def compute_dtype(precision: Precision, device: torch.device) -> torch.dtype:
-    """The dtype of hidden-layer matrix products for ``precision`` on ``device``."""
+def compute_dtype(precision: Precision, device: torch.device, field: str = "sac.precision") -> torch.dtype:
+    """The dtype of hidden-layer matrix products for ``precision`` on ``device`` (``field``: the
+    setting it came from, named in the warning)."""
     if precision is Precision.BFLOAT16:
         if not native_bfloat16(device):
             # Emulated products: a batched critic product took 113 ms against 1.7 ms in float32
             # on an AVX2-only CPU (bench/profile_step.py). Asked for, so kept, but said.
             log.warning(
-                "sac.precision=bfloat16 on %s, which has no native bfloat16 products: they are emulated, "
+                "%s=bfloat16 on %s, which has no native bfloat16 products: they are emulated, "
                 "many times slower than float32 ('auto' would take float32 here)",
+                field,
                 device,
             )
         return torch.bfloat16

@@ -14,6 +14,7 @@ from torch.nn import functional as F
 
 from backend.learner.config import PebbleConfig
 from backend.learner.expansion import Comparison
+from backend.learner.precision import compute_dtype
 from backend.learner.trajectory_store import TrajectoryStore
 
 
@@ -39,17 +40,31 @@ class RewardEnsemble:
         self.device = device
         gen_state = torch.get_rng_state()
         torch.manual_seed(seed)  # its own initialisation, independent of SAC's
-        self.members = nn.ModuleList(_member(obs_dim + act_dim, cfg.hidden_sizes) for _ in range(cfg.ensemble_size))
+        self._members = [_member(obs_dim + act_dim, cfg.hidden_sizes) for _ in range(cfg.ensemble_size)]
+        self.members = nn.ModuleList(self._members)
         torch.set_rng_state(gen_state)
         self.members.to(device)
         self.opt = torch.optim.Adam(self.members.parameters(), lr=cfg.lr)
+        self.compute_dtype = compute_dtype(cfg.precision, device, "pebble.precision")
         self.updates = 0
         """Reward updates done (0: never trained)."""
 
     def member_rewards(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(E, B) per-step rewards of each member."""
         x = torch.cat([obs, actions], dim=-1)
-        return torch.stack([m(x).squeeze(-1) for m in self.members])
+        if self.compute_dtype == torch.float32:
+            return torch.stack([m(x).squeeze(-1) for m in self.members])
+        return torch.stack([self._mixed(m, x) for m in self._members])
+
+    def _mixed(self, member: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+        """A member with its hidden-to-hidden products in ``compute_dtype``, as SAC's networks
+        (``networks.py``): the first and last layers stay float32, autograd casts gradients back."""
+        dt = self.compute_dtype
+        first, *inner, last = (m for m in member if isinstance(m, nn.Linear))
+        h = F.leaky_relu(first(x), inplace=True).to(dt)
+        for layer in inner:
+            h = F.leaky_relu(F.linear(h, layer.weight.to(dt), layer.bias.to(dt)), inplace=True)
+        return torch.tanh(F.linear(h.float(), last.weight, last.bias)).squeeze(-1)
 
     @torch.no_grad()
     def reward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:

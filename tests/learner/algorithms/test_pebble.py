@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from backend.learner.algorithms.reward_ensemble import RewardEnsemble
-from backend.learner.config import PebbleConfig
+from backend.learner.config import PebbleConfig, Precision
 from backend.learner.expansion import Comparison
 from backend.learner.query import DisagreementSelector, EntropySelector
 from backend.learner.replay import ReplayBuffer
@@ -200,3 +200,23 @@ def test_in_place_activations_train_bitwise_as_fresh_ones(monkeypatch: pytest.Mo
     assert in_place_metrics == fresh_metrics
     assert all(torch.equal(a, b) for a, b in zip(in_place, fresh, strict=True))
     assert not torch.equal(in_place[0], _ensemble().members[0][0].weight)  # it trained
+
+
+def test_bfloat16_rewards_follow_the_float32_ones_and_still_fit_the_labels() -> None:
+    store = _store(12)
+    true = [store[i].true_return for i in range(12)]
+    prefs = [Comparison(a, b, 1.0 if true[a] > true[b] else 0.0) for a in range(12) for b in range(a + 1, 12)]
+    assert _ensemble().compute_dtype == torch.float32  # the default: the grids' cells ran so
+    fp32, bf16 = _ensemble(), _ensemble(precision=Precision.BFLOAT16)
+    assert bf16.compute_dtype == torch.bfloat16
+    bf16.members.load_state_dict(fp32.members.state_dict())
+    obs, actions, _, _ = store.gather(list(range(12)))
+    exact, mixed = fp32.member_rewards(obs, actions), bf16.member_rewards(obs, actions)
+    assert mixed.dtype == torch.float32 and mixed.shape == exact.shape
+    assert not torch.equal(mixed, exact)  # the products did run in bfloat16
+    torch.testing.assert_close(mixed, exact, rtol=0, atol=0.02)  # rewards lie in [-1, 1]
+    bf16 = _ensemble(precision=Precision.BFLOAT16, max_epochs=200, lr=1e-3)
+    m = bf16.train(prefs, store, np.random.default_rng(0))
+    assert all(p.dtype == torch.float32 for p in bf16.members.parameters())
+    _, acc = bf16.loss(prefs, store)
+    assert m["train/reward_epochs"] >= 1 and float(acc.min()) > 0.9
