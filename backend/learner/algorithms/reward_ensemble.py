@@ -22,9 +22,9 @@ def _member(in_dim: int, hidden: tuple[int, ...], inplace: bool = True) -> nn.Se
     """``inplace``: the LeakyReLU overwrites the product's output. A reward update runs every
     step of every labelled trajectory through the members (128 pairs of 250 steps: 64,000 rows,
     a 64 MiB activation per layer, above glibc's mmap threshold), so each fresh activation is
-    page-faulted memory; in place, an epoch took about 20 % less (issue 24). The numbers are the
-    same: LeakyReLU's backward reads the sign of its output, which is its input's sign
-    (``test_pebble.py`` holds a training run to that, bitwise)."""
+    page-faulted memory; in place, an epoch took 14-16 % less (``bench/reward_update.py``;
+    issue 24). The numbers are the same: LeakyReLU's backward reads the sign of its output, which
+    is its input's sign (``test_pebble.py`` holds a training run to that, bitwise)."""
     layers: list[nn.Module] = []
     d = in_dim
     for h in hidden:
@@ -40,8 +40,9 @@ class RewardEnsemble:
         self.device = device
         gen_state = torch.get_rng_state()
         torch.manual_seed(seed)  # its own initialisation, independent of SAC's
-        self._members = [_member(obs_dim + act_dim, cfg.hidden_sizes) for _ in range(cfg.ensemble_size)]
-        self.members = nn.ModuleList(self._members)
+        self.members = nn.ModuleList(_member(obs_dim + act_dim, cfg.hidden_sizes) for _ in range(cfg.ensemble_size))
+        self._linears = [[m for m in member.modules() if isinstance(m, nn.Linear)] for member in self.members]
+        """Each member's linear layers, first to last (what a bfloat16 forward multiplies)."""
         torch.set_rng_state(gen_state)
         self.members.to(device)
         self.opt = torch.optim.Adam(self.members.parameters(), lr=cfg.lr)
@@ -54,13 +55,13 @@ class RewardEnsemble:
         x = torch.cat([obs, actions], dim=-1)
         if self.compute_dtype == torch.float32:
             return torch.stack([m(x).squeeze(-1) for m in self.members])
-        return torch.stack([self._mixed(m, x) for m in self._members])
+        return torch.stack([self._mixed(linears, x) for linears in self._linears])
 
-    def _mixed(self, member: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    def _mixed(self, linears: list[nn.Linear], x: torch.Tensor) -> torch.Tensor:
         """A member with its hidden-to-hidden products in ``compute_dtype``, as SAC's networks
         (``networks.py``): the first and last layers stay float32, autograd casts gradients back."""
         dt = self.compute_dtype
-        first, *inner, last = (m for m in member if isinstance(m, nn.Linear))
+        first, *inner, last = linears
         h = F.leaky_relu(first(x), inplace=True).to(dt)
         for layer in inner:
             h = F.leaky_relu(F.linear(h, layer.weight.to(dt), layer.bias.to(dt)), inplace=True)
