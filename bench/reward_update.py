@@ -1,17 +1,25 @@
 """Seconds per epoch of one PEBBLE reward update (the ensemble of ``reward_ensemble.py``) at the
-paper's sizes, with the members' activations in place (as trained) and fresh (as before), and,
-where bfloat16 products are native, with ``pebble.precision = bfloat16``; in interleaved repeats
-(in place, fresh, bfloat16, in place, ...) after a warm-up.
+paper's sizes, as trained now (each distinct trajectory of a minibatch through the members once,
+activations in place), as before (every mention of a trajectory run through them: ``repeated``),
+and, where bfloat16 products are native, with ``pebble.precision = bfloat16``; in interleaved
+repeats (now, repeated, bfloat16, now, ...) after a warm-up.
 
     python bench/reward_update.py --labels 160 --threads 1 --repeats 3
 
 Why it exists: late in a run a reward update takes up to ``pebble.max_epochs`` (50) epochs over
-every label, and each epoch runs every step of every labelled trajectory through the members. In
+every label, and each epoch runs the steps of the labelled trajectories through the members. In
 the window-open grid cells (1 thread, AVX512-BF16) that took about 170 s per update at 160
 labels, against about 65 s for the 5,000 environment steps between updates, so it, not SAC, set
 the PEBBLE family's wall time. ``bench/throughput.py`` (1,500 steps, one update on few labels)
-does not see it. Trajectories are random (the time does not depend on the values), 250 steps as
-Meta-World's. Appends an entry with the CPU flags to ``bench/results/reward_update.json``.
+does not see it.
+
+The labels follow a run's schedule (``FeedbackConfig``'s defaults): pre-training leaves 40
+trajectories; each round adds ``query_interval`` / 250 new ones and asks ``prefs_per_round``
+pairs among the ``pool_size`` most recent. Pairs are drawn uniformly there, as the first round
+is; entropy selection, which favours the uncertain trajectories, repeats them more, so the
+distinct share printed is an upper bound on a run's. Trajectories are random (the time does not
+depend on the values), 250 steps as Meta-World's. Appends an entry with the CPU flags to
+``bench/results/reward_update.json``.
 """
 
 from __future__ import annotations
@@ -31,12 +39,12 @@ sys.path.insert(0, str(ROOT))
 from results_log import append_entry  # noqa: E402
 
 from backend.learner.algorithms import reward_ensemble  # noqa: E402
-from backend.learner.config import PebbleConfig, Precision  # noqa: E402
+from backend.learner.config import FeedbackConfig, PebbleConfig, Precision  # noqa: E402
 from backend.learner.expansion import Comparison  # noqa: E402
 from backend.learner.memory import keep_freed_memory  # noqa: E402
 from backend.learner.precision import native_bfloat16  # noqa: E402
 from backend.learner.trajectory import Trajectory  # noqa: E402
-from backend.learner.trajectory_store import TrajectoryStore  # noqa: E402
+from backend.learner.trajectory_store import TrajectoryStore, distinct  # noqa: E402
 from backend.machine import machine_info  # noqa: E402
 
 CPU = torch.device("cpu")
@@ -62,19 +70,48 @@ def _store(trajectories: int, steps: int, rng: np.random.Generator) -> Trajector
     return store
 
 
+def _run_like_labels(labels: int, steps: int, rng: np.random.Generator) -> tuple[int, list[Comparison]]:
+    """Trajectories and labels as a run makes them (see the module's docstring)."""
+    fb = FeedbackConfig()
+    trajectories = 10_000 // steps  # pre-training's 10,000 steps
+    prefs: list[Comparison] = []
+    while len(prefs) < labels:
+        trajectories += fb.query_interval // steps
+        pool = np.arange(max(0, trajectories - fb.pool_size), trajectories)
+        pairs = [(a, b) for k, a in enumerate(pool) for b in pool[k + 1 :]]
+        for j in rng.choice(len(pairs), size=min(fb.prefs_per_round, labels - len(prefs)), replace=False):
+            a, b = pairs[j]
+            prefs.append(Comparison(int(a), int(b), float(rng.integers(2))))
+    return trajectories, prefs
+
+
+def _every_mention(ids: list[int], device: torch.device) -> tuple[list[int], torch.Tensor]:
+    """The code before ``distinct``: each mention of a trajectory its own forward pass."""
+    return list(ids), torch.arange(len(ids), device=device)
+
+
 def _seconds_per_epoch(variant: str, prefs: list[Comparison], store: TrajectoryStore, epochs: int) -> float:
-    inplace = variant != "fresh"
     precision = Precision.BFLOAT16 if variant == "bfloat16" else Precision.FLOAT32
-    fresh_member = reward_ensemble._member
-    reward_ensemble._member = lambda d, h: fresh_member(d, h, inplace=inplace)  # type: ignore[assignment]
+    cfg = PebbleConfig(max_epochs=epochs, accuracy_stop=1.0, precision=precision)  # every epoch runs
+    ensemble = reward_ensemble.RewardEnsemble(OBS, ACT, cfg, CPU, seed=0)
+    reward_ensemble.distinct = _every_mention if variant == "repeated" else distinct  # type: ignore[assignment]
     try:
-        cfg = PebbleConfig(max_epochs=epochs, accuracy_stop=1.0, precision=precision)  # every epoch runs
-        ensemble = reward_ensemble.RewardEnsemble(OBS, ACT, cfg, CPU, seed=0)
+        start = time.perf_counter()
+        ensemble.train(prefs, store, np.random.default_rng(0))
+        return (time.perf_counter() - start) / epochs
     finally:
-        reward_ensemble._member = fresh_member  # type: ignore[assignment]
-    start = time.perf_counter()
-    ensemble.train(prefs, store, np.random.default_rng(0))
-    return (time.perf_counter() - start) / epochs
+        reward_ensemble.distinct = distinct
+
+
+def _distinct_share(prefs: list[Comparison], batch_size: int, rng: np.random.Generator) -> float:
+    """Distinct trajectories per mention in an epoch's minibatches, as ``train`` draws them."""
+    order = rng.permutation(len(prefs))
+    mentions = kept = 0
+    for start in range(0, len(prefs), batch_size):
+        ids = [i for k in order[start : start + batch_size] for i in (prefs[k].first, prefs[k].second)]
+        mentions += len(ids)
+        kept += len(set(ids))
+    return kept / mentions
 
 
 def main() -> None:
@@ -93,11 +130,11 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     keep_freed_memory()  # as every training process runs (backend/compose.py)
     rng = np.random.default_rng(0)
-    trajectories = max(2, args.labels)  # about as many as the labels, as in a run
+    trajectories, prefs = _run_like_labels(args.labels, args.steps, rng)
     store = _store(trajectories, args.steps, rng)
-    pairs = rng.integers(trajectories, size=(args.labels, 2))
-    prefs = [Comparison(int(a), int(b), float(rng.integers(2))) for a, b in pairs]
-    variants = ["in_place", "fresh", *(["bfloat16"] if native_bfloat16(CPU) else [])]
+    share = _distinct_share(prefs, PebbleConfig().batch_size, rng)
+    print(f"{args.labels} labels on {trajectories} trajectories; distinct per mention in a minibatch: {share:.2f}")
+    variants = ["now", "repeated", *(["bfloat16"] if native_bfloat16(CPU) else [])]
     for name in variants:
         _seconds_per_epoch(name, prefs, store, 1)  # warm-up
     times: dict[str, list[float]] = {name: [] for name in variants}
@@ -111,7 +148,7 @@ def main() -> None:
             f"{name:8s} {medians[name]:.2f} s per epoch [{min(t):.2f}, {max(t):.2f}]; "
             f"a {max_epochs}-epoch update: {medians[name] * max_epochs:.0f} s"
         )
-    ratios = {f"{name}_over_in_place": medians[name] / medians["in_place"] for name in variants[1:]}
+    ratios = {f"{name}_over_now": medians[name] / medians["now"] for name in variants[1:]}
     for name, ratio in ratios.items():
         print(f"{name}: {ratio:.2f}")
     append_entry(
@@ -119,6 +156,8 @@ def main() -> None:
         {
             "settings": {k: getattr(args, k) for k in ("labels", "steps", "epochs", "repeats", "threads", "note")},
             "machine": machine_info(),
+            "trajectories": trajectories,
+            "distinct_per_mention": share,
             "torch": torch.__version__,
             "seconds_per_epoch": times,
             "median_seconds_per_epoch": medians,

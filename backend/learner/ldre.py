@@ -20,7 +20,7 @@ from backend.learner.config import LDREConfig
 from backend.learner.expansion import Comparison
 from backend.learner.networks import SquashedGaussianActor, mlp
 from backend.learner.preferences import preference_loss
-from backend.learner.trajectory_store import TrajectoryStore
+from backend.learner.trajectory_store import TrajectoryStore, distinct
 
 
 class LDRE:
@@ -86,9 +86,9 @@ class LDRE:
     def pref_loss(
         self, prefs: Sequence[Comparison], store: TrajectoryStore, actor: SquashedGaussianActor
     ) -> torch.Tensor:
-        ids = [i for p in prefs for i in (p.first, p.second)]
+        ids, where = distinct([i for p in prefs for i in (p.first, p.second)], store.device)
         obs, actions, segments, lengths = store.gather(ids)
-        r = self.mean_returns(obs, actions, segments, lengths, actor if self.cfg.use_log_pi else None)
+        r = self.mean_returns(obs, actions, segments, lengths, actor if self.cfg.use_log_pi else None)[where]
         return preference_loss(r[0::2], r[1::2], [p.target for p in prefs], self.cfg.pref_loss, self.cfg.margin)
 
     def update(

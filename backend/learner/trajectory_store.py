@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import torch
 
 from backend.learner.imported import IMPORTED
 from backend.learner.trajectory import Trajectory
+
+
+def distinct(ids: Sequence[int], device: torch.device) -> tuple[list[int], torch.Tensor]:
+    """The distinct ids of ``ids`` in first-seen order, and where each of ``ids`` is among them:
+    ``returns(distinct)[where]`` is ``returns(ids)``.
+
+    Why: a minibatch of preferences names the same trajectory many times (queries pair the
+    ``feedback.pool_size`` most recent trajectories, and the pools of successive rounds overlap),
+    so a loss that runs each of them through the networks once per mention repeats most of its
+    work. The gradient is the same sum, in another order, so it agrees to rounding only."""
+    first: dict[int, int] = {}
+    where = [first.setdefault(i, len(first)) for i in ids]
+    return list(first), torch.tensor(where, dtype=torch.long, device=device)
 
 
 class TrajectoryStore:

@@ -2,6 +2,7 @@
 must be higher on held-out expert (s, a) than on random (s, a) (ailp-notes.md, section 1)."""
 
 import numpy as np
+import pytest
 import torch
 
 from backend.demos import generate_demos
@@ -119,3 +120,48 @@ def test_the_gradient_penalty_keeps_phi_from_sharpening_between_the_classes() ->
     # Without it the gradient between the classes grows far past 1; with it, it stays near 1.
     assert steep.median() > 5.0
     assert abs(float(gentle.median()) - 1.0) < 0.2
+
+
+def test_the_preference_loss_runs_each_distinct_trajectory_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A minibatch naming a trajectory in several pairs runs it through phi and the actor once; the
+    loss and phi's gradients agree with running every mention (the code before) to rounding."""
+    from backend.learner import ldre as ldre_module
+    from backend.learner.expansion import Comparison
+    from backend.learner.trajectory import Trajectory
+
+    sac = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0)
+    store = TrajectoryStore(torch.device("cpu"))
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        z = np.zeros(10)
+        store.add(
+            Trajectory(
+                obs=rng.normal(size=(10, 4)).astype(np.float32),
+                actions=rng.uniform(-1, 1, (10, 2)).astype(np.float32),
+                next_obs=np.zeros((10, 4), np.float32),
+                rewards=z,
+                successes=z.astype(bool),
+                terminated=z.astype(bool),
+                qpos=np.zeros((11, 1)),
+                qvel=np.zeros((11, 1)),
+            )
+        )
+    prefs = [Comparison(a, b, 1.0) for a in range(4) for b in range(a + 1, 4)]  # 12 mentions of 4
+
+    def loss_and_grads() -> tuple[torch.Tensor, list[int], torch.Tensor]:
+        torch.manual_seed(0)
+        ldre = LDRE(4, 2, LDREConfig(hidden_sizes=(16,), margin=10.0), torch.device("cpu"))  # every pair active
+        rows: list[int] = []
+        ldre.net.register_forward_hook(lambda _m, args, _o: rows.append(args[0].shape[0]))
+        loss = ldre.pref_loss(prefs, store, sac.actor)
+        loss.backward()
+        return loss.detach(), rows, torch.cat([p.grad.flatten() for p in ldre.net.parameters() if p.grad is not None])
+
+    loss, rows, grads = loss_and_grads()
+    assert rows == [40]
+    monkeypatch.setattr(ldre_module, "distinct", lambda ids, device: (list(ids), torch.arange(len(ids))))
+    old_loss, old_rows, old_grads = loss_and_grads()
+    assert old_rows == [120]
+    assert float(loss) > 0
+    torch.testing.assert_close(loss, old_loss, rtol=1e-6, atol=0)
+    torch.testing.assert_close(grads, old_grads, rtol=0, atol=1e-5 * float(old_grads.abs().max()))

@@ -15,7 +15,7 @@ from torch.nn import functional as F
 from backend.learner.config import PebbleConfig
 from backend.learner.expansion import Comparison
 from backend.learner.precision import compute_dtype
-from backend.learner.trajectory_store import TrajectoryStore
+from backend.learner.trajectory_store import TrajectoryStore, distinct
 
 
 def _member(in_dim: int, hidden: tuple[int, ...], inplace: bool = True) -> nn.Sequential:
@@ -92,7 +92,8 @@ class RewardEnsemble:
 
     def loss(self, prefs: Sequence[Comparison], store: TrajectoryStore) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean cross-entropy over members and pairs, and each member's accuracy on strict labels."""
-        r = self._returns([i for p in prefs for i in (p.first, p.second)], store)
+        ids, where = distinct([i for p in prefs for i in (p.first, p.second)], store.device)
+        r = self._returns(ids, store)[:, where]
         diff = r[:, 0::2] - r[:, 1::2]  # (E, pairs): logit of P(first > second)
         target = torch.tensor([p.target for p in prefs], device=diff.device).expand_as(diff)
         loss = F.binary_cross_entropy_with_logits(diff, target)

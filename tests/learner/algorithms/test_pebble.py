@@ -16,7 +16,7 @@ from backend.learner.expansion import Comparison
 from backend.learner.query import DisagreementSelector, EntropySelector
 from backend.learner.replay import ReplayBuffer
 from backend.learner.rewards import CachedReward
-from backend.learner.trajectory_store import TrajectoryStore
+from backend.learner.trajectory_store import TrajectoryStore, distinct
 from tests import factories as f
 
 CPU = torch.device("cpu")
@@ -220,3 +220,47 @@ def test_bfloat16_rewards_follow_the_float32_ones_and_still_fit_the_labels() -> 
     assert all(p.dtype == torch.float32 for p in bf16.members.parameters())
     _, acc = bf16.loss(prefs, store)
     assert m["train/reward_epochs"] >= 1 and float(acc.min()) > 0.9
+
+
+def test_a_trajectory_named_in_many_labels_runs_through_the_members_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each distinct trajectory of a minibatch is one forward pass; the loss, its gradients and a
+    few epochs of training agree with running every mention (the code before) to rounding."""
+    from backend.learner.algorithms import reward_ensemble
+
+    store = _store(6)
+    true = [store[i].true_return for i in range(6)]
+    prefs = [Comparison(a, b, 1.0 if true[a] > true[b] else 0.0) for a in range(6) for b in range(a + 1, 6)]
+    rows: list[int] = []
+    ens = _ensemble(max_epochs=5, batch_size=8)
+    hook = ens.members[0][0].register_forward_hook(lambda _m, args, _o: rows.append(args[0].shape[0]))
+    loss, acc = ens.loss(prefs, store)  # 15 labels, 30 mentions of 6 trajectories
+    hook.remove()
+    assert rows == [sum(len(store[i].actions) for i in range(6))]
+    loss.backward()
+    grads = [p.grad.clone() for p in ens.members.parameters() if p.grad is not None]
+
+    def every_mention(ids: list[int], device: torch.device) -> tuple[list[int], torch.Tensor]:
+        return list(ids), torch.arange(len(ids), device=device)
+
+    monkeypatch.setattr(reward_ensemble, "distinct", every_mention)
+    before = _ensemble(max_epochs=5, batch_size=8)
+    old_loss, old_acc = before.loss(prefs, store)
+    old_loss.backward()
+    torch.testing.assert_close(loss, old_loss, rtol=1e-6, atol=0)
+    assert torch.equal(acc, old_acc)
+    old_grads = [p.grad for p in before.members.parameters() if p.grad is not None]
+    assert len(grads) == len(old_grads) > 0
+    new_flat, old_flat = torch.cat([g.flatten() for g in grads]), torch.cat([g.flatten() for g in old_grads])
+    # Sums in another order: each element agrees to float32 rounding of the largest gradient.
+    torch.testing.assert_close(new_flat, old_flat, rtol=0, atol=1e-5 * float(old_flat.abs().max()))
+
+    # Training: the same epochs and metrics, and weights within rounding after 5 epochs.
+    trained = _ensemble(max_epochs=5, batch_size=8)
+    old_metrics = before.train(prefs, store, np.random.default_rng(3))
+    monkeypatch.setattr(reward_ensemble, "distinct", distinct)
+    metrics = trained.train(prefs, store, np.random.default_rng(3))
+    assert metrics["train/reward_epochs"] == old_metrics["train/reward_epochs"] == 5
+    assert metrics["train/reward_accuracy"] == pytest.approx(old_metrics["train/reward_accuracy"], abs=1e-9)
+    for p, q in zip(trained.members.parameters(), before.members.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
+    assert not torch.equal(trained.members[0][0].weight, _ensemble().members[0][0].weight)  # it trained
