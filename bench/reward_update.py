@@ -16,10 +16,11 @@ does not see it.
 The labels follow a run's schedule (``FeedbackConfig``'s defaults): pre-training leaves 40
 trajectories; each round adds ``query_interval`` / 250 new ones and asks ``prefs_per_round``
 pairs among the ``pool_size`` most recent. Pairs are drawn uniformly there, as the first round
-is; entropy selection, which favours the uncertain trajectories, repeats them more, so the
-distinct share printed is an upper bound on a run's. Trajectories are random (the time does not
-depend on the values), 250 steps as Meta-World's. Appends an entry with the CPU flags to
-``bench/results/reward_update.json``.
+is. Entropy selection (the default) on an untrained ensemble's returns repeated trajectories
+about as often: 0.59 distinct per mention in a minibatch at 160 labels, against 0.61 for uniform
+pairs (2026-12-24); a trained ensemble's uncertainty may concentrate them more. Trajectories
+are random (the time does not depend on the values), 250 steps as Meta-World's. Appends an
+entry with the CPU flags to ``bench/results/reward_update.json``.
 """
 
 from __future__ import annotations
