@@ -148,20 +148,33 @@ def test_the_preference_loss_runs_each_distinct_trajectory_once(monkeypatch: pyt
         )
     prefs = [Comparison(a, b, 1.0) for a in range(4) for b in range(a + 1, 4)]  # 12 mentions of 4
 
-    def loss_and_grads() -> tuple[torch.Tensor, list[int], torch.Tensor]:
+    def loss_grads_and_trained() -> tuple[torch.Tensor, list[int], torch.Tensor, torch.Tensor]:
         torch.manual_seed(0)
         ldre = LDRE(4, 2, LDREConfig(hidden_sizes=(16,), margin=10.0), torch.device("cpu"))  # every pair active
         rows: list[int] = []
-        ldre.net.register_forward_hook(lambda _m, args, _o: rows.append(args[0].shape[0]))
+        hook = ldre.net.register_forward_hook(lambda _m, args, _o: rows.append(args[0].shape[0]))
         loss = ldre.pref_loss(prefs, store, sac.actor)
+        hook.remove()
         loss.backward()
-        return loss.detach(), rows, torch.cat([p.grad.flatten() for p in ldre.net.parameters() if p.grad is not None])
+        grads = torch.cat([p.grad.flatten() for p in ldre.net.parameters() if p.grad is not None])
+        for _ in range(20):  # the first updates of a run, on the same labels
+            ldre.update(None, None, prefs[::2], store, sac.actor)
+        return loss.detach(), rows, grads, torch.cat([p.detach().flatten() for p in ldre.net.parameters()])
 
-    loss, rows, grads = loss_and_grads()
+    loss, rows, grads, trained = loss_grads_and_trained()
     assert rows == [40]
     monkeypatch.setattr(ldre_module, "distinct", lambda ids, device: (list(ids), torch.arange(len(ids))))
-    old_loss, old_rows, old_grads = loss_and_grads()
+    old_loss, old_rows, old_grads, old_trained = loss_grads_and_trained()
     assert old_rows == [120]
     assert float(loss) > 0
     torch.testing.assert_close(loss, old_loss, rtol=1e-6, atol=0)
     torch.testing.assert_close(grads, old_grads, rtol=0, atol=1e-5 * float(old_grads.abs().max()))
+    # After 20 Adam steps (lr 3e-4: at most 6e-3 of movement), every weight within 1e-4 of the
+    # code before; Adam's normalised step magnifies the rounding of small gradients. phi's output
+    # bias is left out: a constant cancels in R(xi1) - R(xi2), so L_pref's gradient of it is
+    # rounding noise either way, which Adam turns into moves of about lr.
+    torch.testing.assert_close(trained[:-1], old_trained[:-1], rtol=0, atol=1e-4)
+    torch.manual_seed(0)
+    fresh = LDRE(4, 2, LDREConfig(hidden_sizes=(16,)), torch.device("cpu"))
+    untrained = torch.cat([p.detach().flatten() for p in fresh.net.parameters()])
+    assert float((trained - untrained).abs().max()) > 1e-3  # it trained
