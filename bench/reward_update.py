@@ -1,10 +1,8 @@
 """Seconds per epoch of one PEBBLE reward update (the ensemble of ``reward_ensemble.py``) at the
 paper's sizes, as trained now (each distinct trajectory of a minibatch through the members once,
-in forward passes whose activations stay under glibc's mmap threshold, activations in place);
-with the minibatch in one forward pass (``one_pass``); as before both (every mention of a
-trajectory run through the members, in one pass: ``repeated``); and, where bfloat16 products are
-native, with ``pebble.precision = bfloat16``; in interleaved repeats (now, one_pass, repeated,
-bfloat16, now, ...) after a warm-up.
+activations in place), as before (every mention of a trajectory run through them: ``repeated``),
+and, where bfloat16 products are native, with ``pebble.precision = bfloat16``; in interleaved
+repeats (now, repeated, bfloat16, now, ...) after a warm-up.
 
     python bench/reward_update.py --labels 160 --threads 1 --repeats 3
 
@@ -97,8 +95,6 @@ def _seconds_per_epoch(variant: str, prefs: list[Comparison], store: TrajectoryS
     precision = Precision.BFLOAT16 if variant == "bfloat16" else Precision.FLOAT32
     cfg = PebbleConfig(max_epochs=epochs, accuracy_stop=1.0, precision=precision)  # every epoch runs
     ensemble = reward_ensemble.RewardEnsemble(OBS, ACT, cfg, CPU, seed=0)
-    if variant in ("repeated", "one_pass"):  # the minibatch's steps in one forward pass, as before
-        ensemble._max_steps = 10**9
     reward_ensemble.distinct = _every_mention if variant == "repeated" else distinct  # type: ignore[assignment]
     try:
         start = time.perf_counter()
@@ -139,7 +135,7 @@ def main() -> None:
     store = _store(trajectories, args.steps, rng)
     share = _distinct_share(prefs, PebbleConfig().batch_size, rng)
     print(f"{args.labels} labels on {trajectories} trajectories; distinct per mention in a minibatch: {share:.2f}")
-    variants = ["now", "one_pass", "repeated", *(["bfloat16"] if native_bfloat16(CPU) else [])]
+    variants = ["now", "repeated", *(["bfloat16"] if native_bfloat16(CPU) else [])]
     for name in variants:
         _seconds_per_epoch(name, prefs, store, 1)  # warm-up
     times: dict[str, list[float]] = {name: [] for name in variants}

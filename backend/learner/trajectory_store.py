@@ -54,20 +54,6 @@ class TrajectoryStore:
                 out.append(i)
         return out[::-1]
 
-    def groups(self, ids: Sequence[int], max_steps: int) -> list[list[int]]:
-        """``ids`` in order, cut into runs of at most ``max_steps`` steps in all (a longer
-        trajectory alone in its run)."""
-        out: list[list[int]] = []
-        steps = max_steps
-        for i in ids:
-            n = self._obs[i].shape[0]
-            if steps + n > max_steps:
-                out.append([])
-                steps = 0
-            out[-1].append(i)
-            steps += n
-        return out
-
     def gather(self, ids: list[int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Concatenated steps of the given trajectories, each step's segment index, lengths."""
         obs = torch.cat([self._obs[i] for i in ids])

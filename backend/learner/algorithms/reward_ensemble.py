@@ -14,7 +14,6 @@ from torch.nn import functional as F
 
 from backend.learner.config import PebbleConfig
 from backend.learner.expansion import Comparison
-from backend.learner.memory import MMAP_THRESHOLD
 from backend.learner.precision import compute_dtype
 from backend.learner.trajectory_store import TrajectoryStore, distinct
 
@@ -48,8 +47,6 @@ class RewardEnsemble:
         self.members.to(device)
         self.opt = torch.optim.Adam(self.members.parameters(), lr=cfg.lr)
         self.compute_dtype = compute_dtype(cfg.precision, device, "pebble.precision")
-        self._max_steps = max(1, MMAP_THRESHOLD // (4 * max(cfg.hidden_sizes, default=1)))
-        """Steps per forward pass: a float32 activation of the widest layer below the threshold."""
         self.updates = 0
         """Reward updates done (0: never trained)."""
 
@@ -76,16 +73,9 @@ class RewardEnsemble:
         return self.member_rewards(obs, actions).mean(0)
 
     def _returns(self, ids: Sequence[int], store: TrajectoryStore) -> torch.Tensor:
-        """(E, n) each member's summed return, the trajectories taken in groups whose
-        activations stay under glibc's mmap threshold: a minibatch of 128 labels is 30,000-64,000
-        steps, a 30-64 MiB activation per layer, and each block above the threshold is a fresh
-        mapping, page-faulted at every layer of every step (``bench/reward_update.py``)."""
-        out = []
-        for group in store.groups(ids, self._max_steps):
-            obs, actions, segments, _ = store.gather(group)
-            per_step = self.member_rewards(obs, actions)
-            out.append(torch.zeros(per_step.shape[0], len(group), device=obs.device).index_add(1, segments, per_step))
-        return torch.cat(out, dim=1) if out else torch.zeros(len(self.members), 0, device=self.device)
+        obs, actions, segments, lengths = store.gather(list(ids))
+        per_step = self.member_rewards(obs, actions)
+        return torch.zeros(per_step.shape[0], lengths.shape[0], device=obs.device).index_add(1, segments, per_step)
 
     @torch.no_grad()
     def returns(self, ids: Sequence[int], store: TrajectoryStore) -> np.ndarray:

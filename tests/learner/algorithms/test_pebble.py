@@ -264,32 +264,3 @@ def test_a_trajectory_named_in_many_labels_runs_through_the_members_once(monkeyp
     for p, q in zip(trained.members.parameters(), before.members.parameters(), strict=True):
         torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
     assert not torch.equal(trained.members[0][0].weight, _ensemble().members[0][0].weight)  # it trained
-
-
-def test_a_large_minibatch_runs_in_passes_below_the_mmap_threshold() -> None:
-    """Each forward pass's widest activation stays under glibc's mmap threshold (32 MiB: 32,768
-    steps at width 256), and the passes give the one-pass loss and gradients to rounding."""
-    assert RewardEnsemble(4, 2, PebbleConfig(), CPU, seed=0)._max_steps == 32_768
-    store = _store(6)
-    prefs = [Comparison(a, b, 1.0) for a in range(6) for b in range(a + 1, 6)]
-    lengths = [len(store[i].actions) for i in range(6)]
-
-    def loss_and_grads(max_steps: int) -> tuple[torch.Tensor, list[int], torch.Tensor]:
-        ens = _ensemble()
-        ens._max_steps = max_steps
-        rows: list[int] = []
-        ens.members[0][0].register_forward_hook(lambda _m, args, _o: rows.append(args[0].shape[0]))
-        loss, _ = ens.loss(prefs, store)
-        loss.backward()
-        return (
-            loss.detach(),
-            rows,
-            torch.cat([p.grad.flatten() for p in ens.members.parameters() if p.grad is not None]),
-        )
-
-    one_loss, one_rows, one_grads = loss_and_grads(10**9)
-    assert one_rows == [sum(lengths)]
-    loss, rows, grads = loss_and_grads(2 * max(lengths))
-    assert len(rows) > 1 and sum(rows) == sum(lengths) and max(rows) <= 2 * max(lengths)
-    torch.testing.assert_close(loss, one_loss, rtol=1e-6, atol=0)
-    torch.testing.assert_close(grads, one_grads, rtol=0, atol=1e-5 * float(one_grads.abs().max()))
