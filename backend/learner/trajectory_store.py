@@ -17,8 +17,9 @@ def distinct(ids: Sequence[int], device: torch.device) -> tuple[list[int], torch
 
     Why: a minibatch of preferences names the same trajectory many times (queries pair the
     ``feedback.pool_size`` most recent trajectories, and the pools of successive rounds overlap),
-    so a loss that runs each of them through the networks once per mention repeats most of its
-    work. The gradient is the same sum, in another order, so it agrees to rounding only."""
+    so a loss that runs each of them through the networks once per mention repeats much of its
+    work (about 40 % of PEBBLE's reward update at 160 labels: ``bench/reward_update.py``). The
+    gradient is the same sum, in another order, so it agrees to rounding only."""
     first: dict[int, int] = {}
     where = [first.setdefault(i, len(first)) for i in ids]
     return list(first), torch.tensor(where, dtype=torch.long, device=device)

@@ -54,17 +54,13 @@ def test_log_prob_matches_sampled_log_prob() -> None:
     torch.testing.assert_close(lp[close], lp2[close], atol=1e-3, rtol=1e-3)
 
 
-def test_preference_loss_trains_phi_but_not_the_policy() -> None:
-    """Gradients of L_pref flow into phi only: log pi_k is a constant."""
-    from backend.learner.expansion import Comparison
+def _random_store(n: int, seed: int) -> TrajectoryStore:
+    """``n`` trajectories of 10 random steps (4-d observations, 2-d actions)."""
     from backend.learner.trajectory import Trajectory
 
-    torch.manual_seed(0)
-    sac = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0)
-    ldre = LDRE(4, 2, LDREConfig(hidden_sizes=(16,), lr=1e-2), torch.device("cpu"))
     store = TrajectoryStore(torch.device("cpu"))
-    rng = np.random.default_rng(0)
-    for _ in range(2):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
         z = np.zeros(10)
         store.add(
             Trajectory(
@@ -78,6 +74,17 @@ def test_preference_loss_trains_phi_but_not_the_policy() -> None:
                 qvel=np.zeros((11, 1)),
             )
         )
+    return store
+
+
+def test_preference_loss_trains_phi_but_not_the_policy() -> None:
+    """Gradients of L_pref flow into phi only: log pi_k is a constant."""
+    from backend.learner.expansion import Comparison
+
+    torch.manual_seed(0)
+    sac = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0)
+    ldre = LDRE(4, 2, LDREConfig(hidden_sizes=(16,), lr=1e-2), torch.device("cpu"))
+    store = _random_store(2, seed=0)
     actor_before = [p.detach().clone() for p in sac.actor.parameters()]
     prefs = [Comparison(0, 1, 1.0)]
     r_before = ldre.trajectory_scores([0, 1], store, sac.actor)
@@ -127,25 +134,9 @@ def test_the_preference_loss_runs_each_distinct_trajectory_once(monkeypatch: pyt
     loss and phi's gradients agree with running every mention (the code before) to rounding."""
     from backend.learner import ldre as ldre_module
     from backend.learner.expansion import Comparison
-    from backend.learner.trajectory import Trajectory
 
     sac = SAC(4, 2, SACConfig(hidden_sizes=(16,)), torch.device("cpu"), seed=0)
-    store = TrajectoryStore(torch.device("cpu"))
-    rng = np.random.default_rng(1)
-    for _ in range(4):
-        z = np.zeros(10)
-        store.add(
-            Trajectory(
-                obs=rng.normal(size=(10, 4)).astype(np.float32),
-                actions=rng.uniform(-1, 1, (10, 2)).astype(np.float32),
-                next_obs=np.zeros((10, 4), np.float32),
-                rewards=z,
-                successes=z.astype(bool),
-                terminated=z.astype(bool),
-                qpos=np.zeros((11, 1)),
-                qvel=np.zeros((11, 1)),
-            )
-        )
+    store = _random_store(4, seed=1)
     prefs = [Comparison(a, b, 1.0) for a in range(4) for b in range(a + 1, 4)]  # 12 mentions of 4
 
     def loss_grads_and_trained() -> tuple[torch.Tensor, list[int], torch.Tensor, torch.Tensor]:
