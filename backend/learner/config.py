@@ -210,8 +210,10 @@ class PebbleConfig:
     ``sac.precision``; input and output layers, the loss and the weights stay float32. A reward
     update late in a run (50 epochs over every labelled step) is most of the PEBBLE family's wall
     time, and bfloat16 ran its epochs about 3x faster on AVX512-BF16 (``bench/reward_update.py``).
-    float32 by default: the grids' PEBBLE cells ran in float32, and no learning check of
-    bfloat16 rewards has run yet (issue 24)."""
+    float32 by default: the grids' PEBBLE cells ran in float32, and the learning check of
+    bfloat16 rewards (docs/results/speed-check-rewards, 3 seeds on button-press) could not tell
+    the two apart: PEBBLE barely learns there in 20k steps in either precision, so the check
+    has no power to clear bfloat16 (issue 24)."""
 
 
 @dataclass(frozen=True)
