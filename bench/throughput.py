@@ -17,7 +17,12 @@ The limit of a method: 1 / (its FLOPs per env step / the peak product rate + the
 step time), where the FLOPs are counted over one episode of its own loop and the peak is that
 of a (batch x hidden) @ (hidden x hidden) product in its precision. ``<method>_of_limit`` is
 its rate over the limit of SAC's loop (``limit_steps_per_s``, the same yardstick for all), and
-``<method>_of_own_limit`` over the limit of the work it does itself. Writes
+``<method>_of_own_limit`` over the limit of the work it does itself.
+
+Beside it, ``<method>_of_products_limit``: its rate over what its own matrix products allow,
+each replayed alone at the shape, layout and precision the loop ran it in, plus the simulator
+(``products_limit`` in ``throughput_limit.py``). The first limit's gap to this one is the
+products' shapes; this one's gap to the loop is everything that is not a product. Writes
 ``bench/results/throughput.json``.
 """
 
@@ -34,7 +39,7 @@ import numpy as np
 import torch
 from machine import cpu_flags
 from sb3_adapter import GymAdapter, paper_sac
-from throughput_limit import count_flops, env_step_seconds, limit, product_rate
+from throughput_limit import count_flops, env_step_seconds, limit, product_rate, products_limit
 
 from backend.compose import build_trainer
 from backend.envs import make_env
@@ -70,8 +75,9 @@ def _config(method: Method, args: argparse.Namespace, precision: Precision, step
     )
 
 
-def _counted_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> float:
-    """FLOPs per env step of the method's loop, over one episode after the warm-up."""
+def _counted_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> tuple[float, float]:
+    """FLOPs per env step of the method's loop, over one episode after the warm-up, and the
+    seconds per env step of its products, each alone."""
     trainer = build_trainer(_config(method, args, precision, args.warmup + 2000), None)
     return count_flops(trainer.train, args.warmup)
 
@@ -140,7 +146,7 @@ def main() -> None:
     shape = (sac_cfg.batch_size, sac_cfg.hidden_sizes[0], sac_cfg.hidden_sizes[0])
     peak = {dtype_name(d): product_rate(*shape, d) for d in {*precisions.values(), torch.float32}}
     env_seconds = env_step_seconds(args.task)
-    flops = {
+    counted = {
         name: _counted_trainer(
             Method.AILP if name == "ailp_fp32" else Method(name),
             args,
@@ -148,9 +154,15 @@ def main() -> None:
         )
         for name in precisions
     }
+    flops = {name: c[0] for name, c in counted.items()}
+    product_seconds = {name: c[1] for name, c in counted.items()}
+    shapes_limit = {name: products_limit(product_seconds[name], env_seconds) for name in precisions}
     own_limit = {name: limit(flops[name], peak[dtype_name(d)], env_seconds) for name, d in precisions.items()}
     for name in precisions:
-        print(f"{name:10s} {flops[name] / 1e9:6.2f} GFLOP per env step; limit {own_limit[name]:7.1f} env steps/s")
+        print(
+            f"{name:10s} {flops[name] / 1e9:6.2f} GFLOP per env step; limit {own_limit[name]:7.1f} env steps/s;"
+            f" its products alone {product_seconds[name] * 1000:.2f} ms per env step, limit {shapes_limit[name]:7.1f}"
+        )
     samples: dict[str, list[float]] = {name: [] for name in cells}
     for rep in range(args.repeats):
         for name, cell in cells.items():
@@ -169,11 +181,14 @@ def main() -> None:
         "env_step_ms": env_seconds * 1000,
         "gflop_per_env_step": {k: v / 1e9 for k, v in flops.items()},
         "limit_steps_per_s": own_limit,
+        "products_ms_per_env_step": {k: v * 1000 for k, v in product_seconds.items()},
+        "products_limit_steps_per_s": shapes_limit,
     }
     if yardstick is not None:
         results["limit_steps_per_s"] = yardstick
     for name in precisions:
         results[f"{name}_of_own_limit"] = results[name] / own_limit[name]
+        results[f"{name}_of_products_limit"] = results[name] / shapes_limit[name]
         if yardstick is not None:
             results[f"{name}_of_limit"] = results[name] / yardstick
     for name in list(cells):

@@ -8,16 +8,29 @@ One environment step of SAC-style training is one step of the simulator plus one
     limit (env steps/s) = 1 / (FLOPs per env step / peak FLOP/s + env step seconds)
 
 which no loop can beat: it assumes every product runs at the peak and nothing else costs time.
+
+That peak is reached only by products of that shape: the loop's others (the 43-wide input layer,
+the one-column output layer, the transposed products of each backward pass) run slower alone.
+So ``ProductLog`` also records every matrix product of the same episode, with its operands'
+shapes, strides and dtypes, and ``products_seconds`` replays each distinct one alone, timed,
+which gives a second bound:
+
+    products limit (env steps/s) = 1 / (seconds of the loop's own products, each alone + env step seconds)
+
+what the products allow at the shapes the loop actually runs. What separates a loop from it is
+everything that is not a product: casts, activations, the optimiser, autograd, Python.
 """
 
 from __future__ import annotations
 
 import time
+from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import FlopCounterMode
 
 from backend.envs import make_env
@@ -62,15 +75,75 @@ def env_step_seconds(task: str, steps: int = 2000, seed: int = 0) -> float:
     return spent / steps
 
 
+_aten = torch.ops.aten
+PRODUCTS = frozenset({_aten.mm.default, _aten.addmm.default, _aten.bmm.default, _aten.baddbmm.default})
+"""The matrix products the networks run (``FlopCounterMode`` counts the FLOPs of these)."""
+
+TensorSpec = tuple[tuple[int, ...], tuple[int, ...], torch.dtype]
+ProductCall = tuple[Any, tuple[Any, ...], tuple[tuple[str, Any], ...]]
+
+
+def _spec(arg: Any) -> Any:
+    if isinstance(arg, torch.Tensor):
+        return (tuple(arg.shape), tuple(arg.stride()), arg.dtype)
+    return arg
+
+
+class ProductLog(TorchDispatchMode):
+    """Counts each distinct matrix product dispatched while active: the operator, and each
+    operand's shape, strides and dtype (a transposed operand takes another kernel path)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: Counter[ProductCall] = Counter()
+
+    def __torch_dispatch__(self, func: Any, types: Any, args: Any = (), kwargs: Any = None) -> Any:
+        kwargs = kwargs or {}
+        if func in PRODUCTS:
+            self.calls[(func, tuple(_spec(a) for a in args), tuple(sorted(kwargs.items())))] += 1
+        return func(*args, **kwargs)
+
+
+def _operand(spec: Any) -> Any:
+    if not (isinstance(spec, tuple) and len(spec) == 3 and isinstance(spec[2], torch.dtype)):
+        return spec
+    shape, stride, dtype = spec
+    extent = 1 + sum((n - 1) * st for n, st in zip(shape, stride, strict=True))
+    return torch.randn(max(1, extent)).to(dtype).as_strided(shape, stride)
+
+
+def call_seconds(call: ProductCall, reps: int = 20, bursts: int = 5) -> float:
+    """The best time of one product alone, on warm operands of its own layout."""
+    func, specs, kwargs = call
+    args = [_operand(s) for s in specs]
+    kw = dict(kwargs)
+    for _ in range(reps):
+        func(*args, **kw)
+    best = float("inf")
+    for _ in range(bursts):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            func(*args, **kw)
+        best = min(best, (time.perf_counter() - t0) / reps)
+    return best
+
+
+def products_seconds(calls: Counter[ProductCall]) -> float:
+    """Seconds the logged products take, each distinct one timed alone and counted as often as it ran."""
+    return sum(n * call_seconds(call) for call, n in calls.items())
+
+
 class FlopWindow:
-    """A progress callback that counts the FLOPs of the loop between the first episode boundary
-    at or after ``start`` learning steps and the next one (the counter slows the loop, so these
-    steps are never timed)."""
+    """A progress callback that counts the FLOPs and logs the matrix products of the loop between
+    the first episode boundary at or after ``start`` learning steps and the next one (the
+    counters slow the loop, so these steps are never timed)."""
 
     def __init__(self, start: int) -> None:
         self.start = start
         self.mode: FlopCounterMode | None = None
+        self.products = ProductLog()
         self.from_steps = 0
+        self.steps = 0
         self.flops_per_step: float | None = None
 
     def __call__(self, p: Progress) -> bool:
@@ -79,22 +152,31 @@ class FlopWindow:
         if self.mode is None:
             self.mode = FlopCounterMode(display=False)
             self.mode.__enter__()
+            self.products.__enter__()
             self.from_steps = p.env_steps
             return True
+        self.products.__exit__(None, None, None)
         self.mode.__exit__(None, None, None)
-        self.flops_per_step = self.mode.get_total_flops() / max(1, p.env_steps - self.from_steps)
+        self.steps = max(1, p.env_steps - self.from_steps)
+        self.flops_per_step = self.mode.get_total_flops() / self.steps
         return False  # enough: stop the run
 
 
-def count_flops(run: Callable[[Callable[[Progress], bool]], Any], start: int) -> float:
-    """FLOPs per environment step of the loop that ``run`` starts with the given callback."""
+def count_flops(run: Callable[[Callable[[Progress], bool]], Any], start: int) -> tuple[float, float]:
+    """FLOPs per environment step of the loop that ``run`` starts with the given callback, and
+    the seconds per environment step its matrix products take, each alone."""
     window = FlopWindow(start)
     run(window)
     if window.flops_per_step is None:
         raise RuntimeError("the run ended before a whole episode was counted")
-    return window.flops_per_step
+    return window.flops_per_step, products_seconds(window.products.calls) / window.steps
 
 
 def limit(flops_per_step: float, peak_flops: float, env_seconds: float) -> float:
     """Env steps/s if every product ran at the peak and nothing but the simulator cost time."""
     return 1.0 / (flops_per_step / peak_flops + env_seconds)
+
+
+def products_limit(product_seconds_per_step: float, env_seconds: float) -> float:
+    """Env steps/s if the loop's own products, each at its speed alone, and the simulator were all it did."""
+    return 1.0 / (product_seconds_per_step + env_seconds)

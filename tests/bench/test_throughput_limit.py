@@ -1,0 +1,57 @@
+"""bench/throughput_limit.py's product log: what it records of a loop's matrix products, and the
+operands it replays them on."""
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+import torch
+
+
+def _throughput_limit(monkeypatch: pytest.MonkeyPatch) -> ModuleType:
+    path = Path(__file__).resolve().parents[2] / "bench/throughput_limit.py"
+    monkeypatch.syspath_prepend(str(path.parent))
+    spec = importlib.util.spec_from_file_location("throughput_limit", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_log_counts_each_product_by_operator_layout_and_dtype(monkeypatch: pytest.MonkeyPatch) -> None:
+    tl = _throughput_limit(monkeypatch)
+    layer = torch.nn.Linear(43, 256)
+    x = torch.randn(512, 43)
+    log = tl.ProductLog()
+    with log:
+        layer(x).sum().backward()
+        layer(x).sum().backward()
+        x.bfloat16() @ layer.weight.t().bfloat16()
+    aten = torch.ops.aten
+    by_op: dict[object, int] = {}
+    for (func, _, _), n in log.calls.items():
+        by_op[func] = by_op.get(func, 0) + n
+    # Each pass: the forward addmm, and the weight's gradient as a product of a transposed
+    # operand (the input needs none); then one bfloat16 product of its own.
+    assert by_op == {aten.addmm.default: 2, aten.mm.default: 3}
+    specs = {call[1]: n for call, n in log.calls.items() if call[0] is aten.mm.default}
+    dtypes = {tuple(s[2] for s in spec if isinstance(s, tuple)) for spec in specs}
+    assert dtypes == {(torch.float32, torch.float32), (torch.bfloat16, torch.bfloat16)}
+    assert sorted(specs.values()) == [1, 2]
+    assert all(isinstance(func, torch._ops.OpOverload) for func, _, _ in log.calls)
+
+
+def test_replayed_operands_keep_the_logged_shape_strides_and_dtype(monkeypatch: pytest.MonkeyPatch) -> None:
+    tl = _throughput_limit(monkeypatch)
+    a = torch.randn(256, 512).t()  # (512, 256), strides (1, 512): a transposed operand
+    spec = tl._spec(a)
+    replayed = tl._operand(spec)
+    assert (tuple(replayed.shape), replayed.stride(), replayed.dtype) == ((512, 256), (1, 512), torch.float32)
+    assert tl._operand(0.5) == 0.5  # scalars (alpha, beta) pass through
+    log = tl.ProductLog()
+    with log:
+        torch.mm(a, torch.randn(256, 8))
+    ((call, n),) = log.calls.items()
+    assert n == 1 and tl.call_seconds(call, reps=2, bursts=1) > 0
+    assert tl.products_seconds(log.calls) > 0
