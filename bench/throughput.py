@@ -128,6 +128,7 @@ def main() -> None:
     p.add_argument("--no-fp32", action="store_true", help="skip the float32 variant of the AILP loop")
     p.add_argument("--no-sb3", action="store_true", help="skip stable-baselines3's SAC")
     p.add_argument("--methods", nargs="+", default=[m.value for m in Method], choices=[m.value for m in Method])
+    p.add_argument("--note", default="", help="how the machine was (idle, or what ran beside), kept in the JSON")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -207,6 +208,7 @@ def main() -> None:
         "cpu": platform.processor() or platform.machine(),
         "cpu_flags": cpu_flags(),
         "torch": torch.__version__,
+        "note": args.note,
     }
     print(f"default products in {results['settings']['default_precision']}; {results['settings']['cpu_flags']}")
     for k, v in results.items():
