@@ -17,10 +17,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from machine import cpu_flags
-from results_log import append_entry
+from results_log import append_entry, spread
 from sac_update import ACT_DIM, OBS_DIM, _batches
 
 from backend.learner.config import Precision, SACConfig
@@ -57,9 +56,7 @@ def measure(precision: Precision, updates: int, repeats: int, warmup: int) -> di
             for i in range(updates):
                 sac.update(batches[i % len(batches)])
             samples[name].append((time.perf_counter() - t0) / updates * 1000)
-    out: dict[str, Any] = {
-        name: {"median": float(np.median(s)), "min": min(s), "max": max(s)} for name, s in samples.items()
-    }
+    out: dict[str, Any] = {name: spread(s) for name, s in samples.items()}
     out["compile_seconds"] = agents["compiled"][1]
     out["compiled_over_eager"] = out["compiled"]["median"] / out["eager"]["median"]
     return out

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 from machine import cpu_flags
-from results_log import append_entry
+from results_log import append_entry, spread
 
 from backend.learner.config import Precision, SACConfig
 from backend.learner.sac import SAC, Batch
@@ -97,7 +97,7 @@ def main() -> None:
     }
     for threads in args.threads:
         s = time_updates(threads, args.updates, args.repeats, args.warmup, args.precision)
-        entry["ms_per_update"][str(threads)] = {"median": float(np.median(s)), "min": min(s), "max": max(s)}
+        entry["ms_per_update"][str(threads)] = spread(s)
         print(
             f"{args.label or 'this checkout'}, {args.precision.value}: {threads} thread(s) "
             f"{np.median(s):6.2f} ms per update "

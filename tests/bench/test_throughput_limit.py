@@ -1,26 +1,14 @@
 """bench/throughput_limit.py's product log: what it records of a loop's matrix products, and the
 operands it replays them on."""
 
-import importlib.util
-from pathlib import Path
+from collections.abc import Callable
 from types import ModuleType
 
-import pytest
 import torch
 
 
-def _throughput_limit(monkeypatch: pytest.MonkeyPatch) -> ModuleType:
-    path = Path(__file__).resolve().parents[2] / "bench/throughput_limit.py"
-    monkeypatch.syspath_prepend(str(path.parent))
-    spec = importlib.util.spec_from_file_location("throughput_limit", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_log_counts_each_product_by_operator_layout_and_dtype(monkeypatch: pytest.MonkeyPatch) -> None:
-    tl = _throughput_limit(monkeypatch)
+def test_the_log_counts_each_product_by_operator_layout_and_dtype(bench_module: Callable[[str], ModuleType]) -> None:
+    tl = bench_module("throughput_limit")
     layer = torch.nn.Linear(43, 256)
     x = torch.randn(512, 43)
     log = tl.ProductLog()
@@ -42,8 +30,8 @@ def test_the_log_counts_each_product_by_operator_layout_and_dtype(monkeypatch: p
     assert all(isinstance(func, torch._ops.OpOverload) for func, _, _ in log.calls)
 
 
-def test_replayed_operands_keep_the_logged_shape_strides_and_dtype(monkeypatch: pytest.MonkeyPatch) -> None:
-    tl = _throughput_limit(monkeypatch)
+def test_replayed_operands_keep_the_logged_shape_strides_and_dtype(bench_module: Callable[[str], ModuleType]) -> None:
+    tl = bench_module("throughput_limit")
     a = torch.randn(256, 512).t()  # (512, 256), strides (1, 512): a transposed operand
     spec = tl._spec(a)
     replayed = tl._operand(spec)
