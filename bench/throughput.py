@@ -22,8 +22,11 @@ its rate over the limit of SAC's loop (``limit_steps_per_s``, the same yardstick
 Beside it, ``<method>_of_products_limit``: its rate over what its own matrix products allow,
 each replayed alone at the shape, layout and precision the loop ran it in, plus the simulator
 (``products_limit`` in ``throughput_limit.py``). The first limit's gap to this one is the
-products' shapes; this one's gap to the loop is everything that is not a product. Writes
-``bench/results/throughput.json``.
+products' shapes. And ``<method>_of_loop_products_limit``: its rate over what the same products
+allow as they ran in the loop, on operands colder in cache than a replay's;
+``<method>_loop_products_limit_of_own_limit`` is that bound over its first limit, the most of
+that limit a loop reaches whose products run no faster than its own did. Its gap to the loop is
+everything that is not a product. Writes ``bench/results/throughput.json``.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ import numpy as np
 import torch
 from machine import cpu_flags
 from sb3_adapter import GymAdapter, paper_sac
-from throughput_limit import count_flops, env_step_seconds, limit, product_rate, products_limit
+from throughput_limit import LoopCount, count_flops, env_step_seconds, limit, product_rate, products_limit
 
 from backend.compose import build_trainer
 from backend.envs import make_env
@@ -75,9 +78,9 @@ def _config(method: Method, args: argparse.Namespace, precision: Precision, step
     )
 
 
-def _counted_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> tuple[float, float]:
-    """FLOPs per env step of the method's loop, over one episode after the warm-up, and the
-    seconds per env step of its products, each alone."""
+def _counted_trainer(method: Method, args: argparse.Namespace, precision: Precision) -> LoopCount:
+    """FLOPs per env step of the method's loop, over an episode after the warm-up, and the
+    seconds per env step of its products, each alone and as they ran over the next episode."""
     trainer = build_trainer(_config(method, args, precision, args.warmup + 2000), None)
     return count_flops(trainer.train, args.warmup)
 
@@ -92,6 +95,8 @@ def _timed_trainer(method: Method, args: argparse.Namespace, precision: Precisio
             marks.append((time.perf_counter(), p.env_steps))
 
     trainer.train(on_progress)
+    if len(marks) < 2:
+        raise SystemExit(f"--steps {args.steps} ends before a whole episode is timed: give at least an episode")
     (t0, s0), (t1, s1) = marks[0], marks[-1]
     return (s1 - s0) / (t1 - t0)
 
@@ -155,14 +160,18 @@ def main() -> None:
         )
         for name in precisions
     }
-    flops = {name: c[0] for name, c in counted.items()}
-    product_seconds = {name: c[1] for name, c in counted.items()}
+    flops = {name: c.flops for name, c in counted.items()}
+    product_seconds = {name: c.products_alone_seconds for name, c in counted.items()}
+    in_loop_seconds = {name: c.products_in_loop_seconds for name, c in counted.items()}
     shapes_limit = {name: products_limit(product_seconds[name], env_seconds) for name in precisions}
+    in_loop_limit = {name: products_limit(in_loop_seconds[name], env_seconds) for name in precisions}
     own_limit = {name: limit(flops[name], peak[dtype_name(d)], env_seconds) for name, d in precisions.items()}
     for name in precisions:
         print(
             f"{name:10s} {flops[name] / 1e9:6.2f} GFLOP per env step; limit {own_limit[name]:7.1f} env steps/s;"
-            f" its products alone {product_seconds[name] * 1000:.2f} ms per env step, limit {shapes_limit[name]:7.1f}"
+            f" its products alone {product_seconds[name] * 1000:.2f} ms per env step, limit {shapes_limit[name]:7.1f};"
+            f" in the loop {in_loop_seconds[name] * 1000:.2f} ms, limit {in_loop_limit[name]:7.1f}"
+            f" ({in_loop_limit[name] / own_limit[name]:.2f} of the first)"
         )
     samples: dict[str, list[float]] = {name: [] for name in cells}
     for rep in range(args.repeats):
@@ -184,12 +193,17 @@ def main() -> None:
         "limit_steps_per_s": own_limit,
         "products_ms_per_env_step": {k: v * 1000 for k, v in product_seconds.items()},
         "products_limit_steps_per_s": shapes_limit,
+        "products_in_loop_ms_per_env_step": {k: v * 1000 for k, v in in_loop_seconds.items()},
+        "loop_products_limit_steps_per_s": in_loop_limit,
     }
     if yardstick is not None:
         results["limit_steps_per_s"] = yardstick
     for name in precisions:
         results[f"{name}_of_own_limit"] = results[name] / own_limit[name]
         results[f"{name}_of_products_limit"] = results[name] / shapes_limit[name]
+        results[f"{name}_of_loop_products_limit"] = results[name] / in_loop_limit[name]
+        # The most of its own limit that any loop reaches whose products run as this one's did.
+        results[f"{name}_loop_products_limit_of_own_limit"] = in_loop_limit[name] / own_limit[name]
         if yardstick is not None:
             results[f"{name}_of_limit"] = results[name] / yardstick
     for name in list(cells):

@@ -17,8 +17,15 @@ which gives a second bound:
 
     products limit (env steps/s) = 1 / (seconds of the loop's own products, each alone + env step seconds)
 
-what the products allow at the shapes the loop actually runs. What separates a loop from it is
-everything that is not a product: casts, activations, the optimiser, autograd, Python.
+what the products allow at the shapes the loop actually runs. ``ProductLog`` also times those
+products as they ran, in the loop, where their operands come cold from cache, which gives a third:
+
+    loop-products limit (env steps/s) = 1 / (seconds of the loop's products, as they ran + env step seconds)
+
+the most a loop can reach whose products run no faster than its own do: if it is under 0.8 of
+the first limit, no change to the work between the products brings the loop to 0.8 of it. What
+separates a loop from this bound is everything that is not a product: casts, activations, the
+optimiser, autograd, Python.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -91,17 +99,24 @@ def _spec(arg: Any) -> Any:
 
 class ProductLog(TorchDispatchMode):
     """Counts each distinct matrix product dispatched while active: the operator, and each
-    operand's shape, strides and dtype (a transposed operand takes another kernel path)."""
+    operand's shape, strides and dtype (a transposed operand takes another kernel path). It also
+    sums the wall time of those products as they ran, on the loop's own operands, which are
+    colder in cache than a replay's."""
 
     def __init__(self) -> None:
         super().__init__()
         self.calls: Counter[ProductCall] = Counter()
+        self.seconds = 0.0
 
     def __torch_dispatch__(self, func: Any, types: Any, args: Any = (), kwargs: Any = None) -> Any:
         kwargs = kwargs or {}
-        if func in PRODUCTS:
-            self.calls[(func, tuple(_spec(a) for a in args), tuple(sorted(kwargs.items())))] += 1
-        return func(*args, **kwargs)
+        if func not in PRODUCTS:
+            return func(*args, **kwargs)
+        self.calls[(func, tuple(_spec(a) for a in args), tuple(sorted(kwargs.items())))] += 1
+        t0 = time.perf_counter()
+        out = func(*args, **kwargs)
+        self.seconds += time.perf_counter() - t0
+        return out
 
 
 def _operand(spec: Any) -> Any:
@@ -134,16 +149,20 @@ def products_seconds(calls: Counter[ProductCall]) -> float:
 
 
 class FlopWindow:
-    """A progress callback that counts the FLOPs and logs the matrix products of the loop between
-    the first episode boundary at or after ``start`` learning steps and the next one (the
-    counters slow the loop, so these steps are never timed)."""
+    """A progress callback over two episodes of the loop, from the first episode boundary at or
+    after ``start`` learning steps: the first counts the FLOPs and logs the matrix products, the
+    second times the products as they run, under the product log alone (the FLOP counter's own
+    work between operators would leave the products' operands colder still). The counters slow
+    the loop, so these steps are never timed as the loop's."""
 
     def __init__(self, start: int) -> None:
         self.start = start
         self.mode: FlopCounterMode | None = None
         self.products = ProductLog()
+        self.timed: ProductLog | None = None
         self.from_steps = 0
         self.steps = 0
+        self.timed_steps = 0
         self.flops_per_step: float | None = None
 
     def __call__(self, p: Progress) -> bool:
@@ -151,25 +170,49 @@ class FlopWindow:
             return True
         if self.mode is None:
             self.mode = FlopCounterMode(display=False)
-            self.mode.__enter__()
             self.products.__enter__()
+            self.mode.__enter__()
             self.from_steps = p.env_steps
             return True
-        self.products.__exit__(None, None, None)
-        self.mode.__exit__(None, None, None)
-        self.steps = max(1, p.env_steps - self.from_steps)
-        self.flops_per_step = self.mode.get_total_flops() / self.steps
+        if self.timed is None:
+            self.mode.__exit__(None, None, None)
+            self.products.__exit__(None, None, None)
+            self.steps = max(1, p.env_steps - self.from_steps)
+            self.flops_per_step = self.mode.get_total_flops() / self.steps
+            self.timed = ProductLog()
+            self.timed.__enter__()
+            self.from_steps = p.env_steps
+            return True
+        self.timed.__exit__(None, None, None)
+        self.timed_steps = max(1, p.env_steps - self.from_steps)
         return False  # enough: stop the run
 
 
-def count_flops(run: Callable[[Callable[[Progress], bool]], Any], start: int) -> tuple[float, float]:
+@dataclass(frozen=True)
+class LoopCount:
+    """What one counted episode of a loop does per environment step."""
+
+    flops: float
+    """FLOPs, as ``FlopCounterMode`` counts them."""
+    products_alone_seconds: float
+    """Seconds of its matrix products, each replayed alone on warm operands (``products_seconds``)."""
+    products_in_loop_seconds: float
+    """Seconds of its matrix products as they ran in the loop, over the next episode
+    (``ProductLog.seconds``; the log's own work between operators makes this an upper bound)."""
+
+
+def count_flops(run: Callable[[Callable[[Progress], bool]], Any], start: int) -> LoopCount:
     """FLOPs per environment step of the loop that ``run`` starts with the given callback, and
-    the seconds per environment step its matrix products take, each alone."""
+    the seconds per environment step its matrix products take, each alone and in the loop."""
     window = FlopWindow(start)
     run(window)
-    if window.flops_per_step is None:
-        raise RuntimeError("the run ended before a whole episode was counted")
-    return window.flops_per_step, products_seconds(window.products.calls) / window.steps
+    if window.flops_per_step is None or window.timed is None or window.timed_steps == 0:
+        raise RuntimeError("the run ended before two whole episodes were counted")
+    return LoopCount(
+        window.flops_per_step,
+        products_seconds(window.products.calls) / window.steps,
+        window.timed.seconds / window.timed_steps,
+    )
 
 
 def limit(flops_per_step: float, peak_flops: float, env_seconds: float) -> float:
@@ -178,5 +221,6 @@ def limit(flops_per_step: float, peak_flops: float, env_seconds: float) -> float
 
 
 def products_limit(product_seconds_per_step: float, env_seconds: float) -> float:
-    """Env steps/s if the loop's own products, each at its speed alone, and the simulator were all it did."""
+    """Env steps/s if the loop's own products, at the speed given (each alone, or as they ran in
+    the loop), and the simulator were all it did."""
     return 1.0 / (product_seconds_per_step + env_seconds)

@@ -2,6 +2,7 @@
 its own folder's path."""
 
 import importlib.util
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -18,6 +19,8 @@ def bench_module(monkeypatch: pytest.MonkeyPatch) -> Callable[[str], ModuleType]
         spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
         assert spec is not None and spec.loader is not None
         module = importlib.util.module_from_spec(spec)
+        # Registered as importing it would (dataclasses look their module up there), until the test ends.
+        monkeypatch.setitem(sys.modules, name, module)
         spec.loader.exec_module(module)
         return module
 
