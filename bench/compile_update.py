@@ -18,8 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from machine import cpu_flags
-from results_log import append_entry, spread
+from results_log import append_entry, machine_stamp, spread
 from sac_update import ACT_DIM, OBS_DIM, _batches
 
 from backend.learner.config import Precision, SACConfig
@@ -76,9 +75,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     entry: dict[str, Any] = {
         "threads": args.threads,
-        "cpu_flags": cpu_flags(),
-        "torch": torch.__version__,
-        "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **machine_stamp(),
         "note": args.note,
         "ms_per_update": {},
     }

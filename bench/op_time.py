@@ -21,8 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from machine import cpu_flags
-from results_log import append_entry
+from results_log import append_entry, machine_stamp
 from sac_update import ACT_DIM, OBS_DIM, _batches
 from throughput_limit import PRODUCTS
 from torch.utils._python_dispatch import TorchDispatchMode
@@ -33,7 +32,7 @@ from backend.learner.precision import compute_dtype, dtype_name
 from backend.learner.sac import SAC
 
 
-def _operand(arg: torch.Tensor) -> str:
+def _shape_label(arg: torch.Tensor) -> str:
     transposed = arg.dim() == 2 and arg.stride(0) == 1 and arg.shape[1] > 1
     return "x".join(map(str, arg.shape)) + ("T" if transposed else "")
 
@@ -52,7 +51,7 @@ class OperatorClock(TorchDispatchMode):
         spent = time.perf_counter() - t0
         key = str(func.overloadpacket.__name__)
         if func in PRODUCTS:
-            key += " " + " @ ".join(_operand(a) for a in args if isinstance(a, torch.Tensor))
+            key += " " + " @ ".join(_shape_label(a) for a in args if isinstance(a, torch.Tensor))
         self.seconds[key] += spent
         self.calls[key] += 1
         return out
@@ -98,9 +97,7 @@ def main() -> None:
     entry: dict[str, Any] = {
         "precision": args.precision.value,
         "products_dtype": dtype_name(compute_dtype(args.precision, torch.device("cpu"))),
-        "cpu_flags": cpu_flags(),
-        "torch": torch.__version__,
-        "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **machine_stamp(),
         "note": args.note,
         "threads": {},
     }

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from machine import cpu_flags
 
 
 def append_entry(path: Path, entry: dict[str, Any]) -> None:
@@ -19,3 +22,12 @@ def append_entry(path: Path, entry: dict[str, Any]) -> None:
 def spread(samples: list[float]) -> dict[str, float]:
     """A timed cell's repeats as its median and range."""
     return {"median": float(np.median(samples)), "min": min(samples), "max": max(samples)}
+
+
+def machine_stamp() -> dict[str, Any]:
+    """What an entry is compared by: the CPU's flags, torch's version, and when (UTC) it ran."""
+    return {
+        "cpu_flags": cpu_flags(),
+        "torch": torch.__version__,
+        "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }

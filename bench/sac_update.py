@@ -20,8 +20,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from machine import cpu_flags
-from results_log import append_entry, spread
+from results_log import append_entry, machine_stamp, spread
 
 from backend.learner.config import Precision, SACConfig
 from backend.learner.sac import SAC, Batch
@@ -90,9 +89,7 @@ def main() -> None:
         "label": args.label,
         "kept_freed_memory": kept,
         "precision": args.precision.value,
-        "cpu_flags": cpu_flags(),
-        "torch": torch.__version__,
-        "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **machine_stamp(),
         "ms_per_update": {},
     }
     for threads in args.threads:
